@@ -707,6 +707,10 @@ impl ControllerDoc {
     }
 }
 
+/// Slowest pacing the service accepts (other than 0, unpaced): a flight of the longest
+/// simulated time then takes at most 100 times as long on the wall clock.
+pub const MIN_REALTIME_FACTOR: f64 = 0.01;
+
 fn steps_per(field: &str, physics_hz: f64, rate_hz: f64) -> Result<u32, SpecError> {
     let ratio = physics_hz / rate_hz;
     let n = ratio.round();
@@ -766,7 +770,16 @@ impl SimDoc {
             )?);
         }
         if let Some(r) = self.realtime_factor {
-            s.realtime_factor = finite_in("sim.realtime_factor", r, 0.0, 1000.0, false)?;
+            let r = finite_in("sim.realtime_factor", r, 0.0, 1000.0, false)?;
+            // the service sleeps until t / r: a tiny factor would overflow the wall-clock
+            // arithmetic (a panic) or hold a worker for years
+            if r > 0.0 && r < MIN_REALTIME_FACTOR {
+                return Err(SpecError::new(
+                    "sim.realtime_factor",
+                    format!("must be 0 (unpaced) or from {MIN_REALTIME_FACTOR} to 1000, got {r}"),
+                ));
+            }
+            s.realtime_factor = r;
         }
         if let Some(v) = self.max_speed_mps {
             s.limits.max_speed_mps = finite_in("sim.max_speed_mps", v, 0.0, 1000.0, true)?;
@@ -988,6 +1001,29 @@ mod tests {
             plain.to_params().expect("valid").motor_time_constant_s,
             Some(0.072)
         );
+    }
+
+    #[test]
+    fn realtime_factor_is_zero_or_bounded_below() {
+        // a tiny positive factor used to reach the service's pacing as t / factor seconds,
+        // which overflowed `Duration` (the flight failed with a panic) or slept for ages
+        let sim = |r: f64| SimDoc {
+            realtime_factor: Some(r),
+            ..SimDoc::default()
+        };
+        for bad in [1e-300, 5e-324, 1e-12, 0.009_999] {
+            let err = sim(bad).to_settings(&Caps::default()).expect_err("tiny");
+            assert_eq!(err.field, "sim.realtime_factor", "{bad}: {err}");
+        }
+        for good in [0.0, MIN_REALTIME_FACTOR, 1.0, 1000.0] {
+            let s = sim(good).to_settings(&Caps::default()).expect("valid");
+            assert_eq!(s.realtime_factor, good);
+            // the pacing target of the longest flight stays a representable duration
+            if good > 0.0 {
+                let wall = Caps::default().max_sim_time_s / good;
+                assert!(std::time::Duration::try_from_secs_f64(wall).is_ok());
+            }
+        }
     }
 
     #[test]
