@@ -209,7 +209,10 @@ pub fn fly(
         dynamics.step(&mut state, &rotor_cmd, dt);
         k += 1;
         let v1 = state.velocity.norm();
-        if t < duration {
+        // a step that made the state non-finite ends the flight (`check` below) and
+        // counts for neither distance nor time: NaN would reach the report, which JSON
+        // cannot carry
+        if t < duration && v1.is_finite() {
             let h = dt.min(duration - t);
             dist += 0.5 * (v0 + v1) * h;
             t_flown_traj = (t + dt).min(duration);

@@ -307,3 +307,33 @@ fn gravity_factor_raises_hover_thrust_and_height() {
         last.position[2]
     );
 }
+
+#[test]
+fn a_non_finite_divergence_reports_finite_numbers() {
+    // absurd but valid vehicles whose state turns NaN within a few steps: the last step
+    // used to add NaN to the distance flown (and so the average speed), and over HTTP a
+    // completed flight then showed `report: null`
+    for vehicle in [
+        serde_json::json!({"k_m": 1e300}),
+        serde_json::json!({"motor_time_constant_s": 1e-300}),
+        serde_json::json!({"rotor_drag": true, "k_d": 1e300, "k_z": 1e300}),
+    ] {
+        let (r, _) = run(serde_json::json!({
+            "waypoints": [[0, 0, 1], [1, 0, 1], [1, 1, 1]],
+            "vehicle": vehicle,
+        }));
+        assert_eq!(r.outcome, "diverged", "{vehicle}");
+        assert_eq!(r.divergence.as_deref(), Some("non_finite"));
+        let v = serde_json::to_value(&r).expect("json");
+        for (k, x) in v.as_object().expect("object") {
+            assert!(!x.is_null(), "{vehicle}: {k} is not finite: {r:?}");
+        }
+        assert!(r.distance_flown_m.is_finite() && r.average_speed_mps.is_finite());
+        assert!(
+            r.flight_time_s < r.sim_time_s,
+            "the diverging step is not counted"
+        );
+        let back: FlightReport = serde_json::from_value(v).expect("the report reads back");
+        assert_eq!(back.outcome, "diverged");
+    }
+}
