@@ -12,7 +12,7 @@ use crate::store::{Finish, FlightStatus, RunStore};
 use std::collections::HashMap;
 use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 use time::OffsetDateTime;
 use tokio::sync::{broadcast, mpsc, watch};
@@ -23,20 +23,15 @@ pub struct Job {
     pub id: String,
     /// Validated spec.
     pub spec: FlightSpec,
-    /// Its plan.
-    pub plan: Plan,
+    /// Its plan (shared with the live hub, which serves it to Foxglove clients).
+    pub plan: Arc<Plan>,
 }
 
 /// What the live hub broadcasts about one flight.
 #[derive(Clone, Debug)]
 pub enum LiveEvent {
-    /// A telemetry frame at simulated time `t`, already encoded as the WebSocket message.
-    Frame {
-        /// Simulated time (s).
-        t: f64,
-        /// The `{"type":"frame",...}` message.
-        json: Arc<str>,
-    },
+    /// A telemetry frame, shared by every subscriber.
+    Frame(Arc<LiveFrame>),
     /// The flight's status changed.
     Status(FlightStatus),
     /// The flight is finished and its final state is in the store.
@@ -47,11 +42,46 @@ pub enum LiveEvent {
 /// told how many messages it skipped.
 pub const LIVE_CHANNEL_CAPACITY: usize = 512;
 
+/// One frame as the hub broadcasts it: the frame, and its JSON WebSocket message encoded
+/// once for all subscribers that want it.
+#[derive(Debug)]
+pub struct LiveFrame {
+    /// The frame.
+    pub frame: Frame,
+    json: OnceLock<Arc<str>>,
+}
+
+impl LiveFrame {
+    /// Wrap a frame.
+    pub fn new(frame: Frame) -> Self {
+        LiveFrame {
+            frame,
+            json: OnceLock::new(),
+        }
+    }
+
+    /// The `{"type":"frame",...}` message, encoded on first use.
+    pub fn json(&self) -> &Arc<str> {
+        self.json.get_or_init(|| frame_message(&self.frame))
+    }
+}
+
+/// What the hub broadcasts about the set of flights.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum HubEvent {
+    /// The flight with this id started flying.
+    Running(String),
+    /// The flight with this id left the hub (finished, cancelled or given up).
+    Ended(String),
+}
+
 /// The live side of one queued or running flight.
 pub struct LiveFlight {
     frames: Mutex<LiveFrames>,
     tx: broadcast::Sender<LiveEvent>,
     cancel: AtomicBool,
+    plan: Arc<Plan>,
+    started_ns: AtomicU64,
 }
 
 struct LiveFrames {
@@ -70,7 +100,7 @@ pub struct Attachment {
 }
 
 impl LiveFlight {
-    fn new() -> Self {
+    fn new(plan: Arc<Plan>) -> Self {
         let (tx, _) = broadcast::channel(LIVE_CHANNEL_CAPACITY);
         LiveFlight {
             frames: Mutex::new(LiveFrames {
@@ -79,7 +109,24 @@ impl LiveFlight {
             }),
             tx,
             cancel: AtomicBool::new(false),
+            plan,
+            started_ns: AtomicU64::new(0),
         }
+    }
+
+    /// The flight's plan.
+    pub fn plan(&self) -> &Arc<Plan> {
+        &self.plan
+    }
+
+    /// When it started flying (ns since the Unix epoch; 0 while queued).
+    pub fn started_ns(&self) -> u64 {
+        self.started_ns.load(Ordering::SeqCst)
+    }
+
+    /// Current status.
+    pub fn status(&self) -> FlightStatus {
+        self.lock().status
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, LiveFrames> {
@@ -91,8 +138,10 @@ impl LiveFlight {
         let mut g = self.lock();
         g.frames.push(*f);
         if self.tx.receiver_count() > 0 {
-            let json = frame_message(f);
-            let _ = self.tx.send(LiveEvent::Frame { t: f.t, json });
+            let lf = LiveFrame::new(*f);
+            // encode here, on the simulation thread, rather than on an async thread
+            lf.json();
+            let _ = self.tx.send(LiveEvent::Frame(Arc::new(lf)));
         }
     }
 
@@ -105,6 +154,11 @@ impl LiveFlight {
     /// Frames so far (for the telemetry endpoint while a flight runs).
     pub fn frames(&self) -> Vec<Frame> {
         self.lock().frames.clone()
+    }
+
+    /// Follow what happens from now on, without the backlog.
+    pub fn subscribe(&self) -> broadcast::Receiver<LiveEvent> {
+        self.tx.subscribe()
     }
 
     /// Attach a subscriber: the backlog and the stream that follows it, with no gap.
@@ -127,10 +181,22 @@ pub fn frame_message(f: &Frame) -> Arc<str> {
     Arc::from(v.to_string())
 }
 
+/// Capacity of the hub's channel of [`HubEvent`]s.
+pub const HUB_CHANNEL_CAPACITY: usize = 1024;
+
 /// Live flights of this process by id.
-#[derive(Default)]
 pub struct LiveHub {
     flights: Mutex<HashMap<String, Arc<LiveFlight>>>,
+    events: broadcast::Sender<HubEvent>,
+}
+
+impl Default for LiveHub {
+    fn default() -> Self {
+        LiveHub {
+            flights: Mutex::new(HashMap::new()),
+            events: broadcast::channel(HUB_CHANNEL_CAPACITY).0,
+        }
+    }
 }
 
 impl LiveHub {
@@ -138,15 +204,42 @@ impl LiveHub {
         self.flights.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    fn register(&self, id: &str) -> Arc<LiveFlight> {
+    fn register(&self, job: &Job) -> Arc<LiveFlight> {
         self.map()
-            .entry(id.to_string())
-            .or_insert_with(|| Arc::new(LiveFlight::new()))
+            .entry(job.id.clone())
+            .or_insert_with(|| Arc::new(LiveFlight::new(job.plan.clone())))
             .clone()
     }
 
     fn remove(&self, id: &str) {
-        self.map().remove(id);
+        if self.map().remove(id).is_some() {
+            let _ = self.events.send(HubEvent::Ended(id.to_string()));
+        }
+    }
+
+    fn set_running(&self, id: &str, live: &LiveFlight, started: OffsetDateTime) {
+        let ns = u64::try_from(started.unix_timestamp_nanos()).unwrap_or(0);
+        live.started_ns.store(ns, Ordering::SeqCst);
+        live.set_status(FlightStatus::Running);
+        let _ = self.events.send(HubEvent::Running(id.to_string()));
+    }
+
+    /// Follow flights starting and ending. Subscribe before reading [`Self::running`] so
+    /// nothing falls between the two.
+    pub fn subscribe(&self) -> broadcast::Receiver<HubEvent> {
+        self.events.subscribe()
+    }
+
+    /// The flights flying now, by id.
+    pub fn running(&self) -> Vec<(String, Arc<LiveFlight>)> {
+        let mut v: Vec<_> = self
+            .map()
+            .iter()
+            .filter(|(_, l)| l.status() == FlightStatus::Running)
+            .map(|(k, l)| (k.clone(), l.clone()))
+            .collect();
+        v.sort_by(|a, b| a.0.cmp(&b.0));
+        v
     }
 
     /// The live flight with this id, if it is queued or running here.
@@ -210,7 +303,7 @@ pub struct Reservation {
 impl Reservation {
     /// Enqueue the job in the reserved place.
     pub fn send(self, job: Job) {
-        self.hub.register(&job.id);
+        self.hub.register(&job);
         self.permit.send(job);
     }
 }
@@ -275,7 +368,7 @@ impl JobPool {
 
     /// Enqueue, waiting for a place (used when re-queueing flights at start).
     pub async fn enqueue_waiting(&self, job: Job) -> bool {
-        self.hub.register(&job.id);
+        self.hub.register(&job);
         let id = job.id.clone();
         if self.tx.send(job).await.is_err() {
             self.hub.remove(&id);
@@ -429,7 +522,8 @@ impl Worker {
         let Some(live) = self.hub.get(&id) else {
             return;
         };
-        match self.store.mark_running(&id, now()).await {
+        let started = now();
+        match self.store.mark_running(&id, started).await {
             Ok(true) => {}
             Ok(false) => {
                 // cancelled or finished while queued
@@ -445,7 +539,7 @@ impl Worker {
                 return;
             }
         }
-        live.set_status(FlightStatus::Running);
+        self.hub.set_running(&id, &live, started);
         self.stats.running.fetch_add(1, Ordering::SeqCst);
         let t0 = Instant::now();
         let ran = {
@@ -564,9 +658,16 @@ fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
 mod tests {
     use super::*;
 
+    fn plan() -> Arc<Plan> {
+        let doc: crate::flight::FlightDocument =
+            crate::flight::from_json(r#"{"waypoints": [[0,0,0],[1,0,1]]}"#).expect("document");
+        let spec = doc.to_spec(&crate::flight::Caps::default()).expect("spec");
+        Arc::new(crate::flight::plan_flight(&spec).expect("plan"))
+    }
+
     #[test]
     fn attach_sees_backlog_then_stream_without_gap() {
-        let live = LiveFlight::new();
+        let live = LiveFlight::new(plan());
         let f = |t: f64| Frame {
             t,
             ..Frame::default()
@@ -577,9 +678,9 @@ mod tests {
         assert_eq!(a.backlog.len(), 2);
         live.push(&f(0.02));
         match a.rx.try_recv() {
-            Ok(LiveEvent::Frame { t, json }) => {
-                assert_eq!(t, 0.02);
-                assert!(json.contains("\"type\":\"frame\""));
+            Ok(LiveEvent::Frame(lf)) => {
+                assert_eq!(lf.frame.t, 0.02);
+                assert!(lf.json().contains("\"type\":\"frame\""));
             }
             other => panic!("expected a frame, got {other:?}"),
         }

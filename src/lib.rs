@@ -17,10 +17,10 @@
 //! | [`sim`] | rigid-body and rotor dynamics (eqs. 2–8), fixed-step RK4, seeded sensor noise, the checks that end a flight |
 //! | [`control`] | the geometric controller (eqs. 9–27) and the rotor mixer |
 //! | [`planner`] | waypoint clean-up, time allocation (eq. 28), piecewise polynomials solved with a banded (block-tridiagonal) system, feasibility and envelope |
-//! | [`flight`] | the boundary: JSON documents in, validated [`flight::FlightSpec`], [`flight::fly`] with a caller-supplied telemetry sink that can cancel, [`flight::FlightReport`] out |
+//! | [`flight`] | the boundary: JSON documents in, validated [`flight::FlightSpec`], [`flight::fly`] with a caller-supplied telemetry sink that can cancel, [`flight::FlightReport`] out; Foxglove channels, schemas and MCAP export ([`flight::foxglove`]) |
 //! | [`jobs`] | the worker pool: a bounded queue and simulations on dedicated blocking threads, never on the async executor's |
 //! | [`store`] | run results behind the [`store::RunStore`] trait; the embedded default is SQLite |
-//! | [`http`] | routes, extractors, the JSON error type, WebSocket streaming, the OpenAPI document, the embedded dashboard (`static/`) |
+//! | [`http`] | routes, extractors, the JSON error type, WebSocket streaming (the JSON `live` stream and the Foxglove protocol at `/foxglove`), the OpenAPI document, the embedded dashboard (`static/`) |
 //! | [`app`] | configuration, start-up, graceful shutdown (the only place `anyhow` is used) |
 //! | [`bench`] | the standard workloads behind `quadflight bench` |
 //!

@@ -35,7 +35,9 @@ enum Command {
     Fly {
         /// Flight document (JSON) or plain `x y z [yaw]` rows; `-` reads standard input.
         file: PathBuf,
-        /// Write every telemetry frame here: `.csv` or `.json` by extension.
+        /// Write every telemetry frame here: `.csv`, `.json` or `.mcap` (Foxglove: pose,
+        /// transform, planned path, scene and scalar telemetry on simulated time) by
+        /// extension.
         #[arg(long)]
         telemetry: Option<PathBuf>,
         /// Output format of the report.
@@ -100,17 +102,36 @@ fn to_json<T: serde::Serialize>(v: &T) -> Result<String, Failure> {
     serde_json::to_string_pretty(v).map_err(|e| Failure::Other(format!("cannot encode JSON: {e}")))
 }
 
-fn write_telemetry(path: &Path, frames: &[Frame]) -> Result<(), Failure> {
+/// Flight id of CLI flights in MCAP files (topics `/flights/local/...`).
+const CLI_FLIGHT_ID: &str = "local";
+
+fn check_telemetry_path(path: &Path) -> Result<(), Failure> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    if matches!(ext, "csv" | "json" | "mcap") {
+        Ok(())
+    } else {
+        Err(Failure::Input(SpecError::new(
+            "--telemetry",
+            format!("unknown extension {ext:?}; use .csv, .json or .mcap"),
+        )))
+    }
+}
+
+fn write_telemetry(
+    path: &Path,
+    frames: &[Frame],
+    plan: &quadflight::planner::Plan,
+) -> Result<(), Failure> {
+    check_telemetry_path(path)?;
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
     let body = match ext {
-        "csv" => flight::frames_to_csv(frames),
-        "json" => serde_json::to_string(frames)
+        "csv" => flight::frames_to_csv(frames).into_bytes(),
+        "json" => serde_json::to_vec(frames)
             .map_err(|e| Failure::Other(format!("cannot encode telemetry: {e}")))?,
         _ => {
-            return Err(Failure::Input(SpecError::new(
-                "--telemetry",
-                format!("unknown extension {ext:?}; use .csv or .json"),
-            )));
+            // simulated time from 0: the same flight gives the same file
+            flight::foxglove::to_mcap(CLI_FLIGHT_ID, plan, frames, 0, &Default::default())
+                .map_err(|e| Failure::Other(e.to_string()))?
         }
     };
     std::fs::write(path, body)
@@ -173,11 +194,15 @@ fn run(cli: Cli) -> Result<(), Failure> {
         } => {
             let doc = flight_document_from_text(&read_input(&file)?)?;
             let spec = doc.to_spec(&Caps::default())?;
+            if let Some(path) = &telemetry {
+                // a wrong extension is an input error before any work is done
+                check_telemetry_path(path)?;
+            }
             let plan = flight::plan_flight(&spec)?;
             let mut frames: Vec<Frame> = Vec::new();
             let report = flight::fly(&spec, &plan, &mut frames)?;
             if let Some(path) = telemetry {
-                write_telemetry(&path, &frames)?;
+                write_telemetry(&path, &frames, &plan)?;
             }
             match format {
                 Format::Json => println!("{}", to_json(&report)?),

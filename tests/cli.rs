@@ -81,6 +81,37 @@ fn fly_prints_a_report_and_writes_telemetry() {
         frames.len() as u64,
         report["frames"].as_u64().expect("frames")
     );
+    let mcap_path = dir.path().join("run.mcap");
+    let out = quadflight(
+        &[
+            "fly",
+            "-",
+            "--telemetry",
+            mcap_path.to_str().expect("utf-8"),
+        ],
+        doc,
+    );
+    assert!(out.status.success());
+    let bytes = std::fs::read(&mcap_path).expect("mcap written");
+    let mut poses = 0;
+    for m in mcap::MessageStream::new(&bytes).expect("an MCAP file") {
+        let m = m.expect("a message");
+        if m.channel.topic == "/flights/local/pose" {
+            poses += 1;
+        }
+    }
+    assert_eq!(poses as u64, report["frames"].as_u64().expect("frames"));
+    let again = dir.path().join("again.mcap");
+    let out = quadflight(
+        &["fly", "-", "--telemetry", again.to_str().expect("utf-8")],
+        doc,
+    );
+    assert!(out.status.success());
+    assert_eq!(
+        std::fs::read(&again).expect("mcap written"),
+        bytes,
+        "the same flight gives the same file"
+    );
     let out = quadflight(&["fly", "-", "--format", "table"], doc);
     let table = String::from_utf8_lossy(&out.stdout);
     assert!(

@@ -7,6 +7,7 @@
 //! numerical modules.
 
 mod doc;
+pub mod foxglove;
 mod report;
 mod runner;
 mod telemetry;

@@ -1,4 +1,5 @@
-//! The optional API token. When set, every `/v1` route (the WebSocket included) needs it,
+//! The optional API token. When set, every `/v1` route and `/foxglove` (the WebSockets
+//! included) need it,
 //! as `Authorization: Bearer TOKEN` or, for browsers' WebSockets, a `token` query
 //! parameter. Health endpoints, the dashboard's files and the spec stay open; `/metrics`
 //! follows a flag. The comparison takes the same time wherever the tokens differ.
@@ -47,7 +48,10 @@ fn presented(req: &Request) -> Option<String> {
 }
 
 fn guarded(path: &str, auth: &TokenAuth) -> bool {
-    path == "/v1" || path.starts_with("/v1/") || (auth.protect_metrics && path == "/metrics")
+    path == "/v1"
+        || path.starts_with("/v1/")
+        || path == "/foxglove"
+        || (auth.protect_metrics && path == "/metrics")
 }
 
 /// Middleware enforcing the token on the guarded routes.
@@ -98,6 +102,7 @@ mod tests {
         assert!(!guarded("/healthz", &a));
         assert!(!guarded("/metrics", &a));
         assert!(!guarded("/v10", &a));
+        assert!(guarded("/foxglove", &a));
         a.protect_metrics = true;
         assert!(guarded("/metrics", &a));
     }

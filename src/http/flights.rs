@@ -72,7 +72,11 @@ pub async fn prepare_job(state: &AppState, id: String, doc: &FlightDocument) -> 
         )
         .into());
     }
-    Ok(Job { id, spec, plan })
+    Ok(Job {
+        id,
+        spec,
+        plan: std::sync::Arc::new(plan),
+    })
 }
 
 /// Submit a flight. It is stored as `queued` before this returns.
@@ -288,7 +292,71 @@ pub async fn frames_of(
     }
 }
 
-/// Every recorded frame, as JSON or CSV (`?format=csv` or `Accept: text/csv`).
+/// The plan a flight flies: the live one while it is queued or running, otherwise
+/// planned again from its stored request (planning is deterministic).
+pub async fn plan_of(
+    state: &AppState,
+    rec: &crate::store::FlightRecord,
+) -> ApiResult<std::sync::Arc<crate::planner::Plan>> {
+    if let Some(live) = state.pool.hub().get(&rec.id) {
+        return Ok(live.plan().clone());
+    }
+    let doc: FlightDocument = serde_json::from_value(rec.request.clone())
+        .map_err(|e| ApiError::internal("stored flight request unreadable", e))?;
+    let resolved = resolve_document(state, &doc).await?;
+    let pd = PlanDocument {
+        waypoints: resolved.waypoints.unwrap_or_default(),
+        planner: resolved.planner,
+        vehicle: resolved.vehicle,
+    };
+    let (plan, _) = plan_blocking(state, pd).await?;
+    Ok(std::sync::Arc::new(plan))
+}
+
+async fn mcap_response(
+    state: &AppState,
+    rec: &crate::store::FlightRecord,
+    frames: Vec<crate::flight::Frame>,
+) -> ApiResult<Response> {
+    let plan = plan_of(state, rec).await?;
+    let start_ns = rec
+        .started_at
+        .and_then(|t| u64::try_from(t.unix_timestamp_nanos()).ok())
+        .unwrap_or(0);
+    let mut meta = std::collections::BTreeMap::new();
+    meta.insert("flight_id".to_string(), rec.id.clone());
+    meta.insert("status".to_string(), rec.status.as_str().to_string());
+    if let Some(outcome) = rec
+        .report
+        .as_ref()
+        .and_then(|r| r.get("outcome"))
+        .and_then(|o| o.as_str())
+    {
+        meta.insert("outcome".to_string(), outcome.to_string());
+    }
+    meta.insert("request".to_string(), rec.request.to_string());
+    let id = rec.id.clone();
+    let bytes = tokio::task::spawn_blocking(move || {
+        crate::flight::foxglove::to_mcap(&id, &plan, &frames, start_ns, &meta)
+    })
+    .await
+    .map_err(|e| ApiError::internal("rendering MCAP failed", e))?
+    .map_err(|e| ApiError::internal("rendering MCAP failed", e))?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"flight-{}.mcap\"", rec.id),
+            ),
+        ],
+        bytes,
+    )
+        .into_response())
+}
+
+/// Every recorded frame, as JSON or CSV (`?format=csv` or `Accept: text/csv`), or an
+/// MCAP file for Foxglove (`?format=mcap`).
 #[utoipa::path(
     get,
     path = "/v1/flights/{id}/telemetry",
@@ -298,6 +366,7 @@ pub async fn frames_of(
         (status = 200, description = "Frames", content(
             (Telemetry = "application/json"),
             (String = "text/csv"),
+            (Vec<u8> = "application/octet-stream"),
         )),
         (status = 400, description = "Bad parameter", body = ErrorBody),
         (status = 404, description = "Unknown id", body = ErrorBody),
@@ -312,6 +381,9 @@ pub async fn telemetry(
 ) -> ApiResult<Response> {
     let rec = load(&state, &id).await?;
     let frames = frames_of(&state, &rec).await?;
+    if q.format == Some(TelemetryFormat::Mcap) {
+        return mcap_response(&state, &rec, frames).await;
+    }
     let wants_csv = match q.format {
         Some(f) => f == TelemetryFormat::Csv,
         None => headers

@@ -177,9 +177,9 @@ async fn stream(
     loop {
         tokio::select! {
             ev = att.rx.recv() => match ev {
-                Ok(LiveEvent::Frame { t, json }) => {
-                    if gate.pass(t) {
-                        send(&mut socket, json.to_string()).await?;
+                Ok(LiveEvent::Frame(lf)) => {
+                    if gate.pass(lf.frame.t) {
+                        send(&mut socket, lf.json().to_string()).await?;
                     }
                 }
                 Ok(LiveEvent::Status(s)) => send(&mut socket, status_message(&id, s)).await?,

@@ -9,6 +9,7 @@ pub mod auth;
 pub mod error;
 pub mod extract;
 pub mod flights;
+pub mod foxglove;
 pub mod live;
 pub mod metrics;
 pub mod ops;
@@ -47,6 +48,8 @@ pub struct AppState {
     pub ws_limit: Arc<Semaphore>,
     /// Total WebSocket places.
     pub max_ws: usize,
+    /// Identifies this process to Foxglove clients (its `serverInfo.sessionId`).
+    pub session_id: Arc<str>,
 }
 
 /// HTTP-layer settings.
@@ -118,6 +121,7 @@ pub fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(flights::cancel_flight))
         .routes(routes!(flights::telemetry))
         .routes(routes!(live::live))
+        .routes(routes!(foxglove::foxglove))
         .routes(routes!(ops::healthz))
         .routes(routes!(ops::readyz))
         .routes(routes!(ops::metrics))

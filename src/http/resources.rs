@@ -192,6 +192,9 @@ pub enum TelemetryFormat {
     Json,
     /// CSV with a header row.
     Csv,
+    /// MCAP file for Foxglove: the channels of the live `/foxglove` endpoint (pose,
+    /// transform, planned path, scene, scalar telemetry), JSON-encoded with JSON Schemas.
+    Mcap,
 }
 
 /// Every recorded frame of a flight.

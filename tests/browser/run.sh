@@ -21,47 +21,9 @@ if [ ! -f "$HERE/node_modules/playwright-core/package.json" ]; then
   (cd "$HERE" && npm ci --no-audit --no-fund)
 fi
 
-SERVER_PID=""
-WORK=""
-cleanup() {
-  if [ -n "$SERVER_PID" ]; then
-    # the server was started in its own process group: stop cargo and the binary together
-    kill -TERM -- "-$SERVER_PID" 2>/dev/null || kill -TERM "$SERVER_PID" 2>/dev/null || true
-    for _ in $(seq 1 50); do
-      kill -0 "$SERVER_PID" 2>/dev/null || break
-      sleep 0.2
-    done
-    kill -KILL -- "-$SERVER_PID" 2>/dev/null || true
-  fi
-  if [ -n "$WORK" ]; then rm -rf "$WORK"; fi
-}
-trap cleanup EXIT
-
-if [ -z "${QUADFLIGHT_URL:-}" ]; then
-  WORK="$(mktemp -d)"
-  PORT="$(node -e 'const s=require("net").createServer();s.listen(0,"127.0.0.1",()=>{console.log(s.address().port);s.close()})')"
-  echo "run.sh: starting the server on 127.0.0.1:$PORT (log: $WORK/server.log)" >&2
-  (cd "$ROOT" && exec setsid cargo run --release --quiet -- serve \
-      --addr "127.0.0.1:$PORT" --database-url "sqlite://$WORK/db") >"$WORK/server.log" 2>&1 &
-  SERVER_PID=$!
-  export QUADFLIGHT_URL="http://127.0.0.1:$PORT"
-  # a cold release build can take several minutes; give up after 20
-  deadline=$((SECONDS + 1200))
-  until curl -sf "$QUADFLIGHT_URL/healthz" >/dev/null 2>&1; do
-    if ! kill -0 "$SERVER_PID" 2>/dev/null; then
-      echo "run.sh: the server exited before answering /healthz:" >&2
-      tail -n 40 "$WORK/server.log" >&2
-      exit 1
-    fi
-    if [ "$SECONDS" -ge "$deadline" ]; then
-      echo "run.sh: no answer from $QUADFLIGHT_URL/healthz in time" >&2
-      tail -n 40 "$WORK/server.log" >&2
-      exit 1
-    fi
-    sleep 1
-  done
-  echo "run.sh: server up" >&2
-fi
+# shellcheck source=../support/server.sh
+source "$ROOT/tests/support/server.sh"
+start_server "browser/run.sh"
 
 cd "$HERE"
 node --test --test-reporter=spec dashboard.test.mjs
