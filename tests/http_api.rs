@@ -410,18 +410,34 @@ async fn errors_have_one_json_shape() {
             "invalid_value",
             Some("planner.degree"),
         ),
+        // a value out of its documented range, values that do not work together, and a
+        // reference to nothing are told apart by the code
+        (
+            "{\"waypoints\": [[0,0,0],[1,0,0]], \"vehicle\": {\"mass_kg\": 1001}}",
+            "application/json",
+            422,
+            "invalid_value",
+            Some("vehicle.mass_kg"),
+        ),
         (
             "{\"waypoints\": [[1,1,1],[1,1,1]]}",
             "application/json",
             422,
-            "invalid_value",
+            "invalid_combination",
             Some("waypoints"),
+        ),
+        (
+            "{\"waypoints\": [[0,0,0],[1,0,0]], \"sim\": {\"control_rate_hz\": 300}}",
+            "application/json",
+            422,
+            "invalid_combination",
+            Some("sim.control_rate_hz"),
         ),
         (
             "{\"plan_id\": \"missing\"}",
             "application/json",
             422,
-            "invalid_value",
+            "not_found",
             Some("plan_id"),
         ),
         (
@@ -712,4 +728,320 @@ async fn live_connections_are_limited() {
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     s.server.shutdown().await;
+}
+
+/// One way into a request document: an object key, every element of an array (`len` of
+/// them), or one position of a tuple such as a waypoint row (the others 0).
+#[derive(Clone, Debug)]
+enum Seg {
+    Key(String),
+    Each(usize),
+    At(usize, usize),
+}
+
+/// A value to put at a path, and whether the document says it is allowed.
+#[derive(Debug)]
+struct Probe {
+    path: Vec<Seg>,
+    /// JSON text of the value (text, so integers past u64 can be written).
+    value: String,
+    allowed: bool,
+}
+
+fn field_name(path: &[Seg]) -> String {
+    let mut out = String::new();
+    for s in path {
+        match s {
+            Seg::Key(k) if out.is_empty() => out.push_str(k),
+            Seg::Key(k) => {
+                out.push('.');
+                out.push_str(k);
+            }
+            Seg::Each(_) => out.push_str("[0]"),
+            Seg::At(j, _) => out.push_str(&format!("[{j}]")),
+        }
+    }
+    out
+}
+
+/// The schema behind `$ref`s and behind `oneOf: [schema, {"type": "null"}]`.
+fn resolve<'a>(spec: &'a Value, mut s: &'a Value) -> &'a Value {
+    loop {
+        if let Some(r) = s["$ref"].as_str() {
+            let name = r.trim_start_matches("#/components/schemas/");
+            s = &spec["components"]["schemas"][name];
+        } else if let Some(alts) = s["oneOf"].as_array() {
+            let mut not_null = alts.iter().filter(|a| a["type"] != "null");
+            match (not_null.next(), not_null.next()) {
+                (Some(a), None) => s = a,
+                _ => return s,
+            }
+        } else {
+            return s;
+        }
+    }
+}
+
+/// Whether the number schema `s` (an enum, or bounds) allows `v`.
+fn number_allows(s: &Value, v: f64) -> bool {
+    if let Some(values) = s["enum"].as_array() {
+        return values.iter().any(|x| x.as_f64() == Some(v));
+    }
+    s["minimum"].as_f64().is_none_or(|lo| v >= lo)
+        && s["exclusiveMinimum"].as_f64().is_none_or(|lo| v > lo)
+        && s["maximum"].as_f64().is_none_or(|hi| v <= hi)
+}
+
+fn has_type(s: &Value, t: &str) -> bool {
+    s["type"] == t
+        || s["type"]
+            .as_array()
+            .is_some_and(|a| a.iter().any(|x| x == t))
+}
+
+fn number_text(v: f64) -> String {
+    format!("{v:?}")
+}
+
+/// Probes for every range, length and enum that the document states under `s`.
+fn probes(spec: &Value, s: &Value, path: Vec<Seg>, out: &mut Vec<Probe>) {
+    let s = resolve(spec, s);
+    let probe = |out: &mut Vec<Probe>, value: String, allowed: bool| {
+        out.push(Probe {
+            path: path.clone(),
+            value,
+            allowed,
+        })
+    };
+    if let Some(alts) = s["oneOf"].as_array().or(s["anyOf"].as_array()) {
+        // a union of number schemas: each alternative's edges, judged against all of them
+        for alt in alts.iter().map(|a| resolve(spec, a)) {
+            let edges = alt["enum"].as_array().into_iter().flatten().chain(
+                ["minimum", "exclusiveMinimum", "maximum"]
+                    .iter()
+                    .map(|k| &alt[*k]),
+            );
+            for edge in edges.filter_map(Value::as_f64) {
+                for v in [edge.next_down(), edge, edge.next_up()] {
+                    let allowed = alts.iter().any(|a| number_allows(resolve(spec, a), v));
+                    probe(out, number_text(v), allowed);
+                }
+            }
+        }
+        return;
+    }
+    if let Some(values) = s["enum"].as_array() {
+        for v in values {
+            probe(out, v.to_string(), true);
+        }
+        if has_type(s, "integer") {
+            let listed: Vec<i64> = values.iter().filter_map(Value::as_i64).collect();
+            let (lo, hi) = (
+                listed.iter().min().unwrap_or(&0),
+                listed.iter().max().unwrap_or(&0),
+            );
+            for v in lo - 2..=hi + 2 {
+                if !listed.contains(&v) {
+                    probe(out, v.to_string(), false);
+                }
+            }
+        } else {
+            probe(out, "\"no-such-value\"".to_string(), false);
+        }
+        return;
+    }
+    if has_type(s, "object") {
+        for (k, sub) in s["properties"].as_object().into_iter().flatten() {
+            let mut p = path.clone();
+            p.push(Seg::Key(k.clone()));
+            probes(spec, sub, p, out);
+        }
+        return;
+    }
+    if has_type(s, "array") {
+        let min = s["minItems"].as_u64().map(|n| n as usize);
+        let max = s["maxItems"].as_u64().map(|n| n as usize);
+        let len = min.unwrap_or(1);
+        if let Some(prefix) = s["prefixItems"].as_array() {
+            for (j, item) in prefix.iter().enumerate() {
+                let mut p = path.clone();
+                p.push(Seg::At(j, len.max(j + 1)));
+                probes(spec, item, p, out);
+            }
+        } else {
+            let mut p = path.clone();
+            p.push(Seg::Each(len));
+            probes(spec, &s["items"], p, out);
+        }
+        // lengths: an array of valid elements (zeros, or the elements' smallest value)
+        let element = if s["prefixItems"].is_array() {
+            "0".to_string()
+        } else {
+            valid(spec, &s["items"])
+        };
+        let array = |n: usize| format!("[{}]", vec![element.clone(); n].join(","));
+        if let Some(n) = min {
+            probe(out, array(n), true);
+            if n > 0 {
+                probe(out, array(n - 1), false);
+            }
+        }
+        if let Some(n) = max {
+            probe(out, array(n), true);
+            probe(out, array(n + 1), false);
+        }
+        return;
+    }
+    if has_type(s, "integer") {
+        let lo = s["minimum"].as_u64();
+        let hi = s["maximum"].as_u64();
+        if let Some(lo) = lo {
+            probe(out, lo.to_string(), true);
+            probe(out, (i128::from(lo) - 1).to_string(), false);
+        }
+        if let Some(hi) = hi {
+            probe(out, hi.to_string(), true);
+            probe(out, (u128::from(hi) + 1).to_string(), false);
+        }
+        return;
+    }
+    if has_type(s, "number") {
+        if let Some(lo) = s["minimum"].as_f64() {
+            probe(out, number_text(lo), true);
+            probe(out, number_text(lo.next_down()), false);
+        }
+        if let Some(lo) = s["exclusiveMinimum"].as_f64() {
+            probe(out, number_text(lo), false);
+            probe(out, number_text(lo.next_up()), true);
+        }
+        if let Some(hi) = s["maximum"].as_f64() {
+            probe(out, number_text(hi), true);
+            probe(out, number_text(hi.next_up()), false);
+        }
+    }
+}
+
+/// A valid value of the schema `s`, as JSON text: zeros, arrays as short as allowed, numbers
+/// at their lowest allowed value.
+fn valid(spec: &Value, s: &Value) -> String {
+    let s = resolve(spec, s);
+    if has_type(s, "array") {
+        let n = s["minItems"].as_u64().unwrap_or(1) as usize;
+        let element = if s["prefixItems"].is_array() {
+            "0".to_string()
+        } else {
+            valid(spec, &s["items"])
+        };
+        return format!("[{}]", vec![element; n].join(","));
+    }
+    let lo = s["minimum"].as_f64().or(s["maximum"].as_f64());
+    number_text(lo.unwrap_or(0.0))
+}
+
+/// `base` with the probe's value at its path, as JSON text.
+fn document(base: &Value, probe: &Probe) -> String {
+    const MARK: &str = "\"@@probe@@\"";
+    fn build(path: &[Seg], inner: &Value, at: Option<&Value>) -> Value {
+        let Some((first, rest)) = path.split_first() else {
+            return inner.clone();
+        };
+        match first {
+            Seg::Key(k) => {
+                let mut obj = at.and_then(Value::as_object).cloned().unwrap_or_default();
+                obj.insert(k.clone(), build(rest, inner, None));
+                Value::Object(obj)
+            }
+            Seg::Each(n) => Value::Array(vec![build(rest, inner, None); *n]),
+            Seg::At(j, n) => Value::Array(
+                (0..*n)
+                    .map(|i| {
+                        if i == *j {
+                            build(rest, inner, None)
+                        } else {
+                            json!(0)
+                        }
+                    })
+                    .collect(),
+            ),
+        }
+    }
+    let marked = build(&probe.path, &Value::String("@@probe@@".into()), Some(base));
+    marked.to_string().replace(MARK, &probe.value)
+}
+
+/// Every range, length and enum that the OpenAPI document states for the two request
+/// documents is what the server enforces: a value the document allows is never rejected as
+/// out of range or of the wrong shape (it may still break a rule across fields, such as
+/// a control rate the physics rate is not a multiple of), and one it does not allow is
+/// rejected naming the field.
+#[test]
+fn the_documented_ranges_are_the_enforced_ones() {
+    use quadflight::flight::{Caps, FlightDocument, PlanDocument};
+    use quadflight::http::error::ApiError;
+    use quadflight::http::extract::parse_json;
+    let spec: Value = serde_json::from_str(&quadflight::http::openapi_json()).expect("json");
+    let caps = Caps::default();
+    let judge_flight = |text: &str| {
+        parse_json::<FlightDocument>(text.as_bytes())
+            .and_then(|d| d.to_spec(&caps).map(|_| ()).map_err(ApiError::from))
+    };
+    let judge_plan = |text: &str| {
+        parse_json::<PlanDocument>(text.as_bytes())
+            .and_then(|d| d.to_parts(&caps).map(|_| ()).map_err(ApiError::from))
+    };
+    let base = json!({"waypoints": [[0, 0, 0], [1, 0, 0]]});
+    let mut checked = 0;
+    let mut wrong = Vec::new();
+    for (schema, judge) in [
+        (
+            "FlightDocument",
+            &judge_flight as &dyn Fn(&str) -> Result<(), ApiError>,
+        ),
+        ("PlanDocument", &judge_plan),
+    ] {
+        let mut all = Vec::new();
+        probes(
+            &spec,
+            &spec["components"]["schemas"][schema],
+            Vec::new(),
+            &mut all,
+        );
+        for p in &all {
+            let text = document(&base, p);
+            let field = field_name(&p.path);
+            let value: String = p.value.chars().take(40).collect();
+            checked += 1;
+            match (judge(&text), p.allowed) {
+                (Err(e), false) => {
+                    let named = e.field.as_deref().unwrap_or("");
+                    let value_error = e.code == "invalid_value" || e.code == "invalid_field";
+                    if !(value_error && named.starts_with(&field)) {
+                        wrong.push(format!(
+                            "{schema} {field} = {}: rejected as {} naming {named:?}",
+                            value, e.code
+                        ));
+                    }
+                }
+                (Ok(()), false) => wrong.push(format!("{schema} {field} = {value}: accepted")),
+                (Err(e), true) => {
+                    if e.code != "invalid_combination" {
+                        wrong.push(format!(
+                            "{schema} {field} = {}: rejected as {} ({:?}: {})",
+                            value, e.code, e.field, e.message
+                        ));
+                    }
+                }
+                (Ok(()), true) => {}
+            }
+        }
+    }
+    assert!(
+        checked > 150,
+        "only {checked} probes: is the walk still finding the fields?"
+    );
+    assert!(
+        wrong.is_empty(),
+        "document and server disagree:\n{}",
+        wrong.join("\n")
+    );
 }

@@ -20,21 +20,73 @@ pub struct SpecError {
     pub field: String,
     /// What is wrong with it.
     pub message: String,
+    /// Whether the field alone is wrong, or only together with others.
+    pub kind: SpecErrorKind,
+}
+
+/// What kind of problem a [`SpecError`] is. The OpenAPI document states every field's
+/// range, so a document that follows it never gets a [`SpecErrorKind::Value`] error; the
+/// other kinds are rules a schema cannot state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SpecErrorKind {
+    /// The value is outside its documented range, or missing where it is required.
+    Value,
+    /// Values each valid on their own that do not work together, or not within the
+    /// service's caps (e.g. fewer than two distinct waypoints, a control rate the physics
+    /// rate is not a multiple of, a plan longer than allowed).
+    Combination,
+    /// A reference to something that does not exist (a `plan_id` no plan has).
+    NotFound,
 }
 
 impl SpecError {
-    /// A new error for `field`.
+    /// A new error for `field`: its value is out of range.
     pub fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
         SpecError {
             field: field.into(),
             message: message.into(),
+            kind: SpecErrorKind::Value,
+        }
+    }
+
+    /// A new error for `field`: it does not work together with other fields.
+    pub fn combination(field: impl Into<String>, message: impl Into<String>) -> Self {
+        SpecError {
+            kind: SpecErrorKind::Combination,
+            ..SpecError::new(field, message)
+        }
+    }
+
+    /// A new error for `field`: it names something that does not exist.
+    pub fn not_found(field: impl Into<String>, message: impl Into<String>) -> Self {
+        SpecError {
+            kind: SpecErrorKind::NotFound,
+            ..SpecError::new(field, message)
         }
     }
 }
 
 impl From<PlanError> for SpecError {
     fn from(e: PlanError) -> Self {
-        SpecError::new(e.field(), e.to_string())
+        // The document's vehicle fields are checked before planning, so what the planner
+        // finds wrong with the vehicle is a derived quantity, such as a thrust limit
+        // k_f·ω_max² that underflows to 0: a rule across fields.
+        let across_fields = match &e {
+            PlanError::TooFewWaypoints { .. }
+            | PlanError::ExplicitTimesMismatch { .. }
+            | PlanError::InvalidDuration { .. }
+            | PlanError::HoverInfeasible { .. }
+            | PlanError::NumericalFailure { .. } => true,
+            PlanError::InvalidOption { field, .. } => field.starts_with("vehicle."),
+            PlanError::NonFinite { .. }
+            | PlanError::InvalidDegree { .. }
+            | PlanError::InvalidSegmentTime { .. } => false,
+        };
+        if across_fields {
+            SpecError::combination(e.field(), e.to_string())
+        } else {
+            SpecError::new(e.field(), e.to_string())
+        }
     }
 }
 
@@ -66,13 +118,162 @@ impl Default for Caps {
 /// A waypoint row: `[x, y, z]` or `[x, y, z, yaw]` (m, m, m, rad).
 pub type WaypointRow = Vec<f64>;
 
+/// Largest absolute yaw of a waypoint or of the initial state (rad).
+const MAX_YAW_RAD: f64 = 1e3;
+
+/// Schemas of bounded values for the OpenAPI document. Each type here stands for one kind
+/// of value in a field's `value_type`, with the bounds that the validation below enforces
+/// (the ranges are the defaults of [`Caps`] where a cap applies; `tests/http_api.rs`
+/// checks that the document and the server agree).
+pub(crate) mod schema {
+    use super::{MAX_YAW_RAD, MIN_REALTIME_FACTOR};
+    use crate::model::VehicleParams;
+    use utoipa::openapi::schema::{
+        ArrayBuilder, ArrayItems, ObjectBuilder, OneOfBuilder, Schema, SchemaType, Type,
+    };
+    use utoipa::openapi::{KnownFormat, RefOr, SchemaFormat};
+
+    /// Largest absolute coordinate, the default of [`super::Caps::max_coordinate_m`] (m).
+    const MAX_COORDINATE_M: f64 = 10_000.0;
+
+    /// A double in `[lo, hi]`, or in `(lo, hi]` when `lo_open`.
+    fn number(lo: f64, hi: f64, lo_open: bool) -> ObjectBuilder {
+        let b = ObjectBuilder::new()
+            .schema_type(Type::Number)
+            .format(Some(SchemaFormat::KnownFormat(KnownFormat::Double)))
+            .maximum(Some(hi));
+        if lo_open {
+            b.exclusive_minimum(Some(lo))
+        } else {
+            b.minimum(Some(lo))
+        }
+    }
+
+    macro_rules! schema_type {
+        ($(#[doc = $doc:literal])* $name:ident = $schema:expr) => {
+            $(#[doc = $doc])*
+            pub(super) struct $name;
+            impl utoipa::PartialSchema for $name {
+                fn schema() -> RefOr<Schema> {
+                    $schema.into()
+                }
+            }
+            impl utoipa::ToSchema for $name {}
+        };
+    }
+
+    schema_type!(
+        /// A coordinate (m).
+        Coordinate = number(-MAX_COORDINATE_M, MAX_COORDINATE_M, false).build()
+    );
+    schema_type!(
+        /// A coordinate (m), or null for an open bound.
+        OptionalCoordinate = number(-MAX_COORDINATE_M, MAX_COORDINATE_M, false)
+            .schema_type(SchemaType::from_iter([Type::Number, Type::Null]))
+            .build()
+    );
+    schema_type!(
+        /// An initial velocity component (m/s).
+        Velocity = number(-100.0, 100.0, false).build()
+    );
+    schema_type!(
+        /// A position, velocity or rate gain.
+        Gain = number(0.0, 1e4, false).build()
+    );
+    schema_type!(
+        /// An attitude gain.
+        AttitudeGain = number(0.0, 1e5, false).build()
+    );
+    schema_type!(
+        /// A principal moment of inertia (kg·m²).
+        Inertia = number(0.0, 1e3, true).build()
+    );
+    schema_type!(
+        /// A segment duration (s).
+        SegmentTime = number(0.0, 3600.0, true).build()
+    );
+    schema_type!(
+        /// 0 (unpaced), or a pacing factor.
+        RealtimeFactor = Schema::OneOf(
+            OneOfBuilder::new()
+            .item(
+                ObjectBuilder::new()
+                    .schema_type(Type::Number)
+                    .enum_values(Some([0])),
+            )
+            .item(number(MIN_REALTIME_FACTOR, 1000.0, false))
+            .build()
+        )
+    );
+    schema_type!(
+        /// An odd polynomial degree.
+        Degree = ObjectBuilder::new()
+            .schema_type(Type::Integer)
+            .enum_values(Some([3, 5, 7, 9, 11]))
+            .build()
+    );
+    schema_type!(
+        /// A vehicle preset.
+        Preset = ObjectBuilder::new()
+            .schema_type(Type::String)
+            .enum_values(Some(VehicleParams::PRESETS))
+            .build()
+    );
+
+    /// `[x, y, z, yaw]` in a plan (m, rad).
+    pub(crate) struct Vector4;
+    impl utoipa::PartialSchema for Vector4 {
+        fn schema() -> RefOr<Schema> {
+            ArrayBuilder::new()
+                .items(
+                    ObjectBuilder::new()
+                        .schema_type(Type::Number)
+                        .format(Some(SchemaFormat::KnownFormat(KnownFormat::Double))),
+                )
+                .min_items(Some(4))
+                .max_items(Some(4))
+                .build()
+                .into()
+        }
+    }
+    impl utoipa::ToSchema for Vector4 {}
+
+    /// `[x, y, z]` or `[x, y, z, yaw]`.
+    pub(super) struct WaypointRow;
+    impl utoipa::PartialSchema for WaypointRow {
+        fn schema() -> RefOr<Schema> {
+            let c = MAX_COORDINATE_M;
+            let axis = |d: &str| number(-c, c, false).description(Some(d)).build();
+            ArrayBuilder::new()
+                .description(Some(
+                    "A waypoint: `[x, y, z]` or `[x, y, z, yaw]`, coordinates in metres \
+                     (world frame, z up), yaw in radians.",
+                ))
+                .prefix_items([
+                    axis("x (m)"),
+                    axis("y (m)"),
+                    axis("z (m)"),
+                    number(-MAX_YAW_RAD, MAX_YAW_RAD, false)
+                        .description(Some("yaw (rad); default 0"))
+                        .build(),
+                ])
+                .items(ArrayItems::False)
+                .min_items(Some(3))
+                .max_items(Some(4))
+                .build()
+                .into()
+        }
+    }
+    impl utoipa::ToSchema for WaypointRow {}
+}
+
 /// Planner options (section V of the seed). All optional.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlannerDoc {
     /// Polynomial degree, odd, 3–11. Default 5 (minimum jerk); 7 is minimum snap.
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = 3, maximum = 11)]
+    #[schema(value_type = Option<schema::Degree>, inline)]
     pub degree: Option<usize>,
     /// `smooth` (default): derivatives up to degree−1 continuous at interior waypoints.
     /// `stop`: the vehicle comes to rest at every waypoint.
@@ -90,8 +291,10 @@ pub struct PlannerDoc {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
     pub speed_mps: Option<f64>,
-    /// Durations of the input segments (s), one per pair of consecutive waypoints.
+    /// Durations of the input segments (s), each in (0, 3600], one per pair of consecutive
+    /// waypoints.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Vec<schema::SegmentTime>>, inline)]
     pub segment_times: Option<Vec<f64>>,
     /// Factor on every segment time. Default 1.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -136,18 +339,20 @@ pub enum TimeAllocationDoc {
 pub struct VehicleDoc {
     /// `crazyflie` (default, the seed's "+" model) or `crazyflie-x` (RotorPy's parameters).
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<schema::Preset>, inline)]
     pub preset: Option<String>,
     /// Rotor layout, `plus` or `x`; default the preset's.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub layout: Option<LayoutDoc>,
-    /// Mass (kg).
+    /// Mass (kg), at most 1000.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
     pub mass_kg: Option<f64>,
-    /// Principal inertia [Ixx, Iyy, Izz] (kg·m²).
+    /// Principal inertia [Ixx, Iyy, Izz] (kg·m²), each at most 1000.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Inertia; 3]>, inline, min_items = 3, max_items = 3)]
     pub inertia: Option<[f64; 3]>,
-    /// Arm length (m).
+    /// Arm length (m), at most 10.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 10.0)]
     pub arm_length_m: Option<f64>,
@@ -159,22 +364,22 @@ pub struct VehicleDoc {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0)]
     pub k_m: Option<f64>,
-    /// Lowest rotor speed (rad/s).
+    /// Lowest rotor speed (rad/s), 0–100 000 and below `rotor_speed_max`.
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = 0.0)]
+    #[schema(minimum = 0.0, maximum = 100000.0)]
     pub rotor_speed_min: Option<f64>,
-    /// Highest rotor speed (rad/s).
+    /// Highest rotor speed (rad/s), at most 100 000.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 100000.0)]
     pub rotor_speed_max: Option<f64>,
-    /// Gravity (m/s²).
+    /// Gravity (m/s²), at most 100.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
     pub gravity: Option<f64>,
     /// Model first-order motor lag.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub motor_lag: Option<bool>,
-    /// Motor time constant (s); implies `motor_lag` unless it is false.
+    /// Motor time constant (s), at most 10; implies `motor_lag` unless it is false.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 10.0)]
     pub motor_time_constant_s: Option<f64>,
@@ -205,17 +410,21 @@ pub enum LayoutDoc {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerDoc {
-    /// K_p diagonal (1/s²). Default [10, 10, 15].
+    /// K_p diagonal (1/s²). Default [10, 10, 15]. Each 0–10 000.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Gain; 3]>, inline, min_items = 3, max_items = 3)]
     pub kp: Option<[f64; 3]>,
-    /// K_d diagonal (1/s). Default 0.7·K_p (eq. 24), also when only `kp` is given.
+    /// K_d diagonal (1/s). Default 0.7·K_p (eq. 24), also when only `kp` is given. Each 0–10 000.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Gain; 3]>, inline, min_items = 3, max_items = 3)]
     pub kd: Option<[f64; 3]>,
-    /// K_R diagonal (1/s²). Default [180, 180, 180].
+    /// K_R diagonal (1/s²). Default [180, 180, 180]. Each 0–100 000.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::AttitudeGain; 3]>, inline, min_items = 3, max_items = 3)]
     pub kr: Option<[f64; 3]>,
-    /// K_ω diagonal (1/s). Default [10, 10, 10].
+    /// K_ω diagonal (1/s). Default [10, 10, 10]. Each 0–10 000.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Gain; 3]>, inline, min_items = 3, max_items = 3)]
     pub kw: Option<[f64; 3]>,
     /// Factor on mg, eq. (27). Default 1.0 (the seed's hardware used 1.12).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -250,14 +459,15 @@ pub struct SimDoc {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 0.0, maximum = 600.0)]
     pub settle_time_s: Option<f64>,
-    /// Simulated-time budget (s); a flight that needs more ends with `timeout`.
+    /// Simulated-time budget (s); a flight that needs more ends with `timeout`. At most the
+    /// service's `QUADFLIGHT_MAX_SIM_TIME_S` (default 600, the maximum stated here).
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(exclusive_minimum = 0.0, maximum = 3600.0)]
+    #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
     pub max_time_s: Option<f64>,
     /// Pacing against wall-clock time (service only): 0 as fast as possible (default),
-    /// 1 real time, 2 twice as fast.
+    /// 1 real time, 2 twice as fast. 0, or from 0.01 to 1000.
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = 0.0, maximum = 1000.0)]
+    #[schema(value_type = Option<schema::RealtimeFactor>, inline)]
     pub realtime_factor: Option<f64>,
     /// World box; a flight that leaves it ends with `left_bounds`.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -285,15 +495,19 @@ pub struct SimDoc {
 pub struct BoundsDoc {
     /// Lower corner [x, y, z] (m), entries may be null.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::OptionalCoordinate; 3]>, inline, min_items = 3, max_items = 3)]
     pub min: Option<[Option<f64>; 3]>,
-    /// Upper corner [x, y, z] (m), entries may be null.
+    /// Upper corner [x, y, z] (m), entries may be null; each above the lower corner's.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::OptionalCoordinate; 3]>, inline, min_items = 3, max_items = 3)]
     pub max: Option<[Option<f64>; 3]>,
     /// Lowest allowed z (m).
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = -10000.0, maximum = 10000.0)]
     pub floor: Option<f64>,
-    /// Highest allowed z (m).
+    /// Highest allowed z (m); above `floor`.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = -10000.0, maximum = 10000.0)]
     pub ceiling: Option<f64>,
 }
 
@@ -317,9 +531,9 @@ pub struct NoiseDoc {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 0.0, maximum = 10.0)]
     pub rate_std_radps: Option<f64>,
-    /// Seed; default 0.
+    /// Seed, any unsigned 64-bit integer; default 0.
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = 0)]
+    #[schema(format = "uint64", minimum = 0, maximum = 18446744073709551615u64)]
     pub seed: Option<u64>,
 }
 
@@ -329,12 +543,15 @@ pub struct NoiseDoc {
 pub struct InitialStateDoc {
     /// Position (m); default the first waypoint.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Coordinate; 3]>, inline, min_items = 3, max_items = 3)]
     pub position: Option<[f64; 3]>,
-    /// Velocity (m/s); default zero.
+    /// Velocity (m/s), each component within ±100; default zero.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Velocity; 3]>, inline, min_items = 3, max_items = 3)]
     pub velocity: Option<[f64; 3]>,
     /// Yaw (rad); default the first waypoint's.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = -1000.0, maximum = 1000.0)]
     pub yaw: Option<f64>,
 }
 
@@ -342,9 +559,15 @@ pub struct InitialStateDoc {
 /// thrust limit the feasibility check uses.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "waypoints": [[0, 0, 0], [2, 0, 0], [2, 2, 0], [2, 2, 2]],
+    "planner": {"degree": 5, "k_t": 0.6}
+}))]
 pub struct PlanDocument {
-    /// Waypoints as `[x, y, z]` or `[x, y, z, yaw]` rows (m, rad).
-    #[schema(min_items = 2, max_items = 10000)]
+    /// Waypoints as `[x, y, z]` or `[x, y, z, yaw]` rows (m, rad), at least two distinct
+    /// ones; at most the service's `QUADFLIGHT_MAX_WAYPOINTS` (default 10 000, the maximum
+    /// stated here).
+    #[schema(value_type = Vec<schema::WaypointRow>, min_items = 2, max_items = 10000)]
     pub waypoints: Vec<WaypointRow>,
     /// Planner options.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -358,10 +581,16 @@ pub struct PlanDocument {
 /// `plan_id` (service only), not both.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "waypoints": [[0, 0, 0], [2, 0, 0], [2, 2, 0, 1.57]],
+    "sim": {"settle_time_s": 1}
+}))]
 pub struct FlightDocument {
-    /// Waypoints as `[x, y, z]` or `[x, y, z, yaw]` rows (m, rad).
+    /// Waypoints as `[x, y, z]` or `[x, y, z, yaw]` rows (m, rad), at least two distinct
+    /// ones; at most the service's `QUADFLIGHT_MAX_WAYPOINTS` (default 10 000, the maximum
+    /// stated here). Required unless `plan_id` is given.
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(min_items = 2, max_items = 10000)]
+    #[schema(value_type = Option<Vec<schema::WaypointRow>>, min_items = 2, max_items = 10000)]
     pub waypoints: Option<Vec<WaypointRow>>,
     /// Id of a plan created with `POST /v1/plans`; its waypoints and planner options are used.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -503,10 +732,10 @@ pub fn waypoints_from_rows(rows: &[WaypointRow], caps: &Caps) -> Result<Vec<Wayp
                 }
             }
             let yaw = r.get(3).copied().unwrap_or(0.0);
-            if !(yaw.is_finite() && yaw.abs() <= 1e3) {
+            if !(yaw.is_finite() && yaw.abs() <= MAX_YAW_RAD) {
                 return Err(SpecError::new(
                     format!("waypoints[{i}][3]"),
-                    format!("yaw must be a finite angle within ±1000 rad, got {yaw}"),
+                    format!("yaw must be a finite angle within ±{MAX_YAW_RAD} rad, got {yaw}"),
                 ));
             }
             Ok(Waypoint {
@@ -563,6 +792,23 @@ impl PlannerDoc {
                 ContinuityDoc::Stop => Continuity::Stop,
             };
         }
+        // every value given is checked, also those the chosen rule does not use
+        let k_t = finite_in("planner.k_t", self.k_t.unwrap_or(0.6), 0.0, 100.0, true)?;
+        let speed = self
+            .speed_mps
+            .map(|v| finite_in("planner.speed_mps", v, 0.0, 100.0, true))
+            .transpose()?;
+        if let Some(ts) = &self.segment_times {
+            for (i, t) in ts.iter().enumerate() {
+                finite_in(
+                    &format!("planner.segment_times[{i}]"),
+                    *t,
+                    0.0,
+                    3600.0,
+                    true,
+                )?;
+            }
+        }
         let rule = self
             .time_allocation
             .unwrap_or(if self.segment_times.is_some() {
@@ -573,31 +819,16 @@ impl PlannerDoc {
                 TimeAllocationDoc::Log
             });
         o.time_allocation = match rule {
-            TimeAllocationDoc::Log => TimeAllocation::Log {
-                k_t: finite_in("planner.k_t", self.k_t.unwrap_or(0.6), 0.0, 100.0, true)?,
+            TimeAllocationDoc::Log => TimeAllocation::Log { k_t },
+            TimeAllocationDoc::ConstantSpeed => TimeAllocation::ConstantSpeed {
+                speed_mps: speed.ok_or_else(|| {
+                    SpecError::combination("planner.speed_mps", "is required for constant_speed")
+                })?,
             },
-            TimeAllocationDoc::ConstantSpeed => {
-                let v = self.speed_mps.ok_or_else(|| {
-                    SpecError::new("planner.speed_mps", "is required for constant_speed")
-                })?;
-                TimeAllocation::ConstantSpeed {
-                    speed_mps: finite_in("planner.speed_mps", v, 0.0, 100.0, true)?,
-                }
-            }
             TimeAllocationDoc::Explicit => {
-                let ts = self.segment_times.as_ref().ok_or_else(|| {
-                    SpecError::new("planner.segment_times", "is required for explicit")
-                })?;
-                for (i, t) in ts.iter().enumerate() {
-                    finite_in(
-                        &format!("planner.segment_times[{i}]"),
-                        *t,
-                        0.0,
-                        3600.0,
-                        true,
-                    )?;
-                }
-                TimeAllocation::Explicit(ts.clone())
+                TimeAllocation::Explicit(self.segment_times.clone().ok_or_else(|| {
+                    SpecError::combination("planner.segment_times", "is required for explicit")
+                })?)
             }
         };
         if let Some(s) = self.time_scale {
@@ -626,22 +857,44 @@ impl VehicleDoc {
                 ),
             )
         })?;
+        // Every override is checked against its range, also those that a flag turns off
+        // (`motor_time_constant_s` without `motor_lag`, `k_d` and `k_z` without `rotor_drag`).
+        let check = |field: &str, v: Option<f64>, lo: f64, hi: f64, lo_open: bool| {
+            v.map(|x| finite_in(&format!("vehicle.{field}"), x, lo, hi, lo_open))
+                .transpose()
+        };
+        let mass_kg = check("mass_kg", self.mass_kg, 0.0, 1e3, true)?;
+        let arm_length_m = check("arm_length_m", self.arm_length_m, 0.0, 10.0, true)?;
+        let k_f = check("k_f", self.k_f, 0.0, f64::MAX, true)?;
+        let k_m = check("k_m", self.k_m, 0.0, f64::MAX, true)?;
+        let speed_min = check("rotor_speed_min", self.rotor_speed_min, 0.0, 1e5, false)?;
+        let speed_max = check("rotor_speed_max", self.rotor_speed_max, 0.0, 1e5, true)?;
+        let gravity = check("gravity", self.gravity, 0.0, 100.0, true)?;
+        let tau = check(
+            "motor_time_constant_s",
+            self.motor_time_constant_s,
+            0.0,
+            10.0,
+            true,
+        )?;
+        let k_d = check("k_d", self.k_d, 0.0, f64::MAX, false)?;
+        let k_z = check("k_z", self.k_z, 0.0, f64::MAX, false)?;
         let set = |v: Option<f64>, slot: &mut f64| {
             if let Some(x) = v {
                 *slot = x;
             }
         };
-        set(self.mass_kg, &mut p.mass_kg);
-        set(self.k_f, &mut p.k_f);
-        set(self.k_m, &mut p.k_m);
-        set(self.rotor_speed_min, &mut p.rotor_speed_min);
-        set(self.rotor_speed_max, &mut p.rotor_speed_max);
-        set(self.gravity, &mut p.gravity);
+        set(mass_kg, &mut p.mass_kg);
+        set(k_f, &mut p.k_f);
+        set(k_m, &mut p.k_m);
+        set(speed_min, &mut p.rotor_speed_min);
+        set(speed_max, &mut p.rotor_speed_max);
+        set(gravity, &mut p.gravity);
         if let Some(i) = self.inertia {
             p.inertia = vec3_in("vehicle.inertia", i, 0.0, 1e3, true)?;
         }
         let was_x = p.rotors == x_layout(p.arm_length_m);
-        set(self.arm_length_m, &mut p.arm_length_m);
+        set(arm_length_m, &mut p.arm_length_m);
         let layout = self
             .layout
             .unwrap_or(if was_x { LayoutDoc::X } else { LayoutDoc::Plus });
@@ -651,32 +904,31 @@ impl VehicleDoc {
         };
         let lag = self
             .motor_lag
-            .unwrap_or(self.motor_time_constant_s.is_some() || p.motor_time_constant_s.is_some());
+            .unwrap_or(tau.is_some() || p.motor_time_constant_s.is_some());
         p.motor_time_constant_s = if lag {
-            Some(
-                self.motor_time_constant_s
-                    .or(p.motor_time_constant_s)
-                    .unwrap_or(0.072),
-            )
+            Some(tau.or(p.motor_time_constant_s).unwrap_or(0.072))
         } else {
             None
         };
         let drag = self
             .rotor_drag
-            .unwrap_or(self.k_d.is_some() || self.k_z.is_some() || p.rotor_drag.is_some());
+            .unwrap_or(k_d.is_some() || k_z.is_some() || p.rotor_drag.is_some());
         p.rotor_drag = if drag {
             let base = p.rotor_drag.unwrap_or(RotorDrag {
                 k_d: 1.02506e-6,
                 k_z: 7.553e-7,
             });
             Some(RotorDrag {
-                k_d: self.k_d.unwrap_or(base.k_d),
-                k_z: self.k_z.unwrap_or(base.k_z),
+                k_d: k_d.unwrap_or(base.k_d),
+                k_z: k_z.unwrap_or(base.k_z),
             })
         } else {
             None
         };
-        p.validate().map_err(|(f, m)| SpecError::new(f, m))?;
+        // every value is in range by now: what is left are rules across fields
+        // (rotor_speed_min below rotor_speed_max, a layout that can be mixed)
+        p.validate()
+            .map_err(|(f, m)| SpecError::combination(f, m))?;
         Ok(p)
     }
 }
@@ -715,7 +967,7 @@ fn steps_per(field: &str, physics_hz: f64, rate_hz: f64) -> Result<u32, SpecErro
     let ratio = physics_hz / rate_hz;
     let n = ratio.round();
     if n < 1.0 || (ratio - n).abs() > 1e-9 * ratio {
-        return Err(SpecError::new(
+        return Err(SpecError::combination(
             field,
             format!(
                 "the physics rate ({physics_hz} Hz) must be a whole multiple of it, got {rate_hz} Hz"
@@ -814,7 +1066,13 @@ impl SimDoc {
                     vec3_in("sim.initial_state.velocity", v, -100.0, 100.0, false)?;
             }
             if let Some(y) = i.yaw {
-                s.initial_yaw = Some(finite_in("sim.initial_state.yaw", y, -1e3, 1e3, false)?);
+                s.initial_yaw = Some(finite_in(
+                    "sim.initial_state.yaw",
+                    y,
+                    -MAX_YAW_RAD,
+                    MAX_YAW_RAD,
+                    false,
+                )?);
             }
         }
         Ok(s)
@@ -844,7 +1102,7 @@ impl BoundsDoc {
         }
         for i in 0..3 {
             if min[i] >= max[i] {
-                return Err(SpecError::new(
+                return Err(SpecError::combination(
                     "sim.bounds",
                     format!(
                         "lower bound {} must be below upper bound {} on axis {i}",
@@ -875,7 +1133,7 @@ impl FlightDocument {
     /// `waypoints` (and `planner`) by the caller; here it is an error.
     pub fn to_spec(&self, caps: &Caps) -> Result<FlightSpec, SpecError> {
         if self.plan_id.is_some() && self.waypoints.is_some() {
-            return Err(SpecError::new(
+            return Err(SpecError::combination(
                 "plan_id",
                 "give either waypoints or plan_id, not both",
             ));
@@ -883,12 +1141,17 @@ impl FlightDocument {
         let rows = match (&self.waypoints, &self.plan_id) {
             (Some(w), _) => w,
             (None, Some(_)) => {
-                return Err(SpecError::new(
+                return Err(SpecError::combination(
                     "plan_id",
                     "stored plans can only be flown through the service",
                 ));
             }
-            (None, None) => return Err(SpecError::new("waypoints", "is required (or plan_id)")),
+            (None, None) => {
+                return Err(SpecError::combination(
+                    "waypoints",
+                    "is required (or plan_id)",
+                ));
+            }
         };
         let waypoints = waypoints_from_rows(rows, caps)?;
         Ok(FlightSpec {
@@ -982,6 +1245,104 @@ mod tests {
         let err =
             from_json::<FlightDocument>(r#"{"waypoints": [[0,0,0],[1,0,"a"]]}"#).expect_err("type");
         assert_eq!(err.field, "waypoints[1][2]");
+    }
+
+    #[test]
+    fn every_value_given_is_checked_even_where_unused() {
+        // values that a flag or the chosen rule leaves unused are still range-checked, so
+        // that what the OpenAPI document states holds for every document
+        let cases = [
+            (
+                r#"{"motor_lag": false, "motor_time_constant_s": -1}"#,
+                "vehicle.motor_time_constant_s",
+            ),
+            (r#"{"rotor_drag": false, "k_d": -1}"#, "vehicle.k_d"),
+            (r#"{"rotor_drag": false, "k_z": -1}"#, "vehicle.k_z"),
+            (r#"{"mass_kg": 1001}"#, "vehicle.mass_kg"),
+            (r#"{"arm_length_m": 11}"#, "vehicle.arm_length_m"),
+            (r#"{"gravity": 101}"#, "vehicle.gravity"),
+            (r#"{"rotor_speed_max": 100001}"#, "vehicle.rotor_speed_max"),
+        ];
+        for (text, field) in cases {
+            let err = from_json::<VehicleDoc>(text)
+                .and_then(|d| d.to_params())
+                .expect_err(text);
+            assert_eq!(
+                (err.field.as_str(), err.kind),
+                (field, SpecErrorKind::Value)
+            );
+        }
+        let cases = [
+            (
+                r#"{"time_allocation": "explicit", "segment_times": [1], "k_t": 0}"#,
+                "planner.k_t",
+            ),
+            (
+                r#"{"time_allocation": "log", "segment_times": [-1]}"#,
+                "planner.segment_times[0]",
+            ),
+            (
+                r#"{"time_allocation": "log", "speed_mps": 1000}"#,
+                "planner.speed_mps",
+            ),
+        ];
+        for (text, field) in cases {
+            let err = from_json::<PlannerDoc>(text)
+                .and_then(|d| d.to_options())
+                .expect_err(text);
+            assert_eq!(
+                (err.field.as_str(), err.kind),
+                (field, SpecErrorKind::Value)
+            );
+        }
+    }
+
+    #[test]
+    fn rules_across_fields_are_their_own_kind() {
+        let caps = Caps::default();
+        let cases = [
+            (
+                r#"{"waypoints": [[0,0,0],[1,0,0]], "sim": {"control_rate_hz": 300}}"#,
+                "sim.control_rate_hz",
+            ),
+            (
+                r#"{"waypoints": [[0,0,0],[1,0,0]], "sim": {"bounds": {"floor": 2, "ceiling": 1}}}"#,
+                "sim.bounds",
+            ),
+            (
+                r#"{"waypoints": [[0,0,0],[1,0,0]], "planner": {"time_allocation": "constant_speed"}}"#,
+                "planner.speed_mps",
+            ),
+            (
+                r#"{"waypoints": [[0,0,0],[1,0,0]], "vehicle": {"rotor_speed_min": 3000}}"#,
+                "vehicle.rotor_speed_min",
+            ),
+            (
+                r#"{"waypoints": [[0,0,0],[1,0,0]], "plan_id": "p"}"#,
+                "plan_id",
+            ),
+            (r#"{}"#, "waypoints"),
+        ];
+        for (text, field) in cases {
+            let err = from_json::<FlightDocument>(text)
+                .and_then(|d| d.to_spec(&caps))
+                .expect_err(text);
+            assert_eq!(
+                (err.field.as_str(), err.kind),
+                (field, SpecErrorKind::Combination),
+                "{text}: {err}"
+            );
+        }
+        let too_few = SpecError::from(PlanError::TooFewWaypoints { distinct: 1 });
+        assert_eq!(too_few.kind, SpecErrorKind::Combination);
+        let degree = SpecError::from(PlanError::InvalidDegree { degree: 4 });
+        assert_eq!(degree.kind, SpecErrorKind::Value);
+        // a thrust limit that underflows: k_f and rotor_speed_max are each in range
+        let limit = SpecError::from(PlanError::InvalidOption {
+            field: "vehicle.max_thrust_n",
+            reason: "must be a positive finite number, got 0".into(),
+        });
+        assert_eq!(limit.kind, SpecErrorKind::Combination);
     }
 
     #[test]

@@ -14,7 +14,7 @@ mod telemetry;
 
 pub use doc::{
     BoundsDoc, Caps, ContinuityDoc, ControllerDoc, FlightDocument, FlightSpec, InitialStateDoc,
-    LayoutDoc, NoiseDoc, PlanDocument, PlannerDoc, SimDoc, SimSettings, SpecError,
+    LayoutDoc, NoiseDoc, PlanDocument, PlannerDoc, SimDoc, SimSettings, SpecError, SpecErrorKind,
     TimeAllocationDoc, VehicleDoc, WaypointRow, flight_document_from_text, from_json,
     parse_waypoint_text, waypoints_from_rows,
 };

@@ -41,14 +41,18 @@ pub struct FeasibilityView {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct EnvelopeView {
     /// Lower corner of the waypoints' box (m).
+    #[schema(min_items = 3, max_items = 3)]
     pub min: [f64; 3],
     /// Upper corner (m).
+    #[schema(min_items = 3, max_items = 3)]
     pub max: [f64; 3],
     /// Largest distance of the planned path outside the box (m).
     pub excess_m: f64,
     /// Largest excess above `max`, per axis (m).
+    #[schema(min_items = 3, max_items = 3)]
     pub excess_above: [f64; 3],
     /// Largest excess below `min`, per axis (m).
+    #[schema(min_items = 3, max_items = 3)]
     pub excess_below: [f64; 3],
 }
 
@@ -64,6 +68,7 @@ pub struct PlanView {
     /// Indices of the kept input waypoints.
     pub kept_indices: Vec<usize>,
     /// Kept waypoints as `[x, y, z, yaw]` (yaw unwrapped).
+    #[schema(value_type = Vec<super::doc::schema::Vector4>, inline)]
     pub waypoints: Vec<[f64; 4]>,
     /// Removed input waypoints.
     pub removed: Vec<RemovedWaypoint>,

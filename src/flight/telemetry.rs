@@ -9,10 +9,13 @@ use utoipa::ToSchema;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Desired {
     /// Desired position r_T (m, world).
+    #[schema(min_items = 3, max_items = 3)]
     pub position: [f64; 3],
     /// Desired velocity (m/s, world).
+    #[schema(min_items = 3, max_items = 3)]
     pub velocity: [f64; 3],
     /// Desired acceleration (m/s², world).
+    #[schema(min_items = 3, max_items = 3)]
     pub acceleration: [f64; 3],
     /// Desired yaw (rad).
     pub yaw: f64,
@@ -24,20 +27,27 @@ pub struct Frame {
     /// Simulated time since the start (s).
     pub t: f64,
     /// Position (m, world frame, z up).
+    #[schema(min_items = 3, max_items = 3)]
     pub position: [f64; 3],
     /// Velocity (m/s, world).
+    #[schema(min_items = 3, max_items = 3)]
     pub velocity: [f64; 3],
     /// Acceleration (m/s², world).
+    #[schema(min_items = 3, max_items = 3)]
     pub acceleration: [f64; 3],
     /// Attitude body → world as a quaternion `[x, y, z, w]` (scalar last, as ROS and Foxglove).
+    #[schema(min_items = 4, max_items = 4)]
     pub orientation: [f64; 4],
     /// Roll, pitch, yaw (rad), Z-Y-X convention.
+    #[schema(min_items = 3, max_items = 3)]
     pub euler: [f64; 3],
     /// Body angular velocity (p, q, r) (rad/s).
+    #[schema(min_items = 3, max_items = 3)]
     pub angular_velocity: [f64; 3],
     /// The reference at this time.
     pub desired: Desired,
     /// Rotor speeds (rad/s), seed numbering.
+    #[schema(min_items = 4, max_items = 4)]
     pub rotor_speeds: [f64; 4],
     /// Collective thrust the rotors produce (N).
     pub thrust: f64,

@@ -1,6 +1,6 @@
 //! The one JSON error shape of the API: `{"error": {"code", "message", "field"}}`.
 
-use crate::flight::SpecError;
+use crate::flight::{SpecError, SpecErrorKind};
 use crate::store::StoreError;
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -17,7 +17,9 @@ pub struct ErrorBody {
 /// What went wrong.
 #[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
 pub struct ErrorDetail {
-    /// Stable machine-readable code, e.g. `invalid_field`, `not_found`, `queue_full`.
+    /// Stable machine-readable code, e.g. `invalid_field` (a body of the wrong shape),
+    /// `invalid_value` (a value outside its documented range), `invalid_combination`
+    /// (values valid one by one that do not work together), `not_found`, `queue_full`.
     pub code: String,
     /// Human-readable explanation.
     pub message: String,
@@ -100,8 +102,16 @@ impl ApiError {
 }
 
 impl From<SpecError> for ApiError {
+    /// 422 in every case; the code tells a value outside its documented range
+    /// (`invalid_value`) from values that do not work together (`invalid_combination`)
+    /// and from a reference to nothing (`not_found`).
     fn from(e: SpecError) -> Self {
-        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_value", e.message).field(e.field)
+        let code = match e.kind {
+            SpecErrorKind::Value => "invalid_value",
+            SpecErrorKind::Combination => "invalid_combination",
+            SpecErrorKind::NotFound => "not_found",
+        };
+        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, code, e.message).field(e.field)
     }
 }
 

@@ -22,17 +22,21 @@ pub async fn resolve_document(state: &AppState, doc: &FlightDocument) -> ApiResu
         return Ok(doc.clone());
     };
     if doc.waypoints.is_some() {
-        return Err(SpecError::new("plan_id", "give either waypoints or plan_id, not both").into());
+        return Err(SpecError::combination(
+            "plan_id",
+            "give either waypoints or plan_id, not both",
+        )
+        .into());
     }
     if doc.planner.is_some() {
-        return Err(SpecError::new(
+        return Err(SpecError::combination(
             "planner",
             "a flight of a stored plan uses that plan's planner options; leave planner out",
         )
         .into());
     }
     let rec = state.store.get_plan(plan_id).await?.ok_or_else(|| {
-        ApiError::from(SpecError::new(
+        ApiError::from(SpecError::not_found(
             "plan_id",
             format!("no plan with id {plan_id:?}"),
         ))
@@ -63,7 +67,7 @@ pub async fn prepare_job(state: &AppState, id: String, doc: &FlightDocument) -> 
     let total = plan.trajectory.duration() + wanted;
     let budget = spec.sim.max_time_s.unwrap_or(f64::INFINITY);
     if total.min(budget) > state.caps.max_sim_time_s {
-        return Err(SpecError::new(
+        return Err(SpecError::combination(
             "sim",
             format!(
                 "the flight would simulate {total:.1} s, more than the {} s allowed; set sim.max_time_s or shorten the path",

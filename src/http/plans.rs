@@ -22,7 +22,7 @@ pub async fn plan_blocking(
         let (wps, opts, vehicle) = doc.to_parts(&caps)?;
         let plan = plan_waypoints(&wps, &opts, &vehicle)?;
         if plan.trajectory.duration() > caps.max_duration_s {
-            return Err(SpecError::new(
+            return Err(SpecError::combination(
                 "planner",
                 format!(
                     "the planned trajectory lasts {:.1} s, more than the {} s allowed",
@@ -167,9 +167,13 @@ pub async fn plan_samples(
     let duration = plan.trajectory.duration();
     let n = (duration * rate).floor() + 1.0;
     if n > MAX_SAMPLES {
+        // rate_hz is in range, but not for a plan this long
         return Err(ApiError::bad_request(
-            "invalid_parameter",
-            format!("{n} samples would exceed the limit of {MAX_SAMPLES}; lower rate_hz"),
+            "invalid_combination",
+            format!(
+                "{n} samples ({duration:.1} s at {rate} Hz) would exceed the limit of \
+                 {MAX_SAMPLES}; lower rate_hz"
+            ),
         )
         .field("rate_hz"));
     }

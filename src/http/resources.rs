@@ -122,7 +122,9 @@ pub struct ListQuery {
     /// Page size, 1–500, default 20.
     #[param(minimum = 1, maximum = 500)]
     pub limit: Option<u32>,
-    /// `next_cursor` of the previous page.
+    /// `next_cursor` of the previous page (opaque; its pattern is stated so that clients
+    /// and fuzzers can tell a cursor from any other text).
+    #[param(pattern = r"^c1\.([1-9a-f][0-9a-f]{0,14}|[1-7][0-9a-f]{15})$")]
     pub cursor: Option<String>,
     /// The API token, for clients that cannot send an Authorization header.
     pub token: Option<String>,
@@ -152,6 +154,27 @@ pub struct RateQuery {
     pub token: Option<String>,
 }
 
+/// `[x, y, z]`, in the OpenAPI document.
+struct Vector3;
+
+impl utoipa::PartialSchema for Vector3 {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Type};
+        use utoipa::openapi::{KnownFormat, SchemaFormat};
+        let number = ObjectBuilder::new()
+            .schema_type(Type::Number)
+            .format(Some(SchemaFormat::KnownFormat(KnownFormat::Double)));
+        ArrayBuilder::new()
+            .items(number)
+            .min_items(Some(3))
+            .max_items(Some(3))
+            .build()
+            .into()
+    }
+}
+
+impl ToSchema for Vector3 {}
+
 /// The plan sampled over time.
 #[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
 pub struct PlanSamples {
@@ -162,12 +185,16 @@ pub struct PlanSamples {
     /// Sample times (s).
     pub t: Vec<f64>,
     /// Positions (m).
+    #[schema(value_type = Vec<Vector3>, inline)]
     pub position: Vec<[f64; 3]>,
     /// Velocities (m/s).
+    #[schema(value_type = Vec<Vector3>, inline)]
     pub velocity: Vec<[f64; 3]>,
     /// Accelerations (m/s²).
+    #[schema(value_type = Vec<Vector3>, inline)]
     pub acceleration: Vec<[f64; 3]>,
     /// Jerks (m/s³).
+    #[schema(value_type = Vec<Vector3>, inline)]
     pub jerk: Vec<[f64; 3]>,
     /// Yaw (rad).
     pub yaw: Vec<f64>,
