@@ -440,6 +440,15 @@ async fn errors_have_one_json_shape() {
             "not_found",
             Some("plan_id"),
         ),
+        // each value in range, but the thrust limit k_f·ω_max² is subnormal: the plan's
+        // thrust ratio would be infinite (found by schemathesis: it was served as null)
+        (
+            "{\"waypoints\": [[0,0,0],[1,0,0]], \"vehicle\": {\"k_f\": 5e-324}}",
+            "application/json",
+            422,
+            "invalid_combination",
+            Some("vehicle"),
+        ),
         (
             "{\"waypoints\": [[0,0,0],[1,0,0]], \"vehicle\": {\"inertia\": [1e-5, 1e-5, 2e-5, 7]}}",
             "application/json",

@@ -23,6 +23,10 @@ use tokio::sync::broadcast::error::RecvError;
 /// How long one send may block before the client is dropped.
 const SEND_TIMEOUT: Duration = Duration::from_secs(10);
 
+/// Read buffer and largest message accepted from a live client (bytes); a larger one ends
+/// the connection.
+const CLIENT_MESSAGE_LIMIT: usize = 4096;
+
 /// Follow a flight live over WebSocket.
 #[utoipa::path(
     get,
@@ -67,6 +71,12 @@ pub async fn live(
     let permit = state.ws_limit.clone().try_acquire_owned().map_err(|_| {
         ApiError::unavailable("too_many_connections", "too many live connections", 1)
     })?;
+    // a live client only sends close, ping and pong: tungstenite's default 128 KiB read
+    // buffer (zero-filled on the first read) would be most of an idle connection's memory
+    let ws = ws
+        .read_buffer_size(CLIENT_MESSAGE_LIMIT)
+        .max_message_size(CLIENT_MESSAGE_LIMIT)
+        .max_frame_size(CLIENT_MESSAGE_LIMIT);
     Ok(ws.on_upgrade(move |socket| async move {
         let _permit = permit;
         if let Err(e) = stream(state, id, rate, socket).await {

@@ -21,6 +21,7 @@ pub async fn plan_blocking(
     tokio::task::spawn_blocking(move || -> Result<_, SpecError> {
         let (wps, opts, vehicle) = doc.to_parts(&caps)?;
         let plan = plan_waypoints(&wps, &opts, &vehicle)?;
+        check_figures(&plan)?;
         if plan.trajectory.duration() > caps.max_duration_s {
             return Err(SpecError::combination(
                 "planner",
@@ -36,6 +37,41 @@ pub async fn plan_blocking(
     .await
     .map_err(|e| ApiError::internal("planning failed", e))?
     .map_err(ApiError::from)
+}
+
+/// A plan's figures must be numbers: JSON has no infinity (serde writes `null`), and the
+/// document promises numbers. Each input is within its range, but together they can still
+/// overflow: a thrust coefficient and a top rotor speed whose thrust limit k_f·ω_max² is
+/// subnormal make the peak-to-limit ratio infinite.
+fn check_figures(plan: &Plan) -> Result<(), SpecError> {
+    let f = &plan.feasibility;
+    let trajectory = [
+        f.peak_thrust_n,
+        f.peak_thrust_time_s,
+        f.time_scale_applied,
+        f.peak_speed_mps,
+        f.peak_acceleration_mps2,
+        plan.planned_distance_m,
+        plan.envelope.excess_m,
+    ];
+    if trajectory.iter().any(|x| !x.is_finite()) {
+        return Err(SpecError::combination(
+            "planner",
+            "the planned trajectory's speed, acceleration or thrust is not a finite number; \
+             lengthen the segment times",
+        ));
+    }
+    if !(f.max_thrust_n.is_finite() && f.thrust_ratio.is_finite()) {
+        return Err(SpecError::combination(
+            "vehicle",
+            format!(
+                "the vehicle's thrust limit ({} N, from k_f and rotor_speed_max) is too small \
+                 or too large to compare the plan's peak thrust ({} N) with",
+                f.max_thrust_n, f.peak_thrust_n
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Plan a trajectory through waypoints and store it.
