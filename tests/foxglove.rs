@@ -13,13 +13,18 @@ use tokio_tungstenite::tungstenite::http::HeaderValue;
 type Ws =
     tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
-async fn connect(url: &str) -> Ws {
+/// An upgrade request that offers the Foxglove subprotocol.
+fn foxglove_request(url: &str) -> tokio_tungstenite::tungstenite::handshake::client::Request {
     let mut req = url.into_client_request().expect("request");
     req.headers_mut().insert(
         "Sec-WebSocket-Protocol",
         HeaderValue::from_static("foxglove.websocket.v1"),
     );
-    let (ws, resp) = tokio_tungstenite::connect_async(req)
+    req
+}
+
+async fn connect(url: &str) -> Ws {
+    let (ws, resp) = tokio_tungstenite::connect_async(foxglove_request(url))
         .await
         .expect("ws connect");
     assert_eq!(
@@ -267,15 +272,7 @@ async fn the_api_token_guards_foxglove() {
     let mut a = args(&dir.path().join("db"));
     a.api_token = Some("sesame".into());
     let s = serve(a).await;
-    let mut req = s
-        .ws_url("/foxglove")
-        .into_client_request()
-        .expect("request");
-    req.headers_mut().insert(
-        "Sec-WebSocket-Protocol",
-        HeaderValue::from_static("foxglove.websocket.v1"),
-    );
-    match tokio_tungstenite::connect_async(req).await {
+    match tokio_tungstenite::connect_async(foxglove_request(&s.ws_url("/foxglove"))).await {
         Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => {
             assert_eq!(resp.status(), 401)
         }
