@@ -7,6 +7,7 @@
 //! cargo run --release --example loadgen -- flights --base http://127.0.0.1:8080 --count 200 --concurrency 8
 //! cargo run --release --example loadgen -- plans --base http://127.0.0.1:8080 --clients 64 --seconds 10
 //! cargo run --release --example loadgen -- ws --base http://127.0.0.1:8080 --clients 500
+//! cargo run --release --example loadgen -- soak --base http://127.0.0.1:8080 --server-pid $PID --seconds 300
 //! ```
 //!
 //! - `flights` submits `count` copies of the 10-s flight of `quadflight bench` (unpaced,
@@ -20,6 +21,16 @@
 //!   messages. A client that attaches after the flight started receives the frames so far
 //!   (the backlog) before the live ones, so every client is expected to receive every frame:
 //!   the figure to compare with the report's `frames` is the per-client minimum.
+//! - `soak` runs mixed traffic for `seconds`: plan clients (a few plan shapes, degrees and
+//!   continuities, with a pause between requests), flight clients that each submit a flight
+//!   and follow it to its end (every `paced_every`-th one paced at `realtime_factor` 5 so
+//!   that there is something to watch), WebSocket subscribers on the newest paced flight
+//!   (every fourth session vanishes after a few messages without closing), and a
+//!   `/healthz` probe every second. It reports throughput and latency percentiles per kind,
+//!   the server's resident memory over the run (`VmRSS` and `VmHWM` of `--server-pid` from
+//!   /proc; the server is not started by loadgen, so any build or flag set can be soaked),
+//!   and then checks in the store that every accepted flight reached a finished status:
+//!   `lost` counts the ones that did not (or vanished), `complete` is false if any did.
 //!
 //! Every run is bounded in count and in time, talks only to `127.0.0.1` (any other base URL
 //! is refused, and proxies from the environment are ignored) and prints its result as one
@@ -33,7 +44,7 @@ use serde::Deserialize;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 use time::OffsetDateTime;
 use time::format_description::well_known::Rfc3339;
@@ -90,6 +101,49 @@ enum Cmd {
         #[arg(long, default_value_t = 120, value_parser = clap::value_parser!(u64).range(1..=3600))]
         timeout_s: u64,
     },
+    /// Mixed plans, flights and live subscribers for a fixed time; memory and lost flights.
+    Soak(SoakArgs),
+}
+
+#[derive(clap::Args, Clone)]
+struct SoakArgs {
+    /// Base URL of the service (must be http://127.0.0.1:PORT).
+    #[arg(long, default_value = "http://127.0.0.1:8080")]
+    base: String,
+    /// Process id of the server, for its resident memory (/proc/PID/status); without it
+    /// no memory figures are reported.
+    #[arg(long)]
+    server_pid: Option<u32>,
+    /// How long to send traffic (s); afterwards the accepted flights are waited for.
+    #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u64).range(1..=86_400))]
+    seconds: u64,
+    /// Concurrent plan clients.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(0..=256))]
+    plan_clients: u32,
+    /// Pause of each plan client between two requests (ms).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(0..=60_000))]
+    plan_pause_ms: u64,
+    /// Concurrent flight clients (each submits a flight and follows it to its end).
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(0..=256))]
+    flight_clients: u32,
+    /// Every n-th flight is paced (realtime_factor 5, 2.4 s of wall time) for the subscribers.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    paced_every: u32,
+    /// Concurrent WebSocket subscribers.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(0..=5000))]
+    ws_clients: u32,
+    /// Most plans to post in the whole run.
+    #[arg(long, default_value_t = 2_000_000, value_parser = clap::value_parser!(u64).range(0..=100_000_000))]
+    max_plans: u64,
+    /// Most flights to submit in the whole run.
+    #[arg(long, default_value_t = 200_000, value_parser = clap::value_parser!(u64).range(0..=10_000_000))]
+    max_flights: u64,
+    /// After the traffic stops, how long to wait for the accepted flights to finish (s).
+    #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    drain_timeout_s: u64,
+    /// Interval of the server memory samples (s).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    sample_s: u64,
 }
 
 #[tokio::main]
@@ -119,6 +173,10 @@ async fn main() {
             timeout_s,
         } => match loopback_base(&base) {
             Ok(b) => ws(b, clients as usize, timeout_s).await,
+            Err(e) => Err(e),
+        },
+        Cmd::Soak(args) => match loopback_base(&args.base) {
+            Ok(b) => soak(b, args).await,
             Err(e) => Err(e),
         },
     };
@@ -708,5 +766,559 @@ async fn ws(base: Url, clients: usize, timeout_s: u64) -> Res<Value> {
         "errors": errors,
         "last_done_after_s": round3(last_done),
         "wall_s": round3(wall_s),
+    }))
+}
+
+/// Take one unit from a budget; false once it is spent.
+fn take(budget: &AtomicUsize) -> bool {
+    budget
+        .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| n.checked_sub(1))
+        .is_ok()
+}
+
+/// Latency figures of sorted seconds, in milliseconds.
+fn latency_ms(sorted: &[f64]) -> Value {
+    let ms = |p: f64| round3(percentile(sorted, p) * 1e3);
+    json!({"p50": ms(0.5), "p90": ms(0.9), "p99": ms(0.99), "max": ms(1.0)})
+}
+
+/// `VmRSS` and `VmHWM` of a process, in MB.
+fn server_memory(pid: u32) -> Option<(f64, f64)> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let field = |name: &str| -> Option<f64> {
+        let kb: f64 = status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))?
+            .split_whitespace()
+            .next()?
+            .parse()
+            .ok()?;
+        Some(round3(kb * 1024.0 / 1e6))
+    };
+    Some((field("VmRSS:")?, field("VmHWM:")?))
+}
+
+/// A gauge or counter from the Prometheus text of /metrics.
+async fn metric(http: &Client, base: &Url, name: &str) -> Option<f64> {
+    let url = endpoint(base, "/metrics").ok()?;
+    let text = http.get(url).send().await.ok()?.text().await.ok()?;
+    text.lines()
+        .find_map(|l| l.strip_prefix(name)?.strip_prefix(' '))
+        .and_then(|v| v.trim().parse().ok())
+}
+
+/// Plan shapes for the soak: the ten-waypoint loop, moved and varied so that the plans
+/// are not all alike.
+fn soak_plan(i: usize) -> Value {
+    let mut doc = ten_waypoint_plan();
+    let shift = (i % 17) as f64 * 0.1;
+    if let Some(rows) = doc["waypoints"].as_array_mut() {
+        for row in rows.iter_mut() {
+            row[0] = json!(row[0].as_f64().unwrap_or(0.0) + shift);
+        }
+    }
+    let degree = [5, 7, 3, 5][i % 4];
+    let continuity = if i.is_multiple_of(3) {
+        "stop"
+    } else {
+        "smooth"
+    };
+    doc["planner"] = json!({"degree": degree, "continuity": continuity});
+    doc
+}
+
+/// What the soak's tasks share.
+struct SoakShared {
+    /// No new work is started after this.
+    stop_at: Instant,
+    /// Nothing is waited for after this.
+    hard_deadline: Instant,
+    plans_left: AtomicUsize,
+    flights_left: AtomicUsize,
+    flights_started: AtomicUsize,
+    /// The newest paced flight, for the subscribers.
+    paced: std::sync::Mutex<Option<String>>,
+    /// Every flight the service accepted.
+    accepted: Mutex<Vec<String>>,
+    stopped: AtomicBool,
+}
+
+impl SoakShared {
+    fn running(&self) -> bool {
+        !self.stopped.load(Ordering::SeqCst) && Instant::now() < self.stop_at
+    }
+}
+
+#[derive(Default)]
+struct SoakPlans {
+    latency: Vec<f64>,
+    codes: BTreeMap<u16, u64>,
+    errors: Vec<String>,
+}
+
+async fn soak_plans(http: Client, base: Url, sh: Arc<SoakShared>, pause: Duration) -> SoakPlans {
+    let mut out = SoakPlans::default();
+    let Ok(url) = endpoint(&base, "/v1/plans") else {
+        return out;
+    };
+    let mut i = 0usize;
+    while sh.running() && take(&sh.plans_left) {
+        let doc = soak_plan(i);
+        i += 1;
+        let t = Instant::now();
+        let r = match http.post(url.clone()).json(&doc).send().await {
+            Ok(resp) => {
+                let code = resp.status().as_u16();
+                resp.bytes().await.map(|_| code)
+            }
+            Err(e) => Err(e),
+        };
+        match r {
+            Ok(code) => {
+                out.latency.push(t.elapsed().as_secs_f64());
+                *out.codes.entry(code).or_default() += 1;
+            }
+            Err(e) => out.errors.push(e.to_string()),
+        }
+        if !pause.is_zero() {
+            tokio::time::sleep(pause).await;
+        }
+    }
+    out
+}
+
+#[derive(Default)]
+struct SoakFlights {
+    /// POST /v1/flights until accepted (503 retries included).
+    submit_latency: Vec<f64>,
+    /// Accepted to finished, as this client saw it.
+    turnaround: Vec<f64>,
+    rejected_503: u64,
+    by_status: BTreeMap<String, u64>,
+    by_outcome: BTreeMap<String, u64>,
+    paced: u64,
+    errors: Vec<String>,
+}
+
+async fn soak_flights(
+    http: Client,
+    base: Url,
+    sh: Arc<SoakShared>,
+    paced_every: usize,
+) -> SoakFlights {
+    let mut out = SoakFlights::default();
+    let Ok(url) = endpoint(&base, "/v1/flights") else {
+        return out;
+    };
+    let unpaced = ten_second_flight(0.0);
+    let paced = ten_second_flight(5.0);
+    while sh.running() && take(&sh.flights_left) {
+        let n = sh.flights_started.fetch_add(1, Ordering::SeqCst);
+        let is_paced = n.is_multiple_of(paced_every);
+        let mut stats = SubmitStats::default();
+        let t = Instant::now();
+        let doc = if is_paced { &paced } else { &unpaced };
+        let got = submit(&http, &url, doc, sh.hard_deadline, &mut stats).await;
+        out.rejected_503 += stats.rejected_503;
+        let id = match got {
+            Ok(id) => id,
+            Err(e) => {
+                out.errors.push(e);
+                continue;
+            }
+        };
+        out.submit_latency.push(t.elapsed().as_secs_f64());
+        sh.accepted.lock().await.push(id.clone());
+        if is_paced {
+            out.paced += 1;
+            *sh.paced.lock().unwrap_or_else(|p| p.into_inner()) = Some(id.clone());
+        }
+        // follow it to its end
+        let Ok(furl) = endpoint(&base, &format!("/v1/flights/{id}")) else {
+            continue;
+        };
+        loop {
+            if Instant::now() > sh.hard_deadline {
+                out.errors
+                    .push(format!("flight {id} not finished at the deadline"));
+                break;
+            }
+            let v = match http.get(furl.clone()).send().await {
+                Ok(r) if r.status() == StatusCode::OK => r.json::<Value>().await.ok(),
+                Ok(r) => {
+                    out.errors
+                        .push(format!("GET {furl} answered {}", r.status()));
+                    None
+                }
+                Err(e) => {
+                    out.errors.push(format!("GET {furl}: {e}"));
+                    None
+                }
+            };
+            match v {
+                Some(v) if !matches!(v["status"].as_str(), Some("queued" | "running")) => {
+                    out.turnaround.push(t.elapsed().as_secs_f64());
+                    let st = v["status"].as_str().unwrap_or("?").to_string();
+                    *out.by_status.entry(st).or_default() += 1;
+                    let oc = v["report"]["outcome"]
+                        .as_str()
+                        .unwrap_or("none")
+                        .to_string();
+                    *out.by_outcome.entry(oc).or_default() += 1;
+                    break;
+                }
+                Some(_) => tokio::time::sleep(Duration::from_millis(25)).await,
+                None => break,
+            }
+        }
+    }
+    out
+}
+
+#[derive(Default)]
+struct SoakWs {
+    sessions: u64,
+    completed: u64,
+    vanished: u64,
+    frames: u64,
+    lagged_messages: u64,
+    skipped: u64,
+    out_of_order: u64,
+    connect: Vec<f64>,
+    errors: Vec<String>,
+}
+
+/// Connect, read a few messages and vanish: drop the connection without a close.
+async fn vanish(url: &str, deadline: Instant) -> Result<(), String> {
+    let budget = deadline.saturating_duration_since(Instant::now());
+    let (mut socket, _) = tokio::time::timeout(budget, tokio_tungstenite::connect_async(url))
+        .await
+        .map_err(|_| format!("connect {url}: timed out"))?
+        .map_err(|e| format!("connect {url}: {e}"))?;
+    for _ in 0..5 {
+        match tokio::time::timeout(Duration::from_secs(5), socket.next()).await {
+            Ok(Some(Ok(_))) => {}
+            Ok(Some(Err(e))) => return Err(format!("reading {url}: {e}")),
+            Ok(None) | Err(_) => break,
+        }
+    }
+    drop(socket);
+    Ok(())
+}
+
+async fn soak_ws(base: Url, sh: Arc<SoakShared>, who: usize) -> SoakWs {
+    let mut out = SoakWs::default();
+    let port = base.port_or_known_default().unwrap_or(80);
+    let mut session = who;
+    while sh.running() {
+        let id = sh.paced.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        let Some(id) = id else {
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            continue;
+        };
+        let url = format!("ws://127.0.0.1:{port}/v1/flights/{id}/live");
+        out.sessions += 1;
+        session += 1;
+        // a paced flight lasts 2.4 s of wall time; a replay of a finished one less
+        let deadline = (Instant::now() + Duration::from_secs(60)).min(sh.hard_deadline);
+        if session.is_multiple_of(4) {
+            match vanish(&url, deadline).await {
+                Ok(()) => out.vanished += 1,
+                Err(e) => out.errors.push(e),
+            }
+            continue;
+        }
+        let t0 = Instant::now();
+        let w = watch(url, t0, deadline).await;
+        if w.connect_s > 0.0 {
+            out.connect.push(w.connect_s);
+        }
+        out.frames += w.frames;
+        out.lagged_messages += w.lagged_msgs;
+        out.skipped += w.skipped;
+        out.out_of_order += w.out_of_order;
+        match w.error {
+            Some(e) => out.errors.push(e),
+            None if w.done => out.completed += 1,
+            None => out.errors.push("the stream ended without done".into()),
+        }
+    }
+    out
+}
+
+/// Count errors by message, for the report.
+fn tally(errors: &[String]) -> BTreeMap<String, usize> {
+    let mut m = BTreeMap::new();
+    for e in errors {
+        *m.entry(e.clone()).or_default() += 1;
+    }
+    m
+}
+
+/// `soak`: mixed traffic for a fixed time, then the accepted flights are checked.
+async fn soak(base: Url, a: SoakArgs) -> Res<Value> {
+    let t0 = Instant::now();
+    let stop_at = t0 + Duration::from_secs(a.seconds);
+    let sh = Arc::new(SoakShared {
+        stop_at,
+        hard_deadline: stop_at + Duration::from_secs(a.drain_timeout_s),
+        plans_left: AtomicUsize::new(a.max_plans as usize),
+        flights_left: AtomicUsize::new(a.max_flights as usize),
+        flights_started: AtomicUsize::new(0),
+        paced: std::sync::Mutex::new(None),
+        accepted: Mutex::new(Vec::new()),
+        stopped: AtomicBool::new(false),
+    });
+    let clients = (a.plan_clients + a.flight_clients) as usize + 4;
+    let http = client(clients)?;
+    // the service must answer before the clock starts mattering
+    let health = endpoint(&base, "/healthz")?;
+    http.get(health.clone())
+        .send()
+        .await
+        .map_err(|e| format!("GET {health}: {e}"))?;
+    let mem_start = a.server_pid.and_then(server_memory);
+    if a.server_pid.is_some() && mem_start.is_none() {
+        return Err(format!(
+            "cannot read /proc/{}/status",
+            a.server_pid.unwrap_or(0)
+        ));
+    }
+    eprintln!("loadgen: soak for {} s", a.seconds);
+
+    // memory sampler and health probe run until the traffic stops
+    let sampler = {
+        let (sh, pid, every) = (sh.clone(), a.server_pid, Duration::from_secs(a.sample_s));
+        tokio::spawn(async move {
+            let mut samples = Vec::new();
+            let Some(pid) = pid else { return samples };
+            while sh.running() {
+                tokio::time::sleep(every.min(sh.stop_at.saturating_duration_since(Instant::now())))
+                    .await;
+                if let Some((rss, _)) = server_memory(pid) {
+                    samples.push(json!([round3(t0.elapsed().as_secs_f64()), rss]));
+                }
+            }
+            samples
+        })
+    };
+    let prober = {
+        let (sh, http, health) = (sh.clone(), http.clone(), health.clone());
+        tokio::spawn(async move {
+            let (mut lat, mut bad) = (Vec::new(), 0u64);
+            while sh.running() {
+                let t = Instant::now();
+                match http.get(health.clone()).send().await {
+                    Ok(r) if r.status() == StatusCode::OK => lat.push(t.elapsed().as_secs_f64()),
+                    _ => bad += 1,
+                }
+                tokio::time::sleep(Duration::from_secs(1)).await;
+            }
+            (lat, bad)
+        })
+    };
+    let plan_tasks: Vec<_> = (0..a.plan_clients)
+        .map(|_| {
+            tokio::spawn(soak_plans(
+                http.clone(),
+                base.clone(),
+                sh.clone(),
+                Duration::from_millis(a.plan_pause_ms),
+            ))
+        })
+        .collect();
+    let flight_tasks: Vec<_> = (0..a.flight_clients)
+        .map(|_| {
+            tokio::spawn(soak_flights(
+                http.clone(),
+                base.clone(),
+                sh.clone(),
+                a.paced_every as usize,
+            ))
+        })
+        .collect();
+    let ws_tasks: Vec<_> = (0..a.ws_clients as usize)
+        .map(|i| tokio::spawn(soak_ws(base.clone(), sh.clone(), i)))
+        .collect();
+    // progress on standard error, once a minute
+    {
+        let sh = sh.clone();
+        tokio::spawn(async move {
+            while sh.running() {
+                tokio::time::sleep(Duration::from_secs(60)).await;
+                eprintln!(
+                    "loadgen: {:.0} s, {} flights accepted",
+                    t0.elapsed().as_secs_f64(),
+                    sh.accepted.lock().await.len()
+                );
+            }
+        });
+    }
+
+    let mut plans = SoakPlans::default();
+    for t in plan_tasks {
+        let p = t.await.map_err(|e| format!("a plan client failed: {e}"))?;
+        plans.latency.extend(p.latency);
+        for (k, v) in p.codes {
+            *plans.codes.entry(k).or_default() += v;
+        }
+        plans.errors.extend(p.errors);
+    }
+    let mut fl = SoakFlights::default();
+    for t in flight_tasks {
+        let f = t
+            .await
+            .map_err(|e| format!("a flight client failed: {e}"))?;
+        fl.submit_latency.extend(f.submit_latency);
+        fl.turnaround.extend(f.turnaround);
+        fl.rejected_503 += f.rejected_503;
+        fl.paced += f.paced;
+        for (k, v) in f.by_status {
+            *fl.by_status.entry(k).or_default() += v;
+        }
+        for (k, v) in f.by_outcome {
+            *fl.by_outcome.entry(k).or_default() += v;
+        }
+        fl.errors.extend(f.errors);
+    }
+    let mut ws = SoakWs::default();
+    for t in ws_tasks {
+        let w = t
+            .await
+            .map_err(|e| format!("a WebSocket client failed: {e}"))?;
+        ws.sessions += w.sessions;
+        ws.completed += w.completed;
+        ws.vanished += w.vanished;
+        ws.frames += w.frames;
+        ws.lagged_messages += w.lagged_messages;
+        ws.skipped += w.skipped;
+        ws.out_of_order += w.out_of_order;
+        ws.connect.extend(w.connect);
+        ws.errors.extend(w.errors);
+    }
+    sh.stopped.store(true, Ordering::SeqCst);
+    let traffic_s = t0.elapsed().as_secs_f64();
+    let samples = sampler.await.unwrap_or_default();
+    let (mut health_lat, health_bad) = prober.await.unwrap_or_default();
+
+    // every accepted flight must be in the store, finished
+    let accepted = sh.accepted.lock().await.clone();
+    let mut stored: BTreeMap<String, u64> = BTreeMap::new();
+    let mut lost = Vec::new();
+    for id in &accepted {
+        let furl = endpoint(&base, &format!("/v1/flights/{id}"))?;
+        let status = loop {
+            let got = match http.get(furl.clone()).send().await {
+                Ok(r) if r.status() == StatusCode::OK => r
+                    .json::<Value>()
+                    .await
+                    .ok()
+                    .and_then(|v| v["status"].as_str().map(str::to_string)),
+                Ok(r) if r.status() == StatusCode::NOT_FOUND => Some("missing".to_string()),
+                _ => None,
+            };
+            match got.as_deref() {
+                Some("queued" | "running") | None if Instant::now() < sh.hard_deadline => {
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+                Some(s) => break s.to_string(),
+                None => break "unreachable".to_string(),
+            }
+        };
+        if !matches!(status.as_str(), "completed" | "failed" | "cancelled") {
+            lost.push(format!("{id}: {status}"));
+        }
+        *stored.entry(status).or_default() += 1;
+    }
+    let checked_s = t0.elapsed().as_secs_f64();
+    // live connections drain once the subscribers are gone
+    let mut live_end = None;
+    for _ in 0..50 {
+        live_end = metric(&http, &base, "quadflight_live_connections").await;
+        if live_end == Some(0.0) {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let failed_total = metric(&http, &base, "quadflight_flights_failed_total").await;
+    let mem_end = a.server_pid.and_then(server_memory);
+
+    plans.latency.sort_by(f64::total_cmp);
+    fl.submit_latency.sort_by(f64::total_cmp);
+    fl.turnaround.sort_by(f64::total_cmp);
+    ws.connect.sort_by(f64::total_cmp);
+    health_lat.sort_by(f64::total_cmp);
+    let per_s = |n: usize| round3(n as f64 / traffic_s.max(1e-9));
+    let plan_5xx: u64 = plans
+        .codes
+        .iter()
+        .filter(|(c, _)| **c >= 500)
+        .map(|(_, n)| n)
+        .sum();
+    let plans_ok = plans.codes.get(&201).copied().unwrap_or(0);
+    let failed = stored.get("failed").copied().unwrap_or(0);
+    let complete = lost.is_empty()
+        && failed == 0
+        && plans.errors.is_empty()
+        && plans_ok == plans.latency.len() as u64
+        && fl.errors.is_empty()
+        && ws.errors.is_empty()
+        && ws.out_of_order == 0
+        && health_bad == 0
+        && live_end == Some(0.0);
+    let rss = |m: Option<(f64, f64)>| m.map(|(rss, _)| rss);
+    Ok(json!({
+        "measurement": "soak",
+        "complete": complete,
+        "seconds": a.seconds,
+        "traffic_s": round3(traffic_s),
+        "checked_after_s": round3(checked_s),
+        "clients": {"plans": a.plan_clients, "flights": a.flight_clients, "ws": a.ws_clients},
+        "plans": {
+            "requests": plans.latency.len(),
+            "per_s": per_s(plans.latency.len()),
+            "by_status": plans.codes,
+            "server_errors": plan_5xx,
+            "transport_errors": plans.errors.len(),
+            "errors": tally(&plans.errors),
+            "latency_ms": latency_ms(&plans.latency),
+        },
+        "flights": {
+            "accepted": accepted.len(),
+            "per_s": per_s(accepted.len()),
+            "paced": fl.paced,
+            "rejected_503": fl.rejected_503,
+            "followed_by_status": fl.by_status,
+            "by_outcome": fl.by_outcome,
+            "stored_by_status": stored,
+            "lost": lost.len(),
+            "first_lost": lost.iter().take(10).collect::<Vec<_>>(),
+            "failed_total_metric": failed_total,
+            "errors": tally(&fl.errors),
+            "submit_latency_ms": latency_ms(&fl.submit_latency),
+            "turnaround_ms": latency_ms(&fl.turnaround),
+        },
+        "ws": {
+            "sessions": ws.sessions,
+            "per_s": per_s(ws.sessions as usize),
+            "completed": ws.completed,
+            "vanished": ws.vanished,
+            "frames": ws.frames,
+            "frames_per_s": per_s(ws.frames as usize),
+            "lagged_messages": ws.lagged_messages,
+            "skipped_frames": ws.skipped,
+            "out_of_order_frames": ws.out_of_order,
+            "errors": tally(&ws.errors),
+            "connect_ms": latency_ms(&ws.connect),
+            "live_connections_at_end": live_end,
+        },
+        "healthz": {"probes": health_lat.len(), "failed": health_bad, "latency_ms": latency_ms(&health_lat)},
+        "server_memory_mb": {
+            "pid": a.server_pid,
+            "rss_start": rss(mem_start),
+            "rss_end": rss(mem_end),
+            "hwm_end": mem_end.map(|(_, hwm)| hwm),
+            "rss_samples": samples,
+        },
     }))
 }
