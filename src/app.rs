@@ -184,6 +184,7 @@ pub async fn start(args: &ServeArgs, extras: Extras) -> anyhow::Result<Server> {
         ws_limit: Arc::new(Semaphore::new(http_cfg.max_ws_connections)),
         max_ws: http_cfg.max_ws_connections,
         session_id: Arc::from(uuid::Uuid::new_v4().to_string()),
+        replays: Arc::default(),
     };
     recover(&state)
         .await

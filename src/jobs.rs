@@ -89,12 +89,14 @@ struct LiveFrames {
     status: FlightStatus,
 }
 
-/// Frames so far and a subscription that continues exactly after them.
+/// How many frames came before a subscription, and the subscription that continues
+/// exactly after them. The backlog is not copied: read it in batches with
+/// [`LiveFlight::frames_between`], so a late joiner costs a batch, not a flight.
 pub struct Attachment {
     /// Status at the moment of attaching.
     pub status: FlightStatus,
-    /// Frames recorded before attaching.
-    pub backlog: Vec<Frame>,
+    /// Number of frames recorded before attaching (indices `0..backlog`).
+    pub backlog: usize,
     /// Everything after.
     pub rx: broadcast::Receiver<LiveEvent>,
 }
@@ -161,14 +163,22 @@ impl LiveFlight {
         self.tx.subscribe()
     }
 
-    /// Attach a subscriber: the backlog and the stream that follows it, with no gap.
+    /// Attach a subscriber: the size of the backlog and the stream that follows it,
+    /// with no gap.
     pub fn attach(&self) -> Attachment {
         let g = self.lock();
         Attachment {
             status: g.status,
-            backlog: g.frames.clone(),
+            backlog: g.frames.len(),
             rx: self.tx.subscribe(),
         }
+    }
+
+    /// A copy of the recorded frames with indices in `from..to` (clamped to what exists).
+    pub fn frames_between(&self, from: usize, to: usize) -> Vec<Frame> {
+        let g = self.lock();
+        let to = to.min(g.frames.len());
+        g.frames[from.min(to)..to].to_vec()
     }
 }
 
@@ -675,8 +685,15 @@ mod tests {
         live.push(&f(0.0));
         live.push(&f(0.01));
         let mut a = live.attach();
-        assert_eq!(a.backlog.len(), 2);
+        assert_eq!(a.backlog, 2);
         live.push(&f(0.02));
+        assert_eq!(
+            live.frames_between(0, a.backlog).len(),
+            2,
+            "the backlog stays put"
+        );
+        assert_eq!(live.frames_between(1, 99)[1].t, 0.02);
+        assert!(live.frames_between(5, 9).is_empty());
         match a.rx.try_recv() {
             Ok(LiveEvent::Frame(lf)) => {
                 assert_eq!(lf.frame.t, 0.02);

@@ -507,3 +507,74 @@ async fn thousands_of_clients_that_vanish_leave_nothing_behind() {
     }
     s.server.shutdown().await;
 }
+
+/// A client that completes the WebSocket upgrade by hand and then never reads: nothing
+/// of it is buffered in this process, so the resident set measures the server.
+async fn upgrade_and_stop_reading(addr: SocketAddr, path: &str) -> TcpStream {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut tcp = TcpStream::connect(addr).await.expect("tcp connect");
+    let req = format!(
+        "GET {path} HTTP/1.1\r\nHost: {addr}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+         Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n"
+    );
+    tcp.write_all(req.as_bytes())
+        .await
+        .expect("upgrade request");
+    // read the response head byte by byte, so nothing after it is consumed
+    let mut head = Vec::new();
+    let mut b = [0u8; 1];
+    while !head.ends_with(b"\r\n\r\n") {
+        tokio::time::timeout(Duration::from_secs(10), tcp.read_exact(&mut b))
+            .await
+            .expect("response in time")
+            .expect("response byte");
+        head.push(b[0]);
+    }
+    let head = String::from_utf8_lossy(&head);
+    assert!(head.starts_with("HTTP/1.1 101"), "{head}");
+    tcp
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn late_joiners_that_never_read_do_not_each_copy_the_flight() {
+    let _serial = SERIAL.lock().await;
+    let dir = tempfile::tempdir().expect("temp dir");
+    let s = serve(args(&dir.path().join("runs.db"))).await;
+    let addr = s.server.addr;
+    // 1000 frames a second for 6 s; join after 4 s, when the backlog is ~4000 frames
+    // (~1.2 MB as frames, several MB as JSON): a per-client copy would cost 100 clients
+    // well over 100 MB
+    let id = s.submit(&paced(6.0, 1000.0)).await;
+    s.wait_status(&id, &["running"], Duration::from_secs(10))
+        .await;
+    tokio::time::sleep(Duration::from_secs(4)).await;
+    let before = rss();
+    let peak = PeakRss::start();
+    let mut stuck = Vec::new();
+    for _ in 0..100 {
+        stuck.push(upgrade_and_stop_reading(addr, &format!("/v1/flights/{id}/live")).await);
+    }
+    let reader = tokio::spawn(read_all(
+        connect(addr, &format!("/v1/flights/{id}/live"), false).await,
+        Duration::from_secs(30),
+    ));
+    let seen = reader.await.expect("reader");
+    let peak = peak.finish().await;
+    let f = s
+        .wait_status(&id, &["completed"], Duration::from_secs(30))
+        .await;
+    assert!(seen.done.is_some(), "{seen:?}");
+    assert_eq!(
+        seen.frames + seen.skipped,
+        f["report"]["frames"].as_u64().expect("frames"),
+        "a late reader gets the whole backlog, then the rest or word of what it missed"
+    );
+    let grown = peak.saturating_sub(before);
+    assert!(
+        grown < 60_000_000,
+        "100 stuck late joiners grew the process by {:.1} MB",
+        mb(grown)
+    );
+    drop(stuck);
+    s.server.shutdown().await;
+}

@@ -36,6 +36,10 @@ pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
 const SEND_TIMEOUT: Duration = Duration::from_secs(10);
 /// Frames queued for one connection before further ones are dropped for it.
 const FORWARD_CAPACITY: usize = 1024;
+/// Read buffer of a connection (bytes); it grows only for a larger message.
+const READ_BUFFER: usize = 4096;
+/// Largest message accepted from a client (a subscribe to thousands of channels fits).
+const CLIENT_MESSAGE_LIMIT: usize = 256 * 1024;
 /// Opcode of a binary message-data frame.
 const OP_MESSAGE_DATA: u8 = 0x01;
 
@@ -77,16 +81,21 @@ pub async fn foxglove(
     let permit = state.ws_limit.clone().try_acquire_owned().map_err(|_| {
         ApiError::unavailable("too_many_connections", "too many live connections", 1)
     })?;
-    Ok(ws
+    // tungstenite's default 128 KiB read buffer would be most of an idle connection's
+    // memory; clients send only small JSON messages
+    let ws = ws
         .protocols([SUBPROTOCOL])
-        .on_upgrade(move |socket| async move {
-            let _permit = permit;
-            let mut conn = Connection::new(state, socket);
-            if let Err(e) = conn.run().await {
-                tracing::debug!(error = %e, "foxglove connection ended");
-            }
-            conn.stop_forwarders();
-        }))
+        .read_buffer_size(READ_BUFFER)
+        .max_message_size(CLIENT_MESSAGE_LIMIT)
+        .max_frame_size(CLIENT_MESSAGE_LIMIT);
+    Ok(ws.on_upgrade(move |socket| async move {
+        let _permit = permit;
+        let mut conn = Connection::new(state, socket);
+        if let Err(e) = conn.run().await {
+            tracing::debug!(error = %e, "foxglove connection ended");
+        }
+        conn.stop_forwarders();
+    }))
 }
 
 /// What a flight's forwarder passes to its connection.

@@ -11,17 +11,23 @@ use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::ApiQuery;
 use super::flights::frames_of;
 use super::resources::{FlightResource, RateQuery, Status};
+use crate::flight::Frame;
 use crate::jobs::{LiveEvent, frame_message};
 use crate::store::FlightStatus;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, State};
 use axum::response::Response;
 use serde_json::json;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, Weak};
 use std::time::Duration;
 use tokio::sync::broadcast::error::RecvError;
 
 /// How long one send may block before the client is dropped.
 const SEND_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Frames of the backlog read and sent at a time.
+const BACKLOG_BATCH: usize = 256;
 
 /// Read buffer and largest message accepted from a live client (bytes); a larger one ends
 /// the connection.
@@ -85,6 +91,31 @@ pub async fn live(
     }))
 }
 
+/// Decoded telemetry of the finished flights being replayed right now, by id. Entries are
+/// weak: a flight's frames live as long as some replay still sends them, once for all.
+#[derive(Default)]
+pub struct ReplayCache {
+    flights: Mutex<HashMap<String, Weak<Vec<Frame>>>>,
+}
+
+impl ReplayCache {
+    fn map(&self) -> std::sync::MutexGuard<'_, HashMap<String, Weak<Vec<Frame>>>> {
+        self.flights.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// The frames of `id` if another replay holds them.
+    pub fn get(&self, id: &str) -> Option<Arc<Vec<Frame>>> {
+        self.map().get(id).and_then(Weak::upgrade)
+    }
+
+    /// Share `frames` of `id` with the replays that follow; forgets finished replays.
+    pub fn put(&self, id: &str, frames: &Arc<Vec<Frame>>) {
+        let mut m = self.map();
+        m.retain(|_, w| w.strong_count() > 0);
+        m.insert(id.to_string(), Arc::downgrade(frames));
+    }
+}
+
 /// Downsampling by simulated time.
 struct Gate {
     period: f64,
@@ -146,7 +177,15 @@ async fn replay(
         Err(e) => return Err(e.to_string()),
     };
     send(socket, status_message(id, rec.status)).await?;
-    let frames = frames_of(state, &rec).await.map_err(|e| e.message)?;
+    // clients replaying the same flight share one decoded copy of its telemetry
+    let frames = match state.replays.get(id) {
+        Some(f) => f,
+        None => {
+            let f = Arc::new(frames_of(state, &rec).await.map_err(|e| e.message)?);
+            state.replays.put(id, &f);
+            f
+        }
+    };
     for f in frames.iter().filter(|f| gate.pass(f.t)) {
         send(socket, frame_message(f).to_string()).await?;
     }
@@ -178,12 +217,20 @@ async fn stream(
         }
     };
     let mut att = live.attach();
-    drop(live);
     send(&mut socket, status_message(&id, att.status)).await?;
-    for f in att.backlog.iter().filter(|f| gate.pass(f.t)) {
-        send(&mut socket, frame_message(f).to_string()).await?;
+    // the backlog in batches: a late joiner holds one batch, not a copy of the flight
+    let mut next = 0;
+    while next < att.backlog {
+        let batch = live.frames_between(next, (next + BACKLOG_BATCH).min(att.backlog));
+        if batch.is_empty() {
+            break;
+        }
+        next += batch.len();
+        for f in batch.iter().filter(|f| gate.pass(f.t)) {
+            send(&mut socket, frame_message(f).to_string()).await?;
+        }
     }
-    drop(std::mem::take(&mut att.backlog));
+    drop(live);
     loop {
         tokio::select! {
             ev = att.rx.recv() => match ev {
@@ -203,5 +250,24 @@ async fn stream(
                 Some(Ok(_)) => {}
             },
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn replays_share_frames_only_while_one_holds_them() {
+        let cache = ReplayCache::default();
+        assert!(cache.get("a").is_none());
+        let frames = Arc::new(vec![Frame::default(); 3]);
+        cache.put("a", &frames);
+        let shared = cache.get("a").expect("shared while held");
+        assert!(Arc::ptr_eq(&shared, &frames));
+        drop((shared, frames));
+        assert!(cache.get("a").is_none(), "gone once no replay holds them");
+        cache.put("b", &Arc::new(Vec::new()));
+        assert_eq!(cache.map().len(), 1, "dead entries are dropped on put");
     }
 }

@@ -50,6 +50,8 @@ pub struct AppState {
     pub max_ws: usize,
     /// Identifies this process to Foxglove clients (its `serverInfo.sessionId`).
     pub session_id: Arc<str>,
+    /// Telemetry shared by the live streams replaying the same finished flight.
+    pub replays: Arc<live::ReplayCache>,
 }
 
 /// HTTP-layer settings.
