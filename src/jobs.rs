@@ -158,6 +158,19 @@ impl LiveFlight {
         self.lock().frames.clone()
     }
 
+    /// Make room for `n` frames at once rather than growing step by step.
+    fn reserve(&self, n: usize) {
+        let mut g = self.lock();
+        let more = n.saturating_sub(g.frames.len());
+        g.frames.reserve(more);
+    }
+
+    /// The stored form of the frames so far, encoded in place: no copy of the flight,
+    /// and late subscribers still find the frames until the store has the result.
+    fn encode(&self) -> Vec<u8> {
+        encode_telemetry(&self.lock().frames)
+    }
+
     /// Follow what happens from now on, without the backlog.
     pub fn subscribe(&self) -> broadcast::Receiver<LiveEvent> {
         self.tx.subscribe()
@@ -561,6 +574,7 @@ impl Worker {
                     if let Some(hook) = &fault {
                         hook(&job.id);
                     }
+                    live.reserve(expected_frames(&job.spec, &job.plan));
                     let mut sink = LiveSink {
                         live: &live,
                         abort: &abort,
@@ -575,9 +589,7 @@ impl Worker {
                             Ran::Aborted
                         } else {
                             // encoding is CPU work too: keep it off the async threads
-                            // a copy: subscribers attaching until the store has the result still get the backlog
-                            let frames = live.frames();
-                            let telemetry = encode_telemetry(&frames);
+                            let telemetry = live.encode();
                             let value =
                                 serde_json::to_value(&report).unwrap_or(serde_json::Value::Null);
                             Ran::Flew(Box::new(report), value, telemetry)
@@ -654,6 +666,25 @@ impl Worker {
     }
 }
 
+/// Most frames reserved up front (about 29 MB); a longer record grows as it goes.
+const MAX_RESERVED_FRAMES: usize = 100_000;
+
+/// Frames a flight will record if it runs to its end, capped.
+fn expected_frames(spec: &FlightSpec, plan: &Plan) -> usize {
+    let s = &spec.sim;
+    let mut t = plan.trajectory.duration() + s.settle_time_s;
+    if let Some(m) = s.max_time_s {
+        t = t.min(m);
+    }
+    let per_frame = s.physics_dt * f64::from(s.telemetry_every.max(1));
+    let n = (t / per_frame).ceil();
+    if n.is_finite() && n >= 0.0 {
+        (n as usize).saturating_add(2).min(MAX_RESERVED_FRAMES)
+    } else {
+        2
+    }
+}
+
 fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
     if let Some(s) = p.downcast_ref::<&str>() {
         (*s).to_string()
@@ -673,6 +704,25 @@ mod tests {
             crate::flight::from_json(r#"{"waypoints": [[0,0,0],[1,0,1]]}"#).expect("document");
         let spec = doc.to_spec(&crate::flight::Caps::default()).expect("spec");
         Arc::new(crate::flight::plan_flight(&spec).expect("plan"))
+    }
+
+    #[test]
+    fn the_reservation_covers_the_frames_a_flight_records() {
+        let spec = crate::bench::ten_second_flight();
+        let plan = crate::flight::plan_flight(&spec).expect("plan");
+        let mut frames: Vec<Frame> = Vec::new();
+        let report = fly(&spec, &plan, &mut frames).expect("flight");
+        let n = expected_frames(&spec, &plan);
+        assert!(
+            n >= frames.len() && n <= frames.len() + 2,
+            "{n} for {}",
+            frames.len()
+        );
+        assert_eq!(report.frames as usize, frames.len());
+        let mut capped = spec.clone();
+        capped.sim.telemetry_every = 1;
+        capped.sim.settle_time_s = 1e6;
+        assert_eq!(expected_frames(&capped, &plan), MAX_RESERVED_FRAMES);
     }
 
     #[test]
