@@ -48,14 +48,16 @@ RUN mkdir -p src benches \
     && cargo build --release --locked \
     && rm -rf src benches
 
-# The real sources. migrations/ is embedded at compile time (sqlx::migrate!),
-# benches/ only has to exist for the manifest. The stubs' build outputs are
+# The real sources. migrations/ (sqlx::migrate!) and static/ (the dashboard,
+# include_str!) are embedded at compile time; benches/ only has to exist for the
+# manifest. tests/dockerfile.rs checks that every file the crate embeds is copied. The stubs' build outputs are
 # newer than the copied files' timestamps, so the entry points are touched to
 # make cargo rebuild the crate itself (the dependencies stay cached); the
 # stub binary prints nothing, so the --version check fails if it slipped through.
 COPY src ./src
 COPY build.rs ./
 COPY migrations ./migrations
+COPY static ./static
 COPY benches ./benches
 RUN touch src/main.rs src/lib.rs \
     && cargo build --release --locked \

@@ -1,0 +1,119 @@
+//! The image builds from what the Dockerfile copies: every file the crate embeds at
+//! compile time (`include_str!`, `include_bytes!`, `sqlx::migrate!`) must be under a path
+//! the builder stage copies, and nothing the build needs may be kept out by
+//! `.dockerignore`. No Docker engine runs here, so this is checked from the files.
+
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Destinations (relative to the build directory) of the builder stage's COPY lines.
+fn copied() -> Vec<PathBuf> {
+    let text = std::fs::read_to_string(root().join("docker/Dockerfile")).expect("Dockerfile");
+    let mut out = Vec::new();
+    for line in text.lines() {
+        let line = line.trim();
+        if line.starts_with("FROM") && line.contains(" AS runtime") {
+            break;
+        }
+        if let Some(rest) = line.strip_prefix("COPY ") {
+            if rest.starts_with("--from") {
+                continue;
+            }
+            let parts: Vec<&str> = rest.split_whitespace().collect();
+            let (srcs, dest) = parts.split_at(parts.len() - 1);
+            for src in srcs {
+                if dest[0] == "./" || dest[0] == "." {
+                    out.push(PathBuf::from(src));
+                } else {
+                    out.push(PathBuf::from(dest[0].trim_start_matches("./")));
+                }
+            }
+        }
+    }
+    out
+}
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).expect("read dir") {
+        let p = entry.expect("entry").path();
+        if p.is_dir() {
+            rust_files(&p, out);
+        } else if p.extension().is_some_and(|e| e == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+/// Every path the crate's sources embed, relative to the crate root.
+fn embedded() -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    rust_files(&root().join("src"), &mut files);
+    let mut out = Vec::new();
+    for f in files {
+        let text = std::fs::read_to_string(&f).expect("source");
+        for mac in ["include_str!(\"", "include_bytes!(\""] {
+            for piece in text.split(mac).skip(1) {
+                let rel = piece.split('"').next().expect("a path");
+                let full = f.parent().expect("dir").join(rel);
+                let canon = full.canonicalize().expect("the embedded file exists");
+                out.push(
+                    canon
+                        .strip_prefix(root())
+                        .expect("inside the crate")
+                        .to_path_buf(),
+                );
+            }
+        }
+        if text.contains("sqlx::migrate!()") {
+            out.push(PathBuf::from("migrations"));
+        }
+    }
+    out
+}
+
+#[test]
+fn every_embedded_file_is_copied_into_the_builder() {
+    let copied = copied();
+    for need in ["Cargo.toml", "Cargo.lock", "src", "build.rs"] {
+        assert!(
+            copied.iter().any(|c| c == Path::new(need)),
+            "{need} is not copied: {copied:?}"
+        );
+    }
+    let embedded = embedded();
+    assert!(
+        embedded.iter().any(|p| p.starts_with("static")),
+        "the dashboard is embedded: {embedded:?}"
+    );
+    for e in &embedded {
+        assert!(
+            copied.iter().any(|c| e.starts_with(c)),
+            "{} is embedded by the crate but the Dockerfile does not copy it (copied: {copied:?})",
+            e.display()
+        );
+    }
+}
+
+#[test]
+fn dockerignore_keeps_nothing_the_build_needs_out() {
+    let text = std::fs::read_to_string(root().join(".dockerignore")).expect(".dockerignore");
+    let patterns: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .collect();
+    for c in copied() {
+        let top = c.components().next().expect("a path");
+        let top = top.as_os_str().to_string_lossy().to_string();
+        for p in &patterns {
+            let p = p.trim_end_matches('/');
+            assert_ne!(
+                p, top,
+                ".dockerignore drops {top}, which the Dockerfile copies"
+            );
+        }
+    }
+}
