@@ -184,24 +184,14 @@ async fn check_flight(s: &TestServer, id: &str) -> Value {
     assert_no_nulls(rep, "report");
     let outcome = rep["outcome"].as_str().expect("outcome");
     assert!(OUTCOMES.contains(&outcome), "outcome {outcome}");
-    for k in [
-        "distance_flown_m",
-        "planned_distance_m",
-        "flight_time_s",
-        "average_speed_mps",
-        "position_rms_error_m",
-        "position_max_error_m",
-        "waypoint_max_miss_m",
-        "final_position_error_m",
-        "saturated_fraction",
-        "envelope_excess_m",
+    for k in TABLE_I_METRICS.into_iter().chain([
         "sim_time_s",
         "trajectory_duration_s",
         "max_speed_mps",
         "max_tilt_deg",
         "peak_thrust_n",
         "planned_peak_thrust_n",
-    ] {
+    ]) {
         assert!(num(&rep[k], k) >= 0.0, "{k} negative");
     }
     assert!(rep["frames"].as_u64().expect("frames") >= 1);

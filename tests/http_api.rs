@@ -81,18 +81,7 @@ async fn fly_to_completion_with_report_and_telemetry() {
         .await;
     let rep = &done["report"];
     assert_eq!(rep["outcome"], "completed");
-    for k in [
-        "distance_flown_m",
-        "planned_distance_m",
-        "flight_time_s",
-        "average_speed_mps",
-        "position_rms_error_m",
-        "position_max_error_m",
-        "waypoint_max_miss_m",
-        "final_position_error_m",
-        "saturated_fraction",
-        "envelope_excess_m",
-    ] {
+    for k in TABLE_I_METRICS {
         assert!(rep[k].is_number(), "{k} missing");
     }
     assert!(rep["position_rms_error_m"].as_f64().expect("rms") < 0.03);

@@ -192,6 +192,20 @@ fn paced(sim_s: f64, rate_hz: f64) -> Value {
     })
 }
 
+/// Fly and watch one flight (allocator arenas, store, one live stream), then return the
+/// resident set as the baseline of a measurement.
+async fn warm_up(s: &TestServer, doc: Value) -> u64 {
+    let warm = s.submit(&doc).await;
+    read_all(
+        connect(s.server.addr, &format!("/v1/flights/{warm}/live"), false).await,
+        Duration::from_secs(20),
+    )
+    .await;
+    s.wait_status(&warm, &["completed"], Duration::from_secs(20))
+        .await;
+    rss()
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn clients_that_never_read_slow_nothing_and_are_dropped() {
     let _serial = SERIAL.lock().await;
@@ -199,16 +213,7 @@ async fn clients_that_never_read_slow_nothing_and_are_dropped() {
     let s = serve(args(&dir.path().join("runs.db"))).await;
     let addr = s.server.addr;
 
-    // warm up (allocator arenas, store, one live stream), then the baseline
-    let warm = s.submit(&paced(0.5, 1000.0)).await;
-    read_all(
-        connect(addr, &format!("/v1/flights/{warm}/live"), false).await,
-        Duration::from_secs(20),
-    )
-    .await;
-    s.wait_status(&warm, &["completed"], Duration::from_secs(20))
-        .await;
-    let baseline = rss();
+    let baseline = warm_up(&s, paced(0.5, 1000.0)).await;
 
     // Two equal flights at once (two workers), 6 s at real time with a frame every
     // millisecond: about 6 000 frames, some 5 MB of JSON per client, far more than the
@@ -387,16 +392,7 @@ async fn thousands_of_clients_that_vanish_leave_nothing_behind() {
     let s = serve(args(&dir.path().join("runs.db"))).await;
     let addr = s.server.addr;
 
-    // warm up, then the baseline
-    let warm = s.submit(&paced(0.3, 100.0)).await;
-    read_all(
-        connect(addr, &format!("/v1/flights/{warm}/live"), false).await,
-        Duration::from_secs(20),
-    )
-    .await;
-    s.wait_status(&warm, &["completed"], Duration::from_secs(20))
-        .await;
-    let baseline = rss();
+    let baseline = warm_up(&s, paced(0.3, 100.0)).await;
 
     // two live flights, long enough to outlast the churn; few frames, so that clients
     // that never read do not fill their socket buffers (and get dropped for it) meanwhile

@@ -109,6 +109,20 @@ impl TestServer {
     }
 }
 
+/// The report's Table I metrics (and the rest the issue names), all numbers.
+pub const TABLE_I_METRICS: [&str; 10] = [
+    "distance_flown_m",
+    "planned_distance_m",
+    "flight_time_s",
+    "average_speed_mps",
+    "position_rms_error_m",
+    "position_max_error_m",
+    "waypoint_max_miss_m",
+    "final_position_error_m",
+    "saturated_fraction",
+    "envelope_excess_m",
+];
+
 pub fn square() -> Value {
     serde_json::json!({"waypoints": [[0,0,0],[2,0,0],[2,2,0],[2,2,2],[0,2,2],[0,0,2]]})
 }
