@@ -534,9 +534,7 @@ async fn plans(base: Url, clients: usize, seconds: u64) -> Res<Value> {
     for t in tasks {
         let (l, c, e) = t.await.map_err(|e| format!("a client task failed: {e}"))?;
         lat.extend(l);
-        for (k, v) in c {
-            *codes.entry(k).or_default() += v;
-        }
+        add_counts(&mut codes, c);
         errors.extend(e);
     }
     let elapsed = t0.elapsed().as_secs_f64();
@@ -1159,9 +1157,7 @@ async fn soak(base: Url, a: SoakArgs) -> Res<Value> {
     for t in plan_tasks {
         let p = t.await.map_err(|e| format!("a plan client failed: {e}"))?;
         plans.latency.extend(p.latency);
-        for (k, v) in p.codes {
-            *plans.codes.entry(k).or_default() += v;
-        }
+        add_counts(&mut plans.codes, p.codes);
         plans.errors.extend(p.errors);
     }
     let mut fl = SoakFlights::default();
@@ -1173,12 +1169,8 @@ async fn soak(base: Url, a: SoakArgs) -> Res<Value> {
         fl.turnaround.extend(f.turnaround);
         fl.rejected_503 += f.rejected_503;
         fl.paced += f.paced;
-        for (k, v) in f.by_status {
-            *fl.by_status.entry(k).or_default() += v;
-        }
-        for (k, v) in f.by_outcome {
-            *fl.by_outcome.entry(k).or_default() += v;
-        }
+        add_counts(&mut fl.by_status, f.by_status);
+        add_counts(&mut fl.by_outcome, f.by_outcome);
         fl.errors.extend(f.errors);
     }
     let mut ws = SoakWs::default();
@@ -1321,4 +1313,11 @@ async fn soak(base: Url, a: SoakArgs) -> Res<Value> {
             "rss_samples": samples,
         },
     }))
+}
+
+/// Add one client's counts into the totals.
+fn add_counts<K: Ord>(into: &mut BTreeMap<K, u64>, from: BTreeMap<K, u64>) {
+    for (k, v) in from {
+        *into.entry(k).or_default() += v;
+    }
 }
