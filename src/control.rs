@@ -7,6 +7,7 @@
 use crate::math::{E3, Mat3, Vec3, Vec4, hat, vee};
 use crate::model::{State, VehicleParams};
 use nalgebra::Matrix4;
+use std::cell::Cell;
 
 /// What the controller tracks at one instant: the flat outputs of the trajectory.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -69,7 +70,7 @@ impl Default for Gains {
 #[derive(Clone, Debug)]
 pub struct Mixer {
     inverse: Matrix4<f64>,
-    k_f: f64,
+    inv_k_f: f64,
     f_min: f64,
     f_max: f64,
 }
@@ -90,7 +91,7 @@ impl Mixer {
     pub fn new(params: &VehicleParams) -> Option<Self> {
         Some(Mixer {
             inverse: params.allocation_matrix().try_inverse()?,
-            k_f: params.k_f,
+            inv_k_f: 1.0 / params.k_f,
             f_min: params.min_rotor_thrust(),
             f_max: params.max_rotor_thrust(),
         })
@@ -112,7 +113,7 @@ impl Mixer {
             c
         });
         Mix {
-            rotor_speeds: forces.map(|fi| (fi / self.k_f).sqrt()),
+            rotor_speeds: forces.map(|fi| (fi * self.inv_k_f).sqrt()),
             rotor_forces: forces,
             clamped,
         }
@@ -142,6 +143,9 @@ pub struct Controller {
     gravity: f64,
     inertia: Vec3,
     mixer: Mixer,
+    /// The last yaw and its (cos, sin): the reference's yaw is often constant, and the
+    /// sine and cosine are the slowest part of an update.
+    heading: Cell<(f64, f64, f64)>,
 }
 
 impl Controller {
@@ -153,6 +157,7 @@ impl Controller {
             gravity: params.gravity,
             inertia: params.inertia,
             mixer: Mixer::new(params)?,
+            heading: Cell::new((0.0, 1.0, 0.0)),
         })
     }
 
@@ -178,7 +183,12 @@ impl Controller {
         let f_des = self.desired_force(state, r);
         let c = rm.column(2).into_owned(); // eq. (11)
         let u1 = c.dot(&f_des); // eq. (12)
-        let r_des = desired_rotation(&f_des, r.yaw);
+        let (yaw, mut cos, mut sin) = self.heading.get();
+        if yaw.to_bits() != r.yaw.to_bits() {
+            (sin, cos) = r.yaw.sin_cos();
+            self.heading.set((r.yaw, cos, sin));
+        }
+        let r_des = desired_rotation_with_heading(&f_des, cos, sin);
         let e_r = attitude_error(&r_des, rm); // eq. (18)
         let (w_des, alpha_des) = if g.feedforward {
             flat_rates(&r_des, f_des.norm() / self.mass, r)
@@ -216,16 +226,22 @@ impl Controller {
 /// Degenerate cases (zero force, force along the yaw vector) fall back to a level
 /// b3 and to a b1 built from the previous choice of axis, never NaN.
 pub fn desired_rotation(f_des: &Vec3, yaw: f64) -> Mat3 {
+    let (sin, cos) = yaw.sin_cos();
+    desired_rotation_with_heading(f_des, cos, sin)
+}
+
+/// [`desired_rotation`] for a yaw given by its cosine and sine.
+pub fn desired_rotation_with_heading(f_des: &Vec3, cos: f64, sin: f64) -> Mat3 {
     let n = f_des.norm();
-    let b3 = if n > 1e-12 { f_des / n } else { E3 }; // eq. (15)
-    let a_psi = Vec3::new(yaw.cos(), yaw.sin(), 0.0); // eq. (14)
+    let b3 = if n > 1e-12 { f_des * (1.0 / n) } else { E3 }; // eq. (15)
+    let a_psi = Vec3::new(cos, sin, 0.0); // eq. (14)
     let mut b2 = b3.cross(&a_psi); // eq. (16)
     let m = b2.norm();
     if m > 1e-9 {
-        b2 /= m;
+        b2 *= 1.0 / m;
     } else {
         // thrust horizontal and along the heading: any b2 ⟂ b3 in the heading's plane
-        let alt = Vec3::new(-yaw.sin(), yaw.cos(), 0.0);
+        let alt = Vec3::new(-sin, cos, 0.0);
         b2 = (alt - b3 * b3.dot(&alt)).normalize();
     }
     let b1 = b2.cross(&b3); // eq. (17)

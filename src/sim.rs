@@ -175,6 +175,17 @@ impl Dynamics {
     /// World-frame acceleration of the centre of mass in `state` (eq. 7).
     pub fn acceleration(&self, state: &State) -> Vec3 {
         let cmd = state.rotor_speeds;
+        if self.lag_rate.is_none() && self.params.rotor_drag.is_none() {
+            // the seed's model: thrust along b3 only, R e3 from the unit quaternion
+            let fz = self.wrench(&cmd).0.z * self.inv_mass;
+            let q = state.attitude.coords;
+            let (qx, qy, qz, qw) = (q[0], q[1], q[2], q[3]);
+            return Vec3::new(
+                2.0 * (qx * qz + qw * qy) * fz,
+                2.0 * (qy * qz - qw * qx) * fz,
+                (qw * qw - qx * qx - qy * qy + qz * qz) * fz - self.params.gravity,
+            );
+        }
         self.rates(&Raw::from_state(state), &cmd, None).dv
     }
 
@@ -207,6 +218,18 @@ impl Dynamics {
         k1.dv
     }
 
+    /// Body force and moment of a rotor-speed command without rotor drag, memoised.
+    fn wrench(&self, cmd: &Vec4) -> (Vec3, Vec3) {
+        match self.memo.get() {
+            Some((c, f, m)) if c == *cmd => (f, m),
+            _ => {
+                let (f, m) = self.body_wrench(cmd, &Vec3::zeros(), &Vec3::zeros());
+                self.memo.set(Some((*cmd, f, m)));
+                (f, m)
+            }
+        }
+    }
+
     /// RK4 for the seed's model (no motor lag, no rotor drag), where thrust and moment
     /// are the same at every stage. The same equations as the general path, written out
     /// on scalars: the acceleration depends only on the attitude, so the velocity and
@@ -214,14 +237,7 @@ impl Dynamics {
     /// (p₁ = p₀ + h v₀ + h²/6 (a₁ + a₂ + a₃)), and the rotation of the thrust axis by a
     /// non-unit stage quaternion needs no square root. Tested against the general path.
     fn step_fixed_wrench(&self, state: &mut State, cmd: &Vec4, dt: f64) -> Vec3 {
-        let (f, m) = match self.memo.get() {
-            Some((c, f, m)) if c == *cmd => (f, m),
-            _ => {
-                let (f, m) = self.body_wrench(cmd, &Vec3::zeros(), &Vec3::zeros());
-                self.memo.set(Some((*cmd, f, m)));
-                (f, m)
-            }
-        };
+        let (f, m) = self.wrench(cmd);
         let fz = f.z * self.inv_mass;
         let g = self.params.gravity;
         let i = self.params.inertia;
@@ -277,22 +293,40 @@ impl Dynamics {
         let w = state.angular_velocity;
         let w0 = [w.x, w.y, w.z];
         let hh = 0.5 * dt;
-        let (a1, dq1, dw1) = deriv(q0, w0, fz, g, mc);
-        let (a2, dq2, dw2) = deriv(add4(q0, dq1, hh), add3(w0, dw1, hh), fz, g, mc);
-        let (a3, dq3, dw3) = deriv(add4(q0, dq2, hh), add3(w0, dw2, hh), fz, g, mc);
-        let (a4, dq4, dw4) = deriv(add4(q0, dq3, dt), add3(w0, dw3, dt), fz, g, mc);
+        // running weighted sums of the stages (1, 2, 2, 1) instead of keeping all four
+        // alive: fewer live values, no spills
+        let (a1, dq, dw) = deriv(q0, w0, fz, g, mc);
+        let (mut sq, mut sw, mut sa, mut sp) = (dq, dw, a1, a1);
+        let (a, dq, dw) = deriv(add4(q0, dq, hh), add3(w0, dw, hh), fz, g, mc);
+        sq = add4(sq, dq, 2.0);
+        sw = add3(sw, dw, 2.0);
+        sa = add3(sa, a, 2.0);
+        sp = add3(sp, a, 1.0);
+        let (a, dq, dw) = deriv(add4(q0, dq, hh), add3(w0, dw, hh), fz, g, mc);
+        sq = add4(sq, dq, 2.0);
+        sw = add3(sw, dw, 2.0);
+        sa = add3(sa, a, 2.0);
+        sp = add3(sp, a, 1.0);
+        let (a, dq, dw) = deriv(add4(q0, dq, dt), add3(w0, dw, dt), fz, g, mc);
+        sq = add4(sq, dq, 1.0);
+        sw = add3(sw, dw, 1.0);
+        sa = add3(sa, a, 1.0);
         let h6 = dt / 6.0;
         let v0 = state.velocity;
         for j in 0..3 {
-            state.position[j] += dt * v0[j] + dt * h6 * (a1[j] + a2[j] + a3[j]);
-            state.velocity[j] += h6 * (a1[j] + 2.0 * (a2[j] + a3[j]) + a4[j]);
-            state.angular_velocity[j] += h6 * (dw1[j] + 2.0 * (dw2[j] + dw3[j]) + dw4[j]);
+            state.position[j] += dt * v0[j] + dt * h6 * sp[j];
+            state.velocity[j] += h6 * sa[j];
+            state.angular_velocity[j] += h6 * sw[j];
         }
-        let mut q = [0.0; 4];
-        for j in 0..4 {
-            q[j] = q0[j] + h6 * (dq1[j] + 2.0 * (dq2[j] + dq3[j]) + dq4[j]);
-        }
-        state.attitude = Quat::new_normalize(Quaternion::new(q[3], q[0], q[1], q[2]));
+        let q = add4(q0, sq, h6);
+        // renormalise with one square root and one division
+        let inv = 1.0 / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+        state.attitude = Quat::new_unchecked(Quaternion::new(
+            q[3] * inv,
+            q[0] * inv,
+            q[1] * inv,
+            q[2] * inv,
+        ));
         Vec3::new(a1[0], a1[1], a1[2])
     }
 }

@@ -154,11 +154,15 @@ pub fn fly(
             } else {
                 traj.eval_kinematics_from(t, &mut cursor)
             });
+            let noisy;
             let measured = match sensor.as_mut() {
-                Some(sn) => sn.measure(&state),
-                None => state,
+                Some(sn) => {
+                    noisy = sn.measure(&state);
+                    &noisy
+                }
+                None => &state,
             };
-            let c = controller.update(&measured, &r);
+            let c = controller.update(measured, &r);
             let (clamped, n) = dynamics.clamp_command(&c.mix.rotor_speeds);
             rotor_cmd = clamped;
             saturated = c.mix.clamped > 0 || n > 0;
