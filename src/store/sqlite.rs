@@ -62,7 +62,15 @@ struct KeepAlive {
 /// Cheap to clone; clones share the connection pool.
 #[derive(Clone)]
 pub struct SqliteStore {
+    /// Readers: under WAL they never wait for the writer.
     pool: SqlitePool,
+    /// The one connection that writes. SQLite has a single writer; with several
+    /// writing connections a loser sleeps in SQLite's busy handler (1, 2, 5, … 100 ms
+    /// steps) instead of queueing, which left the workers idle and stalled requests for
+    /// up to half a second. Here writers queue for this connection in order.
+    writer: SqlitePool,
+    /// Plan inserts, committed in groups by [`commit_plans`].
+    plans: tokio::sync::mpsc::Sender<PlanInsert>,
     keep_alive: Option<Arc<KeepAlive>>,
 }
 
@@ -70,6 +78,7 @@ impl fmt::Debug for SqliteStore {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("SqliteStore")
             .field("pool", &self.pool)
+            .field("writer", &self.writer)
             .field("in_memory", &self.keep_alive.is_some())
             .finish()
     }
@@ -166,18 +175,51 @@ impl SqliteStore {
             (pool_options, options, None)
         };
 
-        let pool = pool_options.connect_with(options).await.map_err(map_err)?;
-        if let Err(e) = MIGRATOR.run(&pool).await {
-            pool.close().await;
+        let writer = if in_memory {
+            None
+        } else {
+            let writer = SqlitePoolOptions::new()
+                .max_connections(1)
+                .min_connections(1)
+                .acquire_timeout(ACQUIRE_TIMEOUT)
+                .connect_with(options.clone())
+                .await
+                .map_err(map_err)?;
+            Some(writer)
+        };
+        // migrations first, on the writer, so readers open an up-to-date schema
+        if let Some(w) = &writer
+            && let Err(e) = MIGRATOR.run(w).await
+        {
+            w.close().await;
             return Err(map_migrate_err(e));
         }
-        Ok(SqliteStore { pool, keep_alive })
+        let pool = pool_options.connect_with(options).await.map_err(map_err)?;
+        let writer = match writer {
+            Some(w) => w,
+            None => {
+                if let Err(e) = MIGRATOR.run(&pool).await {
+                    pool.close().await;
+                    return Err(map_migrate_err(e));
+                }
+                pool.clone()
+            }
+        };
+        let (plans, queue) = tokio::sync::mpsc::channel(PLAN_BATCH * 4);
+        tokio::spawn(commit_plans(writer.clone(), queue));
+        Ok(SqliteStore {
+            pool,
+            writer,
+            plans,
+            keep_alive,
+        })
     }
 
     /// Closes all connections (checkpointing the WAL). Calls made afterwards
     /// fail with [`StoreError::Unavailable`].
     pub async fn close(&self) {
         self.pool.close().await;
+        self.writer.close().await;
     }
 
     /// The underlying pool, for test-only raw SQL.
@@ -193,10 +235,14 @@ impl SqliteStore {
         &self,
         sql: &'static str,
     ) -> Result<(), StoreError> {
-        let max = self.pool.options().get_max_connections();
         let mut conns = Vec::new();
-        for _ in 0..max {
-            conns.push(self.pool.acquire().await.map_err(map_err)?);
+        for pool in [&self.pool, &self.writer] {
+            for _ in 0..pool.options().get_max_connections() {
+                conns.push(pool.acquire().await.map_err(map_err)?);
+            }
+            if self.keep_alive.is_some() {
+                break; // in memory: one pool serves both
+            }
         }
         for conn in &mut conns {
             sqlx::query(sql)
@@ -205,6 +251,61 @@ impl SqliteStore {
                 .map_err(map_err)?;
         }
         Ok(())
+    }
+}
+
+/// Most plans committed in one transaction.
+const PLAN_BATCH: usize = 128;
+
+/// A plan row waiting for its commit, and where to say how it went.
+struct PlanInsert {
+    id: String,
+    created_at: String,
+    request: String,
+    plan: String,
+    done: tokio::sync::oneshot::Sender<Result<(), StoreError>>,
+}
+
+/// Group commit for plans: every insert waiting when the writer is free goes into one
+/// transaction, so one fsync serves them all instead of one each (plans arrive at
+/// thousands a second; the fsync, not the insert, was the limit). Each caller still
+/// returns only once its row is durable. A duplicate id fails alone (SQLite undoes just
+/// that statement); any other failure fails the whole group, since SQLite may have
+/// rolled the transaction back.
+async fn commit_plans(writer: SqlitePool, mut queue: tokio::sync::mpsc::Receiver<PlanInsert>) {
+    let mut batch = Vec::with_capacity(PLAN_BATCH);
+    while queue.recv_many(&mut batch, PLAN_BATCH).await > 0 {
+        let mut outcomes: Vec<Result<(), StoreError>> = Vec::with_capacity(batch.len());
+        let committed = async {
+            let mut tx = writer.begin().await.map_err(map_err)?;
+            for p in &batch {
+                let r = sqlx::query(
+                    "INSERT INTO plans (id, created_at, request, plan) VALUES ($1, $2, $3, $4)",
+                )
+                .bind(p.id.as_str())
+                .bind(p.created_at.as_str())
+                .bind(p.request.as_str())
+                .bind(p.plan.as_str())
+                .execute(&mut *tx)
+                .await;
+                match r {
+                    Ok(_) => outcomes.push(Ok(())),
+                    Err(e) if is_unique_violation(&e) => {
+                        outcomes.push(Err(map_insert_err(e, "plan", &p.id)))
+                    }
+                    Err(e) => return Err(map_err(e)),
+                }
+            }
+            tx.commit().await.map_err(map_err)
+        }
+        .await;
+        for (i, p) in batch.drain(..).enumerate() {
+            let outcome = match &committed {
+                Ok(()) => outcomes.get(i).cloned().unwrap_or(Ok(())),
+                Err(e) => Err(e.clone()),
+            };
+            let _ = p.done.send(outcome);
+        }
     }
 }
 
@@ -370,22 +471,24 @@ impl RunStore for SqliteStore {
              ON CONFLICT (id) DO UPDATE SET beat_at = excluded.beat_at",
         )
         .bind(now)
-        .execute(&self.pool)
+        .execute(&self.writer)
         .await
         .map_err(map_err)?;
         Ok(())
     }
 
     async fn insert_plan(&self, plan: &PlanRecord) -> Result<(), StoreError> {
-        sqlx::query("INSERT INTO plans (id, created_at, request, plan) VALUES ($1, $2, $3, $4)")
-            .bind(plan.id.as_str())
-            .bind(format_ts(plan.created_at)?)
-            .bind(to_json(&plan.request)?)
-            .bind(to_json(&plan.plan)?)
-            .execute(&self.pool)
-            .await
-            .map_err(|e| map_insert_err(e, "plan", &plan.id))?;
-        Ok(())
+        let (done, outcome) = tokio::sync::oneshot::channel();
+        let row = PlanInsert {
+            id: plan.id.clone(),
+            created_at: format_ts(plan.created_at)?,
+            request: to_json(&plan.request)?,
+            plan: to_json(&plan.plan)?,
+            done,
+        };
+        let closed = || StoreError::Unavailable("the store is closed".to_string());
+        self.plans.send(row).await.map_err(|_| closed())?;
+        outcome.await.map_err(|_| closed())?
     }
 
     async fn get_plan(&self, id: &str) -> Result<Option<PlanRecord>, StoreError> {
@@ -411,7 +514,7 @@ impl RunStore for SqliteStore {
 
         // The counter update comes first so the transaction takes the write
         // lock immediately (and waits for it under the busy timeout).
-        let mut tx = self.pool.begin().await.map_err(map_err)?;
+        let mut tx = self.writer.begin().await.map_err(map_err)?;
         let seq: i64 = sqlx::query_scalar(
             "UPDATE store_counters SET value = value + 1 WHERE name = 'flight_seq' \
              RETURNING value",
@@ -522,7 +625,7 @@ impl RunStore for SqliteStore {
         )
         .bind(id)
         .bind(format_ts(at)?)
-        .execute(&self.pool)
+        .execute(&self.writer)
         .await
         .map_err(map_err)?;
         Ok(result.rows_affected() > 0)
@@ -546,7 +649,7 @@ impl RunStore for SqliteStore {
 
         // The guarded UPDATE comes first: it takes the write lock and decides
         // atomically whether this call is the one that finishes the flight.
-        let mut tx = self.pool.begin().await.map_err(map_err)?;
+        let mut tx = self.writer.begin().await.map_err(map_err)?;
         let updated = sqlx::query(
             "UPDATE flights SET status = $2, finished_at = $3, report = $4, error = $5, \
              telemetry_bytes = $6 WHERE id = $1 AND status IN ('queued', 'running')",
@@ -587,7 +690,7 @@ impl RunStore for SqliteStore {
         )
         .bind(id)
         .bind(format_ts(at)?)
-        .execute(&self.pool)
+        .execute(&self.writer)
         .await
         .map_err(map_err)?;
         Ok(result.rows_affected() > 0)
@@ -605,7 +708,7 @@ impl RunStore for SqliteStore {
     async fn delete_flight(&self, id: &str) -> Result<DeleteOutcome, StoreError> {
         // DELETE first, so the write lock is held while an unsuccessful
         // delete is explained; telemetry goes by ON DELETE CASCADE.
-        let mut tx = self.pool.begin().await.map_err(map_err)?;
+        let mut tx = self.writer.begin().await.map_err(map_err)?;
         let deleted = sqlx::query(
             "DELETE FROM flights WHERE id = $1 AND status IN ('completed', 'failed', 'cancelled')",
         )

@@ -583,6 +583,51 @@ async fn concurrent_writers(store: Store) {
     assert_eq!(get(&store, "c-1").await.status, expected);
 }
 
+fn plan_record(id: &str) -> PlanRecord {
+    PlanRecord {
+        id: id.to_string(),
+        created_at: ts(0),
+        request: json!({ "waypoints": [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]] }),
+        plan: json!({ "id_echo": id }),
+    }
+}
+
+/// Many plans at once (the SQLite store commits them in groups): every one is durable
+/// and readable, and a duplicate id fails alone without taking its group down.
+async fn concurrent_plans(store: Store) {
+    store
+        .insert_plan(&plan_record("p-dup"))
+        .await
+        .expect("first");
+    let mut tasks = tokio::task::JoinSet::new();
+    for i in 0..300 {
+        let store = store.clone();
+        let id = if i % 50 == 7 {
+            "p-dup".to_string()
+        } else {
+            format!("p-{i}")
+        };
+        tasks.spawn(async move { (id.clone(), store.insert_plan(&plan_record(&id)).await) });
+    }
+    let (mut ok, mut dup) = (BTreeSet::new(), 0);
+    while let Some(res) = tasks.join_next().await {
+        match res.expect("task") {
+            (id, Ok(())) => assert!(ok.insert(id)),
+            (id, Err(StoreError::Other(m))) if id == "p-dup" && m.contains("already exists") => {
+                dup += 1
+            }
+            (id, other) => panic!("{id}: {other:?}"),
+        }
+    }
+    assert_eq!((ok.len(), dup), (294, 6));
+    for id in &ok {
+        let got = store.get_plan(id).await.expect("read").expect("stored");
+        assert_eq!(got.plan, json!({ "id_echo": id }));
+    }
+    let first = store.get_plan("p-dup").await.expect("read").expect("kept");
+    assert_eq!(first, plan_record("p-dup"));
+}
+
 /// Stored JSON must come back bit-identical, floats included. With
 /// serde_json's default (fast, best-effort) float parser about one value in
 /// ten of these comes back one ULP off; the crate needs the
@@ -673,6 +718,7 @@ suite!(
     count_by_status,
     ping_ok,
     concurrent_writers,
+    concurrent_plans,
     json_floats_round_trip_exactly,
 );
 
@@ -998,8 +1044,22 @@ async fn sqlite_read_only_then_recovers() {
         res.as_ref().is_err_and(StoreError::is_unavailable),
         "{res:?}"
     );
+    // a group of plan inserts fails as a whole, and none of it is kept
+    let mut tasks = tokio::task::JoinSet::new();
+    for i in 0..20 {
+        let store = store.clone();
+        tasks.spawn(async move { store.insert_plan(&plan_record(&format!("ro-{i}"))).await });
+    }
+    while let Some(res) = tasks.join_next().await {
+        let res = res.expect("task");
+        assert!(
+            res.as_ref().is_err_and(StoreError::is_unavailable),
+            "{res:?}"
+        );
+    }
     // Reads keep working.
     assert_eq!(get(&store, "a").await.status, FlightStatus::Queued);
+    assert_eq!(store.get_plan("ro-0").await.expect("read"), None);
 
     db.store
         .exec_on_every_connection("PRAGMA query_only = OFF")
@@ -1009,6 +1069,10 @@ async fn sqlite_read_only_then_recovers() {
     add(&store, "b", 1).await;
     assert!(store.mark_running("a", ts(3)).await.expect("run"));
     assert_eq!(get(&store, "a").await.attempts, 1);
+    store
+        .insert_plan(&plan_record("ro-0"))
+        .await
+        .expect("plans writable again");
 }
 
 #[tokio::test]
