@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 use time::OffsetDateTime;
-use tokio::sync::{broadcast, mpsc, watch};
+use tokio::sync::{Semaphore, broadcast, mpsc, watch};
 
 /// One accepted flight, ready to fly.
 pub struct Job {
@@ -341,7 +341,12 @@ pub struct JobPool {
     shutdown: watch::Sender<bool>,
     abort: Arc<AtomicBool>,
     tasks: Mutex<Vec<tokio::task::JoinHandle<()>>>,
+    /// Finished flights whose result is being stored (see `Worker::run_job`).
+    storing: Arc<Semaphore>,
 }
+
+/// Finished flights per worker that may wait for the store.
+const STORING_PER_WORKER: usize = 2;
 
 impl JobPool {
     /// Start `config.workers` workers on the current tokio runtime.
@@ -359,6 +364,7 @@ impl JobPool {
             shutdown,
             abort: Arc::new(AtomicBool::new(false)),
             tasks: Mutex::new(Vec::new()),
+            storing: Arc::new(Semaphore::new(config.workers.max(1) * STORING_PER_WORKER)),
         });
         let mut tasks = Vec::new();
         for _ in 0..pool.workers {
@@ -370,6 +376,7 @@ impl JobPool {
                 shutdown: pool.shutdown.subscribe(),
                 abort: pool.abort.clone(),
                 fault: config.fault_hook.clone(),
+                storing: pool.storing.clone(),
             };
             tasks.push(tokio::spawn(w.run()));
         }
@@ -459,6 +466,9 @@ impl JobPool {
         for t in tasks {
             let _ = tokio::time::timeout(Duration::from_secs(2), t).await;
         }
+        // results still on their way to the store
+        let all = (self.workers * STORING_PER_WORKER) as u32;
+        let _ = tokio::time::timeout(Duration::from_secs(2), self.storing.acquire_many(all)).await;
     }
 }
 
@@ -470,6 +480,7 @@ struct Worker {
     shutdown: watch::Receiver<bool>,
     abort: Arc<AtomicBool>,
     fault: Option<FaultHook>,
+    storing: Arc<Semaphore>,
 }
 
 /// How a simulation thread ended.
@@ -546,73 +557,43 @@ impl Worker {
             return;
         };
         let started = now();
-        match self.store.mark_running(&id, started).await {
-            Ok(true) => {}
-            Ok(false) => {
-                // cancelled or finished while queued
-                live.set_status(FlightStatus::Cancelled);
-                let _ = live.tx.send(LiveEvent::Done);
-                self.hub.remove(&id);
-                return;
-            }
-            Err(e) => {
-                // cannot record the start: leave it queued for the next start of the service
-                tracing::warn!(flight = %id, error = %e, "could not mark flight running");
-                self.hub.remove(&id);
-                return;
-            }
-        }
         self.hub.set_running(&id, &live, started);
         self.stats.running.fetch_add(1, Ordering::SeqCst);
-        let t0 = Instant::now();
-        let ran = {
-            let live = live.clone();
-            let abort = self.abort.clone();
-            let fault = self.fault.clone();
-            let handle = tokio::task::spawn_blocking(move || {
-                let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    if let Some(hook) = &fault {
-                        hook(&job.id);
-                    }
-                    live.reserve(expected_frames(&job.spec, &job.plan));
-                    let mut sink = LiveSink {
-                        live: &live,
-                        abort: &abort,
-                        start: Instant::now(),
-                        factor: job.spec.sim.realtime_factor,
-                    };
-                    fly(&job.spec, &job.plan, &mut sink)
-                }));
-                match result {
-                    Ok(Ok(report)) => {
-                        if abort.load(Ordering::SeqCst) && report.outcome == "cancelled" {
-                            Ran::Aborted
-                        } else {
-                            // encoding is CPU work too: keep it off the async threads
-                            let telemetry = live.encode();
-                            let value =
-                                serde_json::to_value(&report).unwrap_or(serde_json::Value::Null);
-                            Ran::Flew(Box::new(report), value, telemetry)
-                        }
-                    }
-                    Ok(Err(e)) => Ran::Error(e.to_string()),
-                    Err(p) => Ran::Panicked(panic_message(&p)),
-                }
-            });
-            match handle.await {
-                Ok(r) => r,
-                Err(e) => Ran::Panicked(e.to_string()),
+        // Record the start while the simulation already runs: a worker that waited for
+        // the write sat idle for it. The result is stored only after the start is, and a
+        // start the store refuses (cancelled while queued) stops the simulation.
+        let mark = async {
+            let marked = self.store.mark_running(&id, started).await;
+            if !matches!(marked, Ok(true)) {
+                live.cancel.store(true, Ordering::SeqCst);
             }
+            marked
         };
+        let t0 = Instant::now();
+        let (marked, ran) = tokio::join!(mark, self.simulate(job, live.clone()));
         self.stats
             .wall_micros
             .fetch_add(t0.elapsed().as_micros() as u64, Ordering::Relaxed);
-        let finish = match ran {
-            Ran::Aborted => {
-                self.stats.running.fetch_sub(1, Ordering::SeqCst);
-                self.hub.remove(&id);
-                return;
+        let end = |status: Option<FlightStatus>| {
+            self.stats.running.fetch_sub(1, Ordering::SeqCst);
+            if let Some(s) = status {
+                live.set_status(s);
+                let _ = live.tx.send(LiveEvent::Done);
             }
+            self.hub.remove(&id);
+        };
+        match marked {
+            Ok(true) => {}
+            // cancelled or finished while queued
+            Ok(false) => return end(Some(FlightStatus::Cancelled)),
+            Err(e) => {
+                // cannot record the start: leave it queued for the next start of the service
+                tracing::warn!(flight = %id, error = %e, "could not mark flight running");
+                return end(None);
+            }
+        }
+        let finish = match ran {
+            Ran::Aborted => return end(None),
             Ran::Flew(report, value, telemetry) => {
                 self.stats
                     .sim_micros
@@ -642,27 +623,81 @@ impl Worker {
                 Finish::Failed { error: msg }
             }
         };
-        let status = finish.status();
-        // the result must reach the store; retry while it is unavailable
-        let mut delay = Duration::from_millis(50);
-        loop {
-            match self.store.finish_flight(&id, finish.clone(), now()).await {
-                Ok(_) => break,
-                Err(e) if e.is_unavailable() && !self.abort.load(Ordering::SeqCst) => {
-                    tracing::warn!(flight = %id, error = %e, "store unavailable; retrying");
-                    tokio::time::sleep(delay).await;
-                    delay = (delay * 2).min(Duration::from_secs(2));
-                }
-                Err(e) => {
-                    tracing::error!(flight = %id, error = %e, "could not store the result; it will be re-run at the next start");
-                    break;
+        // Storing the result overlaps the next simulation; the permits bound how many
+        // finished flights (frames and blob) wait in memory for the store.
+        let Ok(permit) = self.storing.clone().acquire_owned().await else {
+            return end(None);
+        };
+        let (store, hub, stats, abort) = (
+            self.store.clone(),
+            self.hub.clone(),
+            self.stats.clone(),
+            self.abort.clone(),
+        );
+        tokio::spawn(async move {
+            let status = finish.status();
+            // the result must reach the store; retry while it is unavailable
+            let mut delay = Duration::from_millis(50);
+            loop {
+                match store.finish_flight(&id, finish.clone(), now()).await {
+                    Ok(_) => break,
+                    Err(e) if e.is_unavailable() && !abort.load(Ordering::SeqCst) => {
+                        tracing::warn!(flight = %id, error = %e, "store unavailable; retrying");
+                        tokio::time::sleep(delay).await;
+                        delay = (delay * 2).min(Duration::from_secs(2));
+                    }
+                    Err(e) => {
+                        tracing::error!(flight = %id, error = %e, "could not store the result; it will be re-run at the next start");
+                        break;
+                    }
                 }
             }
+            stats.running.fetch_sub(1, Ordering::SeqCst);
+            live.set_status(status);
+            let _ = live.tx.send(LiveEvent::Done);
+            hub.remove(&id);
+            drop(permit);
+        });
+    }
+
+    /// Fly `job` on the blocking pool, recording into `live`, and encode the result there
+    /// too: all of it is CPU work that must stay off the async threads.
+    async fn simulate(&self, job: Job, live: Arc<LiveFlight>) -> Ran {
+        let abort = self.abort.clone();
+        let fault = self.fault.clone();
+        let handle = tokio::task::spawn_blocking(move || {
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                if let Some(hook) = &fault {
+                    hook(&job.id);
+                }
+                live.reserve(expected_frames(&job.spec, &job.plan));
+                let mut sink = LiveSink {
+                    live: &live,
+                    abort: &abort,
+                    start: Instant::now(),
+                    factor: job.spec.sim.realtime_factor,
+                };
+                fly(&job.spec, &job.plan, &mut sink)
+            }));
+            match result {
+                Ok(Ok(report)) => {
+                    if abort.load(Ordering::SeqCst) && report.outcome == "cancelled" {
+                        Ran::Aborted
+                    } else {
+                        let telemetry = live.encode();
+                        let value =
+                            serde_json::to_value(&report).unwrap_or(serde_json::Value::Null);
+                        Ran::Flew(Box::new(report), value, telemetry)
+                    }
+                }
+                Ok(Err(e)) => Ran::Error(e.to_string()),
+                Err(p) => Ran::Panicked(panic_message(&p)),
+            }
+        });
+        match handle.await {
+            Ok(r) => r,
+            Err(e) => Ran::Panicked(e.to_string()),
         }
-        self.stats.running.fetch_sub(1, Ordering::SeqCst);
-        live.set_status(status);
-        let _ = live.tx.send(LiveEvent::Done);
-        self.hub.remove(&id);
     }
 }
 
