@@ -14,6 +14,8 @@
 //! store mostly means a new connect function and `BYTEA` in the schema.
 
 use std::fmt;
+use std::future::Future;
+use std::pin::Pin;
 use std::str::FromStr;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -22,7 +24,7 @@ use sqlx::sqlite::{
     Sqlite, SqliteConnectOptions, SqliteConnection, SqliteJournalMode, SqlitePool,
     SqlitePoolOptions, SqliteRow, SqliteSynchronous,
 };
-use sqlx::{ConnectOptions, Row};
+use sqlx::{ConnectOptions, Connection, Row};
 use time::OffsetDateTime;
 
 use super::{
@@ -69,8 +71,8 @@ pub struct SqliteStore {
     /// steps) instead of queueing, which left the workers idle and stalled requests for
     /// up to half a second. Here writers queue for this connection in order.
     writer: SqlitePool,
-    /// Plan inserts, committed in groups by [`commit_plans`].
-    plans: tokio::sync::mpsc::Sender<PlanInsert>,
+    /// Writes, committed in groups by [`commit_writes`].
+    writes: tokio::sync::mpsc::Sender<WriteOp>,
     keep_alive: Option<Arc<KeepAlive>>,
 }
 
@@ -205,14 +207,57 @@ impl SqliteStore {
                 pool.clone()
             }
         };
-        let (plans, queue) = tokio::sync::mpsc::channel(PLAN_BATCH * 4);
-        tokio::spawn(commit_plans(writer.clone(), queue));
+        let (writes, queue) = tokio::sync::mpsc::channel(WRITE_BATCH * 4);
+        tokio::spawn(commit_writes(writer.clone(), queue));
         Ok(SqliteStore {
             pool,
             writer,
-            plans,
+            writes,
             keep_alive,
         })
+    }
+
+    /// Run `f` on the writer in the next group commit and return its result once the
+    /// group is durable.
+    async fn write<T, F>(&self, f: F) -> Result<T, StoreError>
+    where
+        T: Send + 'static,
+        F: for<'c> FnOnce(&'c mut SqliteConnection) -> WriteFuture<'c, T> + Send + 'static,
+    {
+        let (done, answer) = tokio::sync::oneshot::channel::<Result<T, StoreError>>();
+        let op: WriteOp = Box::new(move |conn| {
+            Box::pin(async move {
+                let conn = match conn {
+                    Ok(c) => c,
+                    Err(e) => {
+                        let _ = done.send(Err(e.clone()));
+                        return Err(e);
+                    }
+                };
+                let ran: Result<T, StoreError> = async {
+                    let mut savepoint = conn.begin().await.map_err(map_err)?;
+                    let value = f(&mut savepoint).await?;
+                    savepoint.commit().await.map_err(map_err)?;
+                    Ok(value)
+                }
+                .await;
+                match ran {
+                    Ok(value) => Ok(Box::new(move |committed: Result<(), StoreError>| {
+                        let _ = done.send(committed.map(|()| value));
+                    }) as Answer),
+                    Err(e) if e.is_unavailable() => {
+                        let _ = done.send(Err(e.clone()));
+                        Err(e)
+                    }
+                    Err(e) => Ok(Box::new(move |committed: Result<(), StoreError>| {
+                        let _ = done.send(committed.and(Err(e)));
+                    }) as Answer),
+                }
+            })
+        });
+        let closed = || StoreError::Unavailable("the store is closed".to_string());
+        self.writes.send(op).await.map_err(|_| closed())?;
+        answer.await.map_err(|_| closed())?
     }
 
     /// Closes all connections (checkpointing the WAL). Calls made afterwards
@@ -254,57 +299,47 @@ impl SqliteStore {
     }
 }
 
-/// Most plans committed in one transaction.
-const PLAN_BATCH: usize = 128;
+/// Most writes committed in one transaction.
+const WRITE_BATCH: usize = 64;
 
-/// A plan row waiting for its commit, and where to say how it went.
-struct PlanInsert {
-    id: String,
-    created_at: String,
-    request: String,
-    plan: String,
-    done: tokio::sync::oneshot::Sender<Result<(), StoreError>>,
-}
+/// How a write that ran in a group is answered once the group's commit is known.
+type Answer = Box<dyn FnOnce(Result<(), StoreError>) + Send>;
+/// A future borrowing the writer's connection.
+type WriteFuture<'c, T> = Pin<Box<dyn Future<Output = Result<T, StoreError>> + Send + 'c>>;
+/// One queued write. It gets the connection, inside the group's transaction, or the
+/// error that ended the group before its turn, which it passes on to its caller.
+type WriteOp = Box<
+    dyn for<'c> FnOnce(Result<&'c mut SqliteConnection, StoreError>) -> WriteFuture<'c, Answer>
+        + Send,
+>;
 
-/// Group commit for plans: every insert waiting when the writer is free goes into one
-/// transaction, so one fsync serves them all instead of one each (plans arrive at
-/// thousands a second; the fsync, not the insert, was the limit). Each caller still
-/// returns only once its row is durable. A duplicate id fails alone (SQLite undoes just
-/// that statement); any other failure fails the whole group, since SQLite may have
-/// rolled the transaction back.
-async fn commit_plans(writer: SqlitePool, mut queue: tokio::sync::mpsc::Receiver<PlanInsert>) {
-    let mut batch = Vec::with_capacity(PLAN_BATCH);
-    while queue.recv_many(&mut batch, PLAN_BATCH).await > 0 {
-        let mut outcomes: Vec<Result<(), StoreError>> = Vec::with_capacity(batch.len());
+/// Group commit: every write waiting when the writer is free runs in one transaction,
+/// so one fsync serves them all instead of one each. Writes arrive at thousands a second
+/// (plans; a flight's insert, start and result); the commit, not the statements, was the
+/// limit, and a worker waited up to 15 ms for its turn. Each caller still returns only
+/// once its write is durable. Each write runs in a savepoint, so one that fails on its
+/// own (a duplicate id) is undone alone; a failure of the database itself (full, read
+/// only, I/O) fails the whole group, since SQLite may have rolled it back.
+async fn commit_writes(writer: SqlitePool, mut queue: tokio::sync::mpsc::Receiver<WriteOp>) {
+    let mut batch: Vec<WriteOp> = Vec::with_capacity(WRITE_BATCH);
+    while queue.recv_many(&mut batch, WRITE_BATCH).await > 0 {
+        let mut ops = batch.drain(..);
+        let mut answers: Vec<Answer> = Vec::with_capacity(WRITE_BATCH);
         let committed = async {
             let mut tx = writer.begin().await.map_err(map_err)?;
-            for p in &batch {
-                let r = sqlx::query(
-                    "INSERT INTO plans (id, created_at, request, plan) VALUES ($1, $2, $3, $4)",
-                )
-                .bind(p.id.as_str())
-                .bind(p.created_at.as_str())
-                .bind(p.request.as_str())
-                .bind(p.plan.as_str())
-                .execute(&mut *tx)
-                .await;
-                match r {
-                    Ok(_) => outcomes.push(Ok(())),
-                    Err(e) if is_unique_violation(&e) => {
-                        outcomes.push(Err(map_insert_err(e, "plan", &p.id)))
-                    }
-                    Err(e) => return Err(map_err(e)),
-                }
+            for op in ops.by_ref() {
+                answers.push(op(Ok(&mut *tx)).await?);
             }
             tx.commit().await.map_err(map_err)
         }
         .await;
-        for (i, p) in batch.drain(..).enumerate() {
-            let outcome = match &committed {
-                Ok(()) => outcomes.get(i).cloned().unwrap_or(Ok(())),
-                Err(e) => Err(e.clone()),
-            };
-            let _ = p.done.send(outcome);
+        if let Err(e) = &committed {
+            for op in ops {
+                let _ = op(Err(e.clone())).await;
+            }
+        }
+        for answer in answers {
+            answer(committed.clone());
         }
     }
 }
@@ -466,29 +501,42 @@ fn flight_from_row(row: &SqliteRow) -> Result<FlightRecord, StoreError> {
 impl RunStore for SqliteStore {
     async fn ping(&self) -> Result<(), StoreError> {
         let now = format_ts(OffsetDateTime::now_utc())?;
-        sqlx::query(
-            "INSERT INTO store_heartbeat (id, beat_at) VALUES (1, $1) \
-             ON CONFLICT (id) DO UPDATE SET beat_at = excluded.beat_at",
-        )
-        .bind(now)
-        .execute(&self.writer)
+        self.write(move |c| {
+            Box::pin(async move {
+                sqlx::query(
+                    "INSERT INTO store_heartbeat (id, beat_at) VALUES (1, $1) \
+                     ON CONFLICT (id) DO UPDATE SET beat_at = excluded.beat_at",
+                )
+                .bind(now)
+                .execute(c)
+                .await
+                .map_err(map_err)?;
+                Ok(())
+            })
+        })
         .await
-        .map_err(map_err)?;
-        Ok(())
     }
 
     async fn insert_plan(&self, plan: &PlanRecord) -> Result<(), StoreError> {
-        let (done, outcome) = tokio::sync::oneshot::channel();
-        let row = PlanInsert {
-            id: plan.id.clone(),
-            created_at: format_ts(plan.created_at)?,
-            request: to_json(&plan.request)?,
-            plan: to_json(&plan.plan)?,
-            done,
-        };
-        let closed = || StoreError::Unavailable("the store is closed".to_string());
-        self.plans.send(row).await.map_err(|_| closed())?;
-        outcome.await.map_err(|_| closed())?
+        let id = plan.id.clone();
+        let created_at = format_ts(plan.created_at)?;
+        let (request, body) = (to_json(&plan.request)?, to_json(&plan.plan)?);
+        self.write(move |c| {
+            Box::pin(async move {
+                sqlx::query(
+                    "INSERT INTO plans (id, created_at, request, plan) VALUES ($1, $2, $3, $4)",
+                )
+                .bind(id.as_str())
+                .bind(created_at)
+                .bind(request)
+                .bind(body)
+                .execute(c)
+                .await
+                .map_err(|e| map_insert_err(e, "plan", &id))?;
+                Ok(())
+            })
+        })
+        .await
     }
 
     async fn get_plan(&self, id: &str) -> Result<Option<PlanRecord>, StoreError> {
@@ -512,29 +560,35 @@ impl RunStore for SqliteStore {
         let created_at = format_ts(flight.created_at)?;
         let request = to_json(&flight.request)?;
 
-        // The counter update comes first so the transaction takes the write
-        // lock immediately (and waits for it under the busy timeout).
-        let mut tx = self.writer.begin().await.map_err(map_err)?;
-        let seq: i64 = sqlx::query_scalar(
-            "UPDATE store_counters SET value = value + 1 WHERE name = 'flight_seq' \
-             RETURNING value",
-        )
-        .fetch_optional(&mut *tx)
-        .await
-        .map_err(map_err)?
-        .ok_or_else(|| StoreError::Corrupt("the flight_seq counter row is missing".to_string()))?;
-        sqlx::query(
-            "INSERT INTO flights (id, seq, status, created_at, request, attempts) \
-             VALUES ($1, $2, 'queued', $3, $4, 0)",
-        )
-        .bind(flight.id.as_str())
-        .bind(seq)
-        .bind(created_at)
-        .bind(request)
-        .execute(&mut *tx)
-        .await
-        .map_err(|e| map_insert_err(e, "flight", &flight.id))?;
-        tx.commit().await.map_err(map_err)?;
+        let id = flight.id.clone();
+        let seq = self
+            .write(move |c| {
+                Box::pin(async move {
+                    let seq: i64 = sqlx::query_scalar(
+                        "UPDATE store_counters SET value = value + 1 \
+                         WHERE name = 'flight_seq' RETURNING value",
+                    )
+                    .fetch_optional(&mut *c)
+                    .await
+                    .map_err(map_err)?
+                    .ok_or_else(|| {
+                        StoreError::Corrupt("the flight_seq counter row is missing".to_string())
+                    })?;
+                    sqlx::query(
+                        "INSERT INTO flights (id, seq, status, created_at, request, attempts) \
+                         VALUES ($1, $2, 'queued', $3, $4, 0)",
+                    )
+                    .bind(id.as_str())
+                    .bind(seq)
+                    .bind(created_at)
+                    .bind(request)
+                    .execute(&mut *c)
+                    .await
+                    .map_err(|e| map_insert_err(e, "flight", &id))?;
+                    Ok(seq)
+                })
+            })
+            .await?;
 
         Ok(FlightRecord {
             id: flight.id.clone(),
@@ -619,16 +673,22 @@ impl RunStore for SqliteStore {
     }
 
     async fn mark_running(&self, id: &str, at: OffsetDateTime) -> Result<bool, StoreError> {
-        let result = sqlx::query(
-            "UPDATE flights SET status = 'running', started_at = $2, attempts = attempts + 1 \
-             WHERE id = $1 AND status IN ('queued', 'running')",
-        )
-        .bind(id)
-        .bind(format_ts(at)?)
-        .execute(&self.writer)
+        let (id, at) = (id.to_string(), format_ts(at)?);
+        self.write(move |c| {
+            Box::pin(async move {
+                let result = sqlx::query(
+                    "UPDATE flights SET status = 'running', started_at = $2, \
+                     attempts = attempts + 1 WHERE id = $1 AND status IN ('queued', 'running')",
+                )
+                .bind(id)
+                .bind(at)
+                .execute(c)
+                .await
+                .map_err(map_err)?;
+                Ok(result.rows_affected() > 0)
+            })
+        })
         .await
-        .map_err(map_err)?;
-        Ok(result.rows_affected() > 0)
     }
 
     async fn finish_flight(
@@ -647,53 +707,62 @@ impl RunStore for SqliteStore {
         let telemetry_bytes = telemetry.as_deref().map(blob_len).transpose()?;
         let finished_at = format_ts(at)?;
 
-        // The guarded UPDATE comes first: it takes the write lock and decides
-        // atomically whether this call is the one that finishes the flight.
-        let mut tx = self.writer.begin().await.map_err(map_err)?;
-        let updated = sqlx::query(
-            "UPDATE flights SET status = $2, finished_at = $3, report = $4, error = $5, \
-             telemetry_bytes = $6 WHERE id = $1 AND status IN ('queued', 'running')",
-        )
-        .bind(id)
-        .bind(status.as_str())
-        .bind(finished_at)
-        .bind(report)
-        .bind(error)
-        .bind(telemetry_bytes)
-        .execute(&mut *tx)
+        let id = id.to_string();
+        // The guarded UPDATE decides whether this call is the one that finishes the
+        // flight; the telemetry is written only if it is.
+        self.write(move |c| {
+            Box::pin(async move {
+                let updated = sqlx::query(
+                    "UPDATE flights SET status = $2, finished_at = $3, report = $4, error = $5, \
+                     telemetry_bytes = $6 WHERE id = $1 AND status IN ('queued', 'running')",
+                )
+                .bind(id.as_str())
+                .bind(status.as_str())
+                .bind(finished_at)
+                .bind(report)
+                .bind(error)
+                .bind(telemetry_bytes)
+                .execute(&mut *c)
+                .await
+                .map_err(map_err)?
+                .rows_affected();
+                if updated == 0 {
+                    return Ok(false);
+                }
+                if let Some(data) = telemetry {
+                    sqlx::query(
+                        "INSERT INTO flight_telemetry (flight_id, data) VALUES ($1, $2) \
+                         ON CONFLICT (flight_id) DO UPDATE SET data = excluded.data",
+                    )
+                    .bind(id.as_str())
+                    .bind(data)
+                    .execute(&mut *c)
+                    .await
+                    .map_err(map_err)?;
+                }
+                Ok(true)
+            })
+        })
         .await
-        .map_err(map_err)?
-        .rows_affected();
-        if updated == 0 {
-            tx.rollback().await.map_err(map_err)?;
-            return Ok(false);
-        }
-        if let Some(data) = telemetry {
-            sqlx::query(
-                "INSERT INTO flight_telemetry (flight_id, data) VALUES ($1, $2) \
-                 ON CONFLICT (flight_id) DO UPDATE SET data = excluded.data",
-            )
-            .bind(id)
-            .bind(data)
-            .execute(&mut *tx)
-            .await
-            .map_err(map_err)?;
-        }
-        tx.commit().await.map_err(map_err)?;
-        Ok(true)
     }
 
     async fn cancel_queued(&self, id: &str, at: OffsetDateTime) -> Result<bool, StoreError> {
-        let result = sqlx::query(
-            "UPDATE flights SET status = 'cancelled', finished_at = $2 \
-             WHERE id = $1 AND status = 'queued'",
-        )
-        .bind(id)
-        .bind(format_ts(at)?)
-        .execute(&self.writer)
+        let (id, at) = (id.to_string(), format_ts(at)?);
+        self.write(move |c| {
+            Box::pin(async move {
+                let result = sqlx::query(
+                    "UPDATE flights SET status = 'cancelled', finished_at = $2 \
+                     WHERE id = $1 AND status = 'queued'",
+                )
+                .bind(id)
+                .bind(at)
+                .execute(c)
+                .await
+                .map_err(map_err)?;
+                Ok(result.rows_affected() > 0)
+            })
+        })
         .await
-        .map_err(map_err)?;
-        Ok(result.rows_affected() > 0)
     }
 
     async fn get_telemetry(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError> {
@@ -706,33 +775,36 @@ impl RunStore for SqliteStore {
     }
 
     async fn delete_flight(&self, id: &str) -> Result<DeleteOutcome, StoreError> {
-        // DELETE first, so the write lock is held while an unsuccessful
-        // delete is explained; telemetry goes by ON DELETE CASCADE.
-        let mut tx = self.writer.begin().await.map_err(map_err)?;
-        let deleted = sqlx::query(
-            "DELETE FROM flights WHERE id = $1 AND status IN ('completed', 'failed', 'cancelled')",
-        )
-        .bind(id)
-        .execute(&mut *tx)
-        .await
-        .map_err(map_err)?
-        .rows_affected();
-        if deleted > 0 {
-            tx.commit().await.map_err(map_err)?;
-            return Ok(DeleteOutcome::Deleted);
-        }
-        let exists = sqlx::query("SELECT status FROM flights WHERE id = $1")
-            .bind(id)
-            .fetch_optional(&mut *tx)
-            .await
-            .map_err(map_err)?
-            .is_some();
-        tx.rollback().await.map_err(map_err)?;
-        Ok(if exists {
-            DeleteOutcome::NotFinished
-        } else {
-            DeleteOutcome::NotFound
+        // telemetry goes by ON DELETE CASCADE
+        let id = id.to_string();
+        self.write(move |c| {
+            Box::pin(async move {
+                let deleted = sqlx::query(
+                    "DELETE FROM flights WHERE id = $1 \
+                     AND status IN ('completed', 'failed', 'cancelled')",
+                )
+                .bind(id.as_str())
+                .execute(&mut *c)
+                .await
+                .map_err(map_err)?
+                .rows_affected();
+                if deleted > 0 {
+                    return Ok(DeleteOutcome::Deleted);
+                }
+                let exists = sqlx::query("SELECT status FROM flights WHERE id = $1")
+                    .bind(id.as_str())
+                    .fetch_optional(&mut *c)
+                    .await
+                    .map_err(map_err)?
+                    .is_some();
+                Ok(if exists {
+                    DeleteOutcome::NotFinished
+                } else {
+                    DeleteOutcome::NotFound
+                })
+            })
         })
+        .await
     }
 
     async fn unfinished_flights(&self) -> Result<Vec<FlightRecord>, StoreError> {

@@ -1325,3 +1325,35 @@ async fn sqlite_accepted_flight_survives_kill_9() {
     assert_eq!(unfinished[0].status, FlightStatus::Running);
     assert_eq!(unfinished[0].attempts, 1);
 }
+
+/// In a group commit each write runs in a savepoint: a duplicate flight id fails alone,
+/// and its counter increment is undone with it, so the others' `seq` stay contiguous.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn sqlite_group_commit_undoes_a_failed_write_alone() {
+    let db = TempDb::new().await;
+    let store: Store = Arc::new(db.store.clone());
+    let first = add(&store, "dup", 0).await;
+    let mut tasks = tokio::task::JoinSet::new();
+    for i in 0..50 {
+        let store = store.clone();
+        let id = if i % 10 == 3 {
+            "dup".to_string()
+        } else {
+            format!("g-{i}")
+        };
+        tasks.spawn(async move { store.insert_flight(&new_flight(&id, i)).await });
+    }
+    let (mut seqs, mut dups) = (BTreeSet::new(), 0);
+    while let Some(res) = tasks.join_next().await {
+        match res.expect("task") {
+            Ok(rec) => assert!(seqs.insert(rec.seq)),
+            Err(StoreError::Other(m)) if m.contains("already exists") => dups += 1,
+            Err(e) => panic!("{e:?}"),
+        }
+    }
+    assert_eq!(dups, 5);
+    let expected: BTreeSet<i64> = (first.seq + 1..=first.seq + 45).collect();
+    assert_eq!(seqs, expected);
+    assert_eq!(get(&store, "dup").await.created_at, first.created_at);
+    db.store.close().await;
+}
