@@ -8,7 +8,7 @@
 
 use crate::flight::{FlightReport, FlightSpec, Frame, TelemetrySink, fly};
 use crate::planner::Plan;
-use crate::store::{Finish, FlightStatus, RunStore};
+use crate::store::{Finish, FlightStatus, RunStore, StoreError};
 use std::collections::HashMap;
 use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
@@ -559,47 +559,33 @@ impl Worker {
         let started = now();
         self.hub.set_running(&id, &live, started);
         self.stats.running.fetch_add(1, Ordering::SeqCst);
-        // Record the start while the simulation already runs: a worker that waited for
-        // the write sat idle for it. The result is stored only after the start is, and a
-        // start the store refuses (cancelled while queued) stops the simulation.
-        let mark = async {
-            let marked = self.store.mark_running(&id, started).await;
-            if !matches!(marked, Ok(true)) {
-                live.cancel.store(true, Ordering::SeqCst);
-            }
-            marked
+        // The worker only simulates. Recording the start runs alongside (a worker that
+        // waited for the write sat idle for it), and a start the store refuses (cancelled
+        // while queued) stops the simulation. Storing the result is a task of its own
+        // that first waits for the start to be recorded, so the two land in order.
+        let mark = {
+            let (store, live, id) = (self.store.clone(), live.clone(), id.clone());
+            tokio::spawn(async move {
+                let marked = store.mark_running(&id, started).await;
+                if !matches!(marked, Ok(true)) {
+                    live.cancel.store(true, Ordering::SeqCst);
+                }
+                marked
+            })
         };
         let t0 = Instant::now();
-        let (marked, ran) = tokio::join!(mark, self.simulate(job, live.clone()));
+        let ran = self.simulate(job, live.clone()).await;
         self.stats
             .wall_micros
             .fetch_add(t0.elapsed().as_micros() as u64, Ordering::Relaxed);
-        let end = |status: Option<FlightStatus>| {
-            self.stats.running.fetch_sub(1, Ordering::SeqCst);
-            if let Some(s) = status {
-                live.set_status(s);
-                let _ = live.tx.send(LiveEvent::Done);
-            }
-            self.hub.remove(&id);
-        };
-        match marked {
-            Ok(true) => {}
-            // cancelled or finished while queued
-            Ok(false) => return end(Some(FlightStatus::Cancelled)),
-            Err(e) => {
-                // cannot record the start: leave it queued for the next start of the service
-                tracing::warn!(flight = %id, error = %e, "could not mark flight running");
-                return end(None);
-            }
-        }
         let finish = match ran {
-            Ran::Aborted => return end(None),
+            Ran::Aborted => None,
             Ran::Flew(report, value, telemetry) => {
                 self.stats
                     .sim_micros
                     .fetch_add((report.sim_time_s * 1e6) as u64, Ordering::Relaxed);
                 self.stats.flown.fetch_add(1, Ordering::Relaxed);
-                if report.outcome == "cancelled" {
+                Some(if report.outcome == "cancelled" {
                     Finish::Cancelled {
                         report: Some(value),
                         telemetry: Some(telemetry),
@@ -609,25 +595,22 @@ impl Worker {
                         report: value,
                         telemetry,
                     }
-                }
+                })
             }
             Ran::Panicked(msg) => {
                 self.stats.failed.fetch_add(1, Ordering::Relaxed);
                 tracing::error!(flight = %id, panic = %msg, "simulation panicked");
-                Finish::Failed {
+                Some(Finish::Failed {
                     error: format!("internal error: the simulation panicked: {msg}"),
-                }
+                })
             }
             Ran::Error(msg) => {
                 self.stats.failed.fetch_add(1, Ordering::Relaxed);
-                Finish::Failed { error: msg }
+                Some(Finish::Failed { error: msg })
             }
         };
-        // Storing the result overlaps the next simulation; the permits bound how many
-        // finished flights (frames and blob) wait in memory for the store.
-        let Ok(permit) = self.storing.clone().acquire_owned().await else {
-            return end(None);
-        };
+        // the permits bound how many finished flights (frames and blob) wait in memory
+        let permit = self.storing.clone().acquire_owned().await.ok();
         let (store, hub, stats, abort) = (
             self.store.clone(),
             self.hub.clone(),
@@ -635,6 +618,29 @@ impl Worker {
             self.abort.clone(),
         );
         tokio::spawn(async move {
+            let end = |status: Option<FlightStatus>| {
+                stats.running.fetch_sub(1, Ordering::SeqCst);
+                if let Some(s) = status {
+                    live.set_status(s);
+                    let _ = live.tx.send(LiveEvent::Done);
+                }
+                hub.remove(&id);
+            };
+            let marked = mark
+                .await
+                .unwrap_or_else(|e| Err(StoreError::Other(e.to_string())));
+            let finish = match (marked, finish) {
+                (_, None) => return end(None),
+                (Ok(true), Some(f)) if permit.is_some() => f,
+                (Ok(true), Some(_)) => return end(None),
+                // cancelled or finished while queued
+                (Ok(false), _) => return end(Some(FlightStatus::Cancelled)),
+                (Err(e), _) => {
+                    // cannot record the start: leave it queued for the next start
+                    tracing::warn!(flight = %id, error = %e, "could not mark flight running");
+                    return end(None);
+                }
+            };
             let status = finish.status();
             // the result must reach the store; retry while it is unavailable
             let mut delay = Duration::from_millis(50);
@@ -652,10 +658,7 @@ impl Worker {
                     }
                 }
             }
-            stats.running.fetch_sub(1, Ordering::SeqCst);
-            live.set_status(status);
-            let _ = live.tx.send(LiveEvent::Done);
-            hub.remove(&id);
+            end(Some(status));
             drop(permit);
         });
     }
