@@ -3,7 +3,7 @@
 //!
 //! This module reads the wall clock; the numerical modules it drives do not.
 
-use crate::flight::{Discard, FlightDocument, FlightSpec, Frame, fly, plan_flight, plan_waypoints};
+use crate::flight::{FlightDocument, FlightSpec, Frame, fly, plan_flight, plan_waypoints};
 use crate::model::VehicleParams;
 use crate::planner::{PlannerOptions, Waypoint};
 use nalgebra::Vector3;
@@ -81,7 +81,7 @@ pub struct FlightFigure {
     pub realtime_factor_one_core: f64,
     /// Threads used for the all-core figure.
     pub threads: usize,
-    /// Flights per second with every thread flying.
+    /// Flights per second with every thread flying, each recording its frames.
     pub flights_per_s_all_cores: f64,
     /// Frames recorded by one flight (100 Hz).
     pub frames: usize,
@@ -160,8 +160,10 @@ pub fn run(quick: bool) -> BenchReport {
         for _ in 0..threads {
             s.spawn(|| {
                 for _ in 0..per_thread {
-                    let r = fly(&spec, &plan, &mut Discard);
-                    std::hint::black_box(&r);
+                    // frames recorded as in the one-core figure and in the service
+                    let mut frames: Vec<Frame> = Vec::with_capacity(1300);
+                    let r = fly(&spec, &plan, &mut frames);
+                    std::hint::black_box((&r, &frames));
                 }
             });
         }
