@@ -135,24 +135,36 @@ const BLOB_MAGIC: &[u8; 4] = b"QFT1";
 /// so the zeros sit together, then LZ4. Fast enough to run after every flight.
 pub fn encode_frames(frames: &[Frame]) -> Vec<u8> {
     let n = frames.len();
-    let values: Vec<[f64; FRAME_VALUES]> = frames.iter().map(Frame::to_values).collect();
+    // one pass over the frames, writing each value's eight bytes into its column's planes
+    // (288 output streams, which fit in L1), with no intermediate copy of the values
     let mut raw = vec![0u8; n * FRAME_VALUES * 8];
-    for col in 0..FRAME_VALUES {
-        let base = col * n * 8;
-        let mut prev = 0u64;
-        for (row, v) in values.iter().enumerate() {
-            let bits = v[col].to_bits();
-            let bytes = (bits ^ prev).to_le_bytes();
-            prev = bits;
+    let mut prev = [0u64; FRAME_VALUES];
+    for (row, f) in frames.iter().enumerate() {
+        for (col, v) in f.to_values().iter().enumerate() {
+            let bits = v.to_bits();
+            let bytes = (bits ^ prev[col]).to_le_bytes();
+            prev[col] = bits;
+            let base = col * n * 8 + row;
             for (plane, b) in bytes.iter().enumerate() {
-                raw[base + plane * n + row] = *b;
+                raw[base + plane * n] = *b;
             }
         }
     }
-    let mut out = Vec::with_capacity(raw.len() / 2 + 16);
-    out.extend_from_slice(BLOB_MAGIC);
-    out.extend_from_slice(&(n as u64).to_le_bytes());
-    out.extend_from_slice(&lz4_flex::compress_prepend_size(&raw));
+    // the layout of `lz4_flex::compress_prepend_size` (u32 LE size, then the block),
+    // compressed straight into the blob instead of into a buffer copied afterwards
+    let head = BLOB_MAGIC.len() + 8 + 4;
+    let mut out = vec![0u8; head + lz4_flex::block::get_maximum_output_size(raw.len())];
+    out[..4].copy_from_slice(BLOB_MAGIC);
+    out[4..12].copy_from_slice(&(n as u64).to_le_bytes());
+    out[12..16].copy_from_slice(&(raw.len() as u32).to_le_bytes());
+    match lz4_flex::block::compress_into(&raw, &mut out[head..]) {
+        Ok(len) => out.truncate(head + len),
+        // the output is sized for the worst case, so this does not happen; stay correct
+        Err(_) => {
+            out.truncate(12);
+            out.extend_from_slice(&lz4_flex::compress_prepend_size(&raw));
+        }
+    }
     out
 }
 
