@@ -35,6 +35,8 @@ use super::{
 /// How long a statement waits for a competing writer before failing with
 /// `SQLITE_BUSY` (reported as [`StoreError::Unavailable`]).
 const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
+/// Page size of new database files (bytes).
+const PAGE_SIZE: u32 = 16_384;
 /// How long a call waits for a free pooled connection.
 const ACQUIRE_TIMEOUT: Duration = Duration::from_secs(10);
 /// Pool size for file databases. SQLite has a single writer; a few
@@ -167,7 +169,12 @@ impl SqliteStore {
             });
             (pool_options, options, Some(keep_alive))
         } else {
+            // 16 KiB pages for new files: a flight's telemetry blob (~250 KB) spans 16
+            // overflow pages instead of 60, each its own WAL frame and write; measured
+            // ~5 % less server CPU per flight and ~10 % more plans/s than 4 KiB, and no
+            // gain from 64 KiB. An existing file keeps its page size.
             let options = options
+                .page_size(PAGE_SIZE)
                 .journal_mode(SqliteJournalMode::Wal)
                 .synchronous(SqliteSynchronous::Full);
             let pool_options = SqlitePoolOptions::new()

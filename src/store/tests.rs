@@ -913,6 +913,43 @@ async fn sqlite_pragmas_applied() {
         .await
         .expect("foreign_keys");
     assert_eq!(fk, 1);
+    let page: i64 = sqlx::query_scalar("PRAGMA page_size")
+        .fetch_one(db.store.pool())
+        .await
+        .expect("page_size");
+    assert_eq!(page, 16_384);
+}
+
+/// A database file made with SQLite's default 4 KiB pages (an older store) opens and
+/// works as it is: the page size of an existing file does not change.
+#[tokio::test]
+async fn sqlite_existing_file_keeps_its_page_size() {
+    use sqlx::{ConnectOptions, Executor};
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("old.db");
+    let mut conn = sqlx::sqlite::SqliteConnectOptions::new()
+        .filename(&path)
+        .create_if_missing(true)
+        .page_size(4096)
+        .connect()
+        .await
+        .expect("create old file");
+    conn.execute("CREATE TABLE before_store (x INTEGER)")
+        .await
+        .expect("write a page");
+    drop(conn);
+    let store = SqliteStore::connect(&format!("sqlite://{}", path.display()))
+        .await
+        .expect("open old file");
+    let page: i64 = sqlx::query_scalar("PRAGMA page_size")
+        .fetch_one(store.pool())
+        .await
+        .expect("page_size");
+    assert_eq!(page, 4096);
+    let shared: Store = Arc::new(store.clone());
+    add(&shared, "old-1", 0).await;
+    assert_eq!(get(&shared, "old-1").await.status, FlightStatus::Queued);
+    store.close().await;
 }
 
 #[tokio::test]
