@@ -73,6 +73,11 @@ enum Cmd {
         /// Concurrent submitters.
         #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=1024))]
         concurrency: u32,
+        /// Most flights accepted and not yet seen finished; 0 = no limit. Below the
+        /// service's queue capacity (256 by default) the queue never fills, so no
+        /// submitter sleeps out a 503's Retry-After while the workers run dry.
+        #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=100_000))]
+        window: u32,
         /// Give up after this many seconds.
         #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u64).range(1..=3600))]
         timeout_s: u64,
@@ -154,9 +159,17 @@ async fn main() {
             base,
             count,
             concurrency,
+            window,
             timeout_s,
         } => match loopback_base(&base) {
-            Ok(b) => flights(b, count as usize, concurrency as usize, timeout_s).await,
+            Ok(b) => {
+                let shape = Shape {
+                    count: count as usize,
+                    concurrency: concurrency as usize,
+                    window: window as usize,
+                };
+                flights(b, shape, timeout_s).await
+            }
             Err(e) => Err(e),
         },
         Cmd::Plans {
@@ -309,7 +322,26 @@ async fn submit(
 }
 
 /// `flights`: N unpaced 10-s flights from C submitters, end to end.
-async fn flights(base: Url, count: usize, concurrency: usize, timeout_s: u64) -> Res<Value> {
+/// How the `flights` measurement submits.
+struct Shape {
+    count: usize,
+    concurrency: usize,
+    /// Most accepted flights not yet seen finished (0: no limit).
+    window: usize,
+}
+
+async fn flights(base: Url, shape: Shape, timeout_s: u64) -> Res<Value> {
+    let Shape {
+        count,
+        concurrency,
+        window,
+    } = shape;
+    // one permit per flight that may be outstanding; the completion walker returns them
+    let outstanding = Arc::new(tokio::sync::Semaphore::new(if window == 0 {
+        tokio::sync::Semaphore::MAX_PERMITS
+    } else {
+        window
+    }));
     let http = client(concurrency + 1)?;
     let url = endpoint(&base, "/v1/flights")?;
     let doc = Arc::new(ten_second_flight(0.0));
@@ -322,19 +354,24 @@ async fn flights(base: Url, count: usize, concurrency: usize, timeout_s: u64) ->
     let t0 = Instant::now();
     let mut tasks = Vec::new();
     for _ in 0..concurrency {
-        let (http, url, doc, next, accepted, submitting) = (
+        let (http, url, doc, next, accepted, submitting, outstanding) = (
             http.clone(),
             url.clone(),
             doc.clone(),
             next.clone(),
             accepted.clone(),
             submitting.clone(),
+            outstanding.clone(),
         );
         tasks.push(tokio::spawn(async move {
             let mut stats = SubmitStats::default();
             while next.fetch_add(1, Ordering::SeqCst) < count && Instant::now() < deadline {
+                let Ok(permit) = outstanding.acquire().await else {
+                    break;
+                };
                 match submit(&http, &url, &doc, deadline, &mut stats).await {
                     Ok(id) => {
+                        permit.forget(); // returned by the walker when it sees this finish
                         accepted.lock().await.push(id.clone());
                         stats.last_accept = Some(Instant::now());
                         stats.ids.push(id);
@@ -382,6 +419,7 @@ async fn flights(base: Url, count: usize, concurrency: usize, timeout_s: u64) ->
                 last_completion = Instant::now();
                 finished.push(v);
                 idx += 1;
+                outstanding.add_permits(1);
             }
             Err(e) => {
                 if poll_errors.len() < 20 {
@@ -456,6 +494,7 @@ async fn flights(base: Url, count: usize, concurrency: usize, timeout_s: u64) ->
         "complete": complete,
         "count": count,
         "concurrency": concurrency,
+        "window": window,
         "submitted": submitted,
         "finished": finished.len(),
         "by_status": by_status,
