@@ -3,8 +3,10 @@
 //!
 //! Simulations are CPU-bound and run on tokio's blocking pool (`spawn_blocking`), never on
 //! the async executor's threads, so HTTP stays responsive with every worker busy. Each
-//! worker is an async task that takes a job, marks it running, flies it on a blocking
-//! thread and records the result; at most `workers` simulations run at once.
+//! worker is an async task that takes a job and flies it on a blocking thread; recording
+//! the start (alongside the flight) and storing the result (afterwards, bounded to two
+//! per worker) are tasks of their own, so a worker never waits for the store. At most
+//! `workers` simulations run at once.
 
 use crate::flight::{FlightReport, FlightSpec, Frame, TelemetrySink, fly};
 use crate::planner::Plan;

@@ -4,10 +4,12 @@
 //! commit is fsynced to the WAL before the call returns. `NORMAL` would
 //! already survive a `kill -9` of the process in WAL mode (the committed frames
 //! are in the OS page cache), but it can lose the most recent commits on power
-//! loss or an OS crash. An accepted flight is a promise to the client, and the
-//! write rate of this service is a handful of commits per flight, so the cost
-//! of one fsync per commit is accepted in exchange for "durable on return"
-//! without qualification.
+//! loss or an OS crash. An accepted flight is a promise to the client, so every
+//! write is durable before its call returns, without qualification. The cost is
+//! kept down by group commit: all writes go through one connection, and those
+//! waiting while it is busy share the next transaction and its one fsync (see
+//! `commit_writes`). Reads use a pool of other connections and, under WAL, never
+//! wait for the writer.
 //!
 //! All SQL sticks to statements PostgreSQL also understands (`$n`
 //! placeholders, `RETURNING`, `ON CONFLICT ... DO UPDATE`), so porting the
