@@ -269,6 +269,29 @@ impl SqliteStore {
         answer.await.map_err(|_| closed())?
     }
 
+    /// Run an `UPDATE` of one flight (`$1` its id, `$2` a timestamp) whose `WHERE`
+    /// says in which states it applies; true if it did.
+    async fn guarded_update(
+        &self,
+        sql: &'static str,
+        id: &str,
+        at: OffsetDateTime,
+    ) -> Result<bool, StoreError> {
+        let (id, at) = (id.to_string(), format_ts(at)?);
+        self.write(move |c| {
+            Box::pin(async move {
+                let result = sqlx::query(sql)
+                    .bind(id)
+                    .bind(at)
+                    .execute(c)
+                    .await
+                    .map_err(map_err)?;
+                Ok(result.rows_affected() > 0)
+            })
+        })
+        .await
+    }
+
     /// Closes all connections (checkpointing the WAL). Calls made afterwards
     /// fail with [`StoreError::Unavailable`].
     pub async fn close(&self) {
@@ -682,21 +705,12 @@ impl RunStore for SqliteStore {
     }
 
     async fn mark_running(&self, id: &str, at: OffsetDateTime) -> Result<bool, StoreError> {
-        let (id, at) = (id.to_string(), format_ts(at)?);
-        self.write(move |c| {
-            Box::pin(async move {
-                let result = sqlx::query(
-                    "UPDATE flights SET status = 'running', started_at = $2, \
-                     attempts = attempts + 1 WHERE id = $1 AND status IN ('queued', 'running')",
-                )
-                .bind(id)
-                .bind(at)
-                .execute(c)
-                .await
-                .map_err(map_err)?;
-                Ok(result.rows_affected() > 0)
-            })
-        })
+        self.guarded_update(
+            "UPDATE flights SET status = 'running', started_at = $2, \
+             attempts = attempts + 1 WHERE id = $1 AND status IN ('queued', 'running')",
+            id,
+            at,
+        )
         .await
     }
 
@@ -756,21 +770,12 @@ impl RunStore for SqliteStore {
     }
 
     async fn cancel_queued(&self, id: &str, at: OffsetDateTime) -> Result<bool, StoreError> {
-        let (id, at) = (id.to_string(), format_ts(at)?);
-        self.write(move |c| {
-            Box::pin(async move {
-                let result = sqlx::query(
-                    "UPDATE flights SET status = 'cancelled', finished_at = $2 \
-                     WHERE id = $1 AND status = 'queued'",
-                )
-                .bind(id)
-                .bind(at)
-                .execute(c)
-                .await
-                .map_err(map_err)?;
-                Ok(result.rows_affected() > 0)
-            })
-        })
+        self.guarded_update(
+            "UPDATE flights SET status = 'cancelled', finished_at = $2 \
+             WHERE id = $1 AND status = 'queued'",
+            id,
+            at,
+        )
         .await
     }
 
