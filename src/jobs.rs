@@ -611,8 +611,9 @@ impl Worker {
                 Some(Finish::Failed { error: msg })
             }
         };
-        // the permits bound how many finished flights (frames and blob) wait in memory
-        let permit = self.storing.clone().acquire_owned().await.ok();
+        // the permits bound how many finished flights (frames and blob) wait in memory;
+        // the semaphore is never closed, so this only waits
+        let permit = self.storing.clone().acquire_owned().await;
         let (store, hub, stats, abort) = (
             self.store.clone(),
             self.hub.clone(),
@@ -633,8 +634,7 @@ impl Worker {
                 .unwrap_or_else(|e| Err(StoreError::Other(e.to_string())));
             let finish = match (marked, finish) {
                 (_, None) => return end(None),
-                (Ok(true), Some(f)) if permit.is_some() => f,
-                (Ok(true), Some(_)) => return end(None),
+                (Ok(true), Some(f)) => f,
                 // cancelled or finished while queued
                 (Ok(false), _) => return end(Some(FlightStatus::Cancelled)),
                 (Err(e), _) => {

@@ -583,6 +583,20 @@ async fn concurrent_writers(store: Store) {
     assert_eq!(get(&store, "c-1").await.status, expected);
 }
 
+/// `n` ids `{prefix}-{i}`, except that every `every`-th one from `at` on is the
+/// already-stored `{prefix}-dup`.
+fn ids_with_duplicates(prefix: &str, n: usize, every: usize, at: usize) -> Vec<String> {
+    (0..n)
+        .map(|i| {
+            if i % every == at {
+                format!("{prefix}-dup")
+            } else {
+                format!("{prefix}-{i}")
+            }
+        })
+        .collect()
+}
+
 fn plan_record(id: &str) -> PlanRecord {
     PlanRecord {
         id: id.to_string(),
@@ -600,13 +614,8 @@ async fn concurrent_plans(store: Store) {
         .await
         .expect("first");
     let mut tasks = tokio::task::JoinSet::new();
-    for i in 0..300 {
+    for id in ids_with_duplicates("p", 300, 50, 7) {
         let store = store.clone();
-        let id = if i % 50 == 7 {
-            "p-dup".to_string()
-        } else {
-            format!("p-{i}")
-        };
         tasks.spawn(async move { (id.clone(), store.insert_plan(&plan_record(&id)).await) });
     }
     let (mut ok, mut dup) = (BTreeSet::new(), 0);
@@ -1369,16 +1378,11 @@ async fn sqlite_accepted_flight_survives_kill_9() {
 async fn sqlite_group_commit_undoes_a_failed_write_alone() {
     let db = TempDb::new().await;
     let store: Store = Arc::new(db.store.clone());
-    let first = add(&store, "dup", 0).await;
+    let first = add(&store, "g-dup", 0).await;
     let mut tasks = tokio::task::JoinSet::new();
-    for i in 0..50 {
+    for (i, id) in ids_with_duplicates("g", 50, 10, 3).into_iter().enumerate() {
         let store = store.clone();
-        let id = if i % 10 == 3 {
-            "dup".to_string()
-        } else {
-            format!("g-{i}")
-        };
-        tasks.spawn(async move { store.insert_flight(&new_flight(&id, i)).await });
+        tasks.spawn(async move { store.insert_flight(&new_flight(&id, i as i64)).await });
     }
     let (mut seqs, mut dups) = (BTreeSet::new(), 0);
     while let Some(res) = tasks.join_next().await {
@@ -1391,6 +1395,6 @@ async fn sqlite_group_commit_undoes_a_failed_write_alone() {
     assert_eq!(dups, 5);
     let expected: BTreeSet<i64> = (first.seq + 1..=first.seq + 45).collect();
     assert_eq!(seqs, expected);
-    assert_eq!(get(&store, "dup").await.created_at, first.created_at);
+    assert_eq!(get(&store, "g-dup").await.created_at, first.created_at);
     db.store.close().await;
 }
