@@ -98,6 +98,7 @@ impl Mixer {
     }
 
     /// Rotor forces `F = A⁻¹ [u1, u2]`, clamped to the rotors' range, then ω = √(F/k_f).
+    #[inline(always)]
     pub fn mix(&self, u1: f64, u2: &Vec3) -> Mix {
         let f = self.inverse * Vec4::new(u1, u2.x, u2.y, u2.z);
         let mut clamped = 0;
@@ -167,6 +168,7 @@ impl Controller {
     }
 
     /// F_des of eqs. (10), (13) and (27).
+    #[inline(always)]
     pub fn desired_force(&self, state: &State, r: &Reference) -> Vec3 {
         let g = &self.gains;
         let e_p = state.position - r.position; // eq. (9)
@@ -176,6 +178,7 @@ impl Controller {
     }
 
     /// One control update from the (measured) state and the reference.
+    #[inline(always)]
     pub fn update(&self, state: &State, r: &Reference) -> Command {
         let g = &self.gains;
         let rot = state.attitude.to_rotation_matrix();
@@ -231,6 +234,7 @@ pub fn desired_rotation(f_des: &Vec3, yaw: f64) -> Mat3 {
 }
 
 /// [`desired_rotation`] for a yaw given by its cosine and sine.
+#[inline(always)]
 pub fn desired_rotation_with_heading(f_des: &Vec3, cos: f64, sin: f64) -> Mat3 {
     let n = f_des.norm();
     let b3 = if n > 1e-12 { f_des * (1.0 / n) } else { E3 }; // eq. (15)
@@ -249,6 +253,7 @@ pub fn desired_rotation_with_heading(f_des: &Vec3, cos: f64, sin: f64) -> Mat3 {
 }
 
 /// e_R = ½ (R_desᵀ R − Rᵀ R_des)^∨, eq. (18) with the vee map of eq. (19).
+#[inline(always)]
 pub fn attitude_error(r_des: &Mat3, r: &Mat3) -> Vec3 {
     // Rᵀ R_des is the transpose of R_desᵀ R: one product serves both terms
     let a = r_des.transpose() * r;

@@ -3,6 +3,7 @@
 //!
 //! Pure: time enters as `dt`, randomness from a seed.
 
+use crate::math::lanes::{Lanes, Scalar};
 use crate::math::{Quat, Vec3, Vec4};
 use crate::model::{State, VehicleParams};
 use nalgebra::{Quaternion, Vector4};
@@ -87,6 +88,7 @@ impl Dynamics {
 
     /// Clamp a rotor-speed command to the vehicle's limits; returns how many rotors were
     /// clamped.
+    #[inline(always)]
     pub fn clamp_command(&self, cmd: &Vec4) -> (Vec4, u32) {
         let (lo, hi) = (self.params.rotor_speed_min, self.params.rotor_speed_max);
         let mut clamped = 0;
@@ -173,6 +175,7 @@ impl Dynamics {
     }
 
     /// World-frame acceleration of the centre of mass in `state` (eq. 7).
+    #[inline(always)]
     pub fn acceleration(&self, state: &State) -> Vec3 {
         let cmd = state.rotor_speeds;
         if self.lag_rate.is_none() && self.params.rotor_drag.is_none() {
@@ -193,11 +196,18 @@ impl Dynamics {
     /// (already clamped) rotor-speed command. Without motor lag the rotors take the
     /// command at the start of the step. The quaternion is renormalised afterwards.
     /// Returns the acceleration at the start of the step.
+    #[inline(always)]
     pub fn step(&self, state: &mut State, cmd: &Vec4, dt: f64) -> Vec3 {
+        self.step_with::<Scalar>(state, cmd, dt)
+    }
+
+    /// [`step`](Self::step) on the given lane implementation (the same bits with any).
+    #[inline(always)]
+    pub fn step_with<L: Lanes>(&self, state: &mut State, cmd: &Vec4, dt: f64) -> Vec3 {
         if self.lag_rate.is_none() {
             state.rotor_speeds = *cmd;
             if self.params.rotor_drag.is_none() {
-                return self.step_fixed_wrench(state, cmd, dt);
+                return self.step_fixed_wrench::<L>(state, cmd, dt);
             }
         }
         let x0 = Raw::from_state(state);
@@ -219,6 +229,7 @@ impl Dynamics {
     }
 
     /// Body force and moment of a rotor-speed command without rotor drag, memoised.
+    #[inline(always)]
     fn wrench(&self, cmd: &Vec4) -> (Vec3, Vec3) {
         match self.memo.get() {
             Some((c, f, m)) if c == *cmd => (f, m),
@@ -231,103 +242,139 @@ impl Dynamics {
     }
 
     /// RK4 for the seed's model (no motor lag, no rotor drag), where thrust and moment
-    /// are the same at every stage. The same equations as the general path, written out
-    /// on scalars: the acceleration depends only on the attitude, so the velocity and
-    /// position stages collapse into the closed forms of RK4 for ṗ = v
-    /// (p₁ = p₀ + h v₀ + h²/6 (a₁ + a₂ + a₃)), and the rotation of the thrust axis by a
-    /// non-unit stage quaternion needs no square root. Tested against the general path.
-    fn step_fixed_wrench(&self, state: &mut State, cmd: &Vec4, dt: f64) -> Vec3 {
+    /// are the same at every stage. The same equations as the general path, arranged for
+    /// speed and tested against it:
+    /// - the acceleration depends only on the attitude, so the velocity and position
+    ///   stages collapse into the closed forms of RK4 for ṗ = v
+    ///   (p₁ = p₀ + h v₀ + h²/6 (a₁ + a₂ + a₃)), with gravity added once;
+    /// - the thrust axis of a non-unit stage quaternion q is Q(q)/‖q‖² with Q quadratic,
+    ///   so a stage needs no square root;
+    /// - it is written on four lanes ([`Lanes`]; the fourth lane pads 3-vectors), so it
+    ///   runs on vector registers where the CPU has them and gives the same bits on any.
+    #[inline(always)]
+    fn step_fixed_wrench<L: Lanes>(&self, state: &mut State, cmd: &Vec4, dt: f64) -> Vec3 {
         let (f, m) = self.wrench(cmd);
-        let fz = f.z * self.inv_mass;
+        let fz = L::splat(f.z * self.inv_mass);
         let g = self.params.gravity;
         let i = self.params.inertia;
         let ii = self.inv_inertia;
-        // I ω̇ = M − ω × Iω, component-wise with (ω × Iω)_x = (I_z − I_y) ω_y ω_z, …
-        let (mx, my, mz) = (m.x * ii.x, m.y * ii.y, m.z * ii.z);
-        let (cx, cy, cz) = ((i.z - i.y) * ii.x, (i.x - i.z) * ii.y, (i.y - i.x) * ii.z);
-        #[inline(always)]
-        fn deriv(
-            q: [f64; 4],
-            w: [f64; 3],
-            fz: f64,
-            g: f64,
-            mc: [f64; 6],
-        ) -> ([f64; 3], [f64; 4], [f64; 3]) {
-            let [qx, qy, qz, qw] = q;
-            let [wx, wy, wz] = w;
-            let s = fz / (qx * qx + qy * qy + qz * qz + qw * qw);
-            let a = [
-                2.0 * (qx * qz + qw * qy) * s,
-                2.0 * (qy * qz - qw * qx) * s,
-                (qw * qw - qx * qx - qy * qy + qz * qz) * s - g,
-            ];
-            let dq = [
-                0.5 * (qw * wx + qy * wz - qz * wy),
-                0.5 * (qw * wy + qz * wx - qx * wz),
-                0.5 * (qw * wz + qx * wy - qy * wx),
-                -0.5 * (qx * wx + qy * wy + qz * wz),
-            ];
-            let dw = [
-                mc[0] - mc[3] * wy * wz,
-                mc[1] - mc[4] * wz * wx,
-                mc[2] - mc[5] * wx * wy,
-            ];
-            (a, dq, dw)
-        }
-        #[inline(always)]
-        fn add4(x: [f64; 4], k: [f64; 4], h: f64) -> [f64; 4] {
-            [
-                x[0] + k[0] * h,
-                x[1] + k[1] * h,
-                x[2] + k[2] * h,
-                x[3] + k[3] * h,
-            ]
-        }
-        #[inline(always)]
-        fn add3(x: [f64; 3], k: [f64; 3], h: f64) -> [f64; 3] {
-            [x[0] + k[0] * h, x[1] + k[1] * h, x[2] + k[2] * h]
-        }
-        let mc = [mx, my, mz, cx, cy, cz];
+        // I ω̇ = M − ω × Iω, per axis: ω̇_x = M_x/I_x − (I_z − I_y)/I_x ω_y ω_z, …
+        let mi = L::new(m.x * ii.x, m.y * ii.y, m.z * ii.z, 0.0);
+        let ci = L::new(
+            (i.z - i.y) * ii.x,
+            (i.x - i.z) * ii.y,
+            (i.y - i.x) * ii.z,
+            0.0,
+        );
+        let k = StageConsts {
+            fz,
+            mi,
+            ci,
+            s1: L::new(1.0, 1.0, -1.0, -1.0),
+            s2: L::new(-1.0, 1.0, 1.0, -1.0),
+            s3: L::new(1.0, -1.0, 1.0, -1.0),
+            t1: L::new(1.0, 1.0, -1.0, 0.0),
+            t2: L::new(1.0, -1.0, -1.0, 0.0),
+            two: L::new(2.0, 2.0, 2.0, 0.0),
+            lane_z: L::new(0.0, 0.0, 1.0, 0.0),
+        };
         let c = state.attitude.coords;
-        let q0 = [c[0], c[1], c[2], c[3]];
+        let q0 = L::new(c[0], c[1], c[2], c[3]);
         let w = state.angular_velocity;
-        let w0 = [w.x, w.y, w.z];
-        let hh = 0.5 * dt;
-        // running weighted sums of the stages (1, 2, 2, 1) instead of keeping all four
-        // alive: fewer live values, no spills
-        let (a1, dq, dw) = deriv(q0, w0, fz, g, mc);
+        let w0 = L::new(w.x, w.y, w.z, 0.0);
+        // the stage offsets of q use 2q̇, hence the extra ½
+        let (hh, hq) = (0.5 * dt, 0.25 * dt);
+        // running weighted sums of the stages (1, 2, 2, 1): fewer live values
+        let (a1, dq, dw) = k.deriv(q0, w0);
         let (mut sq, mut sw, mut sa, mut sp) = (dq, dw, a1, a1);
-        let (a, dq, dw) = deriv(add4(q0, dq, hh), add3(w0, dw, hh), fz, g, mc);
-        sq = add4(sq, dq, 2.0);
-        sw = add3(sw, dw, 2.0);
-        sa = add3(sa, a, 2.0);
-        sp = add3(sp, a, 1.0);
-        let (a, dq, dw) = deriv(add4(q0, dq, hh), add3(w0, dw, hh), fz, g, mc);
-        sq = add4(sq, dq, 2.0);
-        sw = add3(sw, dw, 2.0);
-        sa = add3(sa, a, 2.0);
-        sp = add3(sp, a, 1.0);
-        let (a, dq, dw) = deriv(add4(q0, dq, dt), add3(w0, dw, dt), fz, g, mc);
-        sq = add4(sq, dq, 1.0);
-        sw = add3(sw, dw, 1.0);
-        sa = add3(sa, a, 1.0);
+        let (a, dq, dw) = k.deriv(q0.axpy(dq, hq), w0.axpy(dw, hh));
+        sq = sq.axpy(dq, 2.0);
+        sw = sw.axpy(dw, 2.0);
+        sa = sa.axpy(a, 2.0);
+        sp = sp.add(a);
+        let (a, dq, dw) = k.deriv(q0.axpy(dq, hq), w0.axpy(dw, hh));
+        sq = sq.axpy(dq, 2.0);
+        sw = sw.axpy(dw, 2.0);
+        sa = sa.axpy(a, 2.0);
+        sp = sp.add(a);
+        let (a, dq, dw) = k.deriv(q0.axpy(dq, hh), w0.axpy(dw, dt));
+        sq = sq.add(dq);
+        sw = sw.add(dw);
+        sa = sa.add(a);
         let h6 = dt / 6.0;
-        let v0 = state.velocity;
-        for j in 0..3 {
-            state.position[j] += dt * v0[j] + dt * h6 * sp[j];
-            state.velocity[j] += h6 * sa[j];
-            state.angular_velocity[j] += h6 * sw[j];
-        }
-        let q = add4(q0, sq, h6);
-        // renormalise with one square root and one division
-        let inv = 1.0 / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-        state.attitude = Quat::new_unchecked(Quaternion::new(
-            q[3] * inv,
-            q[0] * inv,
-            q[1] * inv,
-            q[2] * inv,
-        ));
-        Vec3::new(a1[0], a1[1], a1[2])
+        let v = state.velocity;
+        let v0 = L::new(v.x, v.y, v.z, 0.0);
+        let p = state.position;
+        let p0 = L::new(p.x, p.y, p.z, 0.0);
+        // gravity: Δv = −g h, Δp = −g h²/2
+        let gv = L::new(0.0, 0.0, g * dt, 0.0);
+        let gp = L::new(0.0, 0.0, 0.5 * g * dt * dt, 0.0);
+        let p1 = p0
+            .add(v0.mul(L::splat(dt)).add(sp.mul(L::splat(dt * h6))))
+            .sub(gp)
+            .to_array();
+        let v1 = v0.axpy(sa, h6).sub(gv).to_array();
+        let w1 = w0.axpy(sw, h6).to_array();
+        let q = q0.axpy(sq, 0.5 * h6);
+        state.position = Vec3::new(p1[0], p1[1], p1[2]);
+        state.velocity = Vec3::new(v1[0], v1[1], v1[2]);
+        state.angular_velocity = Vec3::new(w1[0], w1[1], w1[2]);
+        // renormalise. One RK4 step moves ‖q‖² from 1 by about (hω/2)⁶/72 (2e-10 at
+        // 100 rad/s and 1 ms). Within 1e-9 of 1, one Newton step for 1/√n from 1,
+        // (3 − n)/2, is exact to double precision (error 3δ²/8) and keeps a square root
+        // and a division off the step's critical path; otherwise divide.
+        let n2 = q.mul(q).hsum().to_array()[0];
+        let inv = if (n2 - 1.0).abs() < 1e-9 {
+            1.5 - 0.5 * n2
+        } else {
+            1.0 / n2.sqrt()
+        };
+        let q = q.mul(L::splat(inv)).to_array();
+        state.attitude = Quat::new_unchecked(Quaternion::new(q[3], q[0], q[1], q[2]));
+        let a1 = a1.to_array();
+        Vec3::new(a1[0], a1[1], a1[2] - g)
+    }
+}
+
+/// The constants of one seed-model RK4 step on lanes.
+struct StageConsts<L> {
+    /// Thrust over mass (m/s²).
+    fz: L,
+    /// M/I per axis.
+    mi: L,
+    /// (I_z − I_y)/I_x, (I_x − I_z)/I_y, (I_y − I_x)/I_z.
+    ci: L,
+    s1: L,
+    s2: L,
+    s3: L,
+    t1: L,
+    t2: L,
+    two: L,
+    lane_z: L,
+}
+
+impl<L: Lanes> StageConsts<L> {
+    /// One stage, q = [x, y, z, w]: (Q(q)·fz/‖q‖², 2q̇ = q ⊗ (ω, 0), ω̇).
+    #[inline(always)]
+    fn deriv(&self, q: L, w: L) -> (L, L, L) {
+        // 2q̇ = ω_x [q_w, q_z, −q_y, −q_x] + ω_y [−q_z, q_w, q_x, −q_y]
+        //      + ω_z [q_y, −q_x, q_w, −q_z]
+        let dq = w
+            .bcast0()
+            .mul(q.rev().mul(self.s1))
+            .add(w.bcast1().mul(q.swap_halves().mul(self.s2)))
+            .add(w.bcast2().mul(q.swap_pairs().mul(self.s3)));
+        // Q(q) = ‖q‖² R(q) e₃ = [2(q_x q_z + q_y q_w), 2(q_y q_z − q_x q_w),
+        //                       ‖q‖² − 2(q_x² + q_y²)]
+        let n2 = q.mul(q).hsum();
+        let tq = q
+            .mul(q.zzx().mul(self.t1))
+            .add(q.yxy().mul(q.wwy().mul(self.t2)))
+            .mul(self.two)
+            .add(n2.mul(self.lane_z));
+        let a = tq.mul(self.fz.div(n2));
+        let dw = self.mi.sub(self.ci.mul(w.yzx().mul(w.zxy())));
+        (a, dq, dw)
     }
 }
 
@@ -405,6 +452,7 @@ impl Bounds {
 }
 
 /// The outcome that ends the flight in `state`, if any.
+#[inline(always)]
 pub fn check(state: &State, limits: &Limits, bounds: Option<&Bounds>) -> Option<Outcome> {
     if !state.is_finite() {
         return Some(Outcome::Diverged(Divergence::NonFinite));

@@ -5,6 +5,7 @@ use super::doc::{FlightSpec, SpecError};
 use super::report::FlightReport;
 use super::telemetry::{Desired, Frame, TelemetrySink};
 use crate::control::{Controller, Reference};
+use crate::math::lanes::{Lanes, Scalar};
 use crate::math::{Vec3, euler_rpy};
 use crate::model::State;
 use crate::planner::{FlatOutput, Plan, PlannerOptions, ThrustLimit, Waypoint, plan};
@@ -84,6 +85,42 @@ fn frame(t: f64, s: &State, acc: &Vec3, r: &Reference, thrust: f64, saturated: b
 /// The only error is a rotor layout that cannot be mixed, which
 /// [`VehicleParams::validate`](crate::model::VehicleParams::validate) already rejects.
 pub fn fly(
+    spec: &FlightSpec,
+    plan: &Plan,
+    sink: &mut dyn TelemetrySink,
+) -> Result<FlightReport, SpecError> {
+    #[cfg(target_arch = "x86_64")]
+    if crate::math::lanes::avx_available() {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { fly_avx2(spec, plan, sink) };
+    }
+    fly_portable(spec, plan, sink)
+}
+
+/// The flight loop compiled for AVX2, with the physics on 256-bit registers. Rust never
+/// fuses a multiply and an add on its own, and the lanes compute the same expressions,
+/// so this gives bit for bit what [`fly_portable`] gives (tested).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub(crate) fn fly_avx2(
+    spec: &FlightSpec,
+    plan: &Plan,
+    sink: &mut dyn TelemetrySink,
+) -> Result<FlightReport, SpecError> {
+    fly_impl::<crate::math::lanes::Avx>(spec, plan, sink)
+}
+
+/// The flight loop for any CPU.
+pub(crate) fn fly_portable(
+    spec: &FlightSpec,
+    plan: &Plan,
+    sink: &mut dyn TelemetrySink,
+) -> Result<FlightReport, SpecError> {
+    fly_impl::<Scalar>(spec, plan, sink)
+}
+
+#[inline(always)]
+fn fly_impl<L: Lanes>(
     spec: &FlightSpec,
     plan: &Plan,
     sink: &mut dyn TelemetrySink,
@@ -210,7 +247,7 @@ pub fn fly(
                 break;
             }
         }
-        dynamics.step(&mut state, &rotor_cmd, dt);
+        dynamics.step_with::<L>(&mut state, &rotor_cmd, dt);
         k += 1;
         let v1 = state.velocity.norm();
         // a step that made the state non-finite ends the flight (`check` below) and

@@ -159,6 +159,7 @@ impl PiecewisePolynomial {
             .min(self.durations.len().saturating_sub(1))
     }
 
+    #[inline(always)]
     fn eval_segment(&self, segment: usize, t: f64) -> FlatOutput {
         self.eval_segment_upto::<5>(segment, t)
     }
@@ -215,6 +216,7 @@ impl PiecewisePolynomial {
     /// queries (e.g. a 500 Hz control loop) costs O(1) per query. Any cursor
     /// value is accepted; a query earlier than the cursor's segment falls back
     /// to binary search. Allocation free.
+    #[inline(always)]
     pub fn eval_from(&self, t: f64, cursor: &mut usize) -> FlatOutput {
         match self.segment_from(t, cursor) {
             Some(i) => self.eval_segment(i, t),
@@ -224,6 +226,7 @@ impl PiecewisePolynomial {
 
     /// Like [`eval_from`](Self::eval_from) but only up to acceleration: `jerk` and
     /// `snap` are left zero. About 40 % cheaper; for controllers without feed-forward.
+    #[inline(always)]
     pub fn eval_kinematics_from(&self, t: f64, cursor: &mut usize) -> FlatOutput {
         match self.segment_from(t, cursor) {
             Some(i) => self.eval_segment_upto::<3>(i, t),

@@ -5,6 +5,8 @@
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3, Vector4};
 
+pub mod lanes;
+
 /// A 3-vector (metres, metres per second, radians per second … as the field says).
 pub type Vec3 = Vector3<f64>;
 /// A 4-vector, used for per-rotor quantities.
