@@ -368,6 +368,7 @@ impl<L: Lanes> StageConsts<L> {
         //                       ‖q‖² − 2(q_x² + q_y²)]
         let n2 = q.mul(q).hsum();
         let tq = q
+            .xyx()
             .mul(q.zzx().mul(self.t1))
             .add(q.yxy().mul(q.wwy().mul(self.t2)))
             .mul(self.two)
@@ -656,7 +657,7 @@ mod tests {
         for _ in 0..500 {
             let da = fast.step(&mut a, &cmd, 1e-3);
             let db = general.step(&mut b, &cmd, 1e-3);
-            assert!((da - db).norm() < 1e-12);
+            assert!((da - db).norm() < 1e-12, "{da:?} {db:?}");
         }
         assert!(
             (a.position - b.position).norm() < 1e-12,

@@ -8,7 +8,9 @@ use crate::control::{Controller, Reference};
 use crate::math::lanes::{Lanes, Scalar};
 use crate::math::{Vec3, euler_rpy};
 use crate::model::State;
-use crate::planner::{FlatOutput, Plan, PlannerOptions, ThrustLimit, Waypoint, plan};
+use crate::planner::{
+    FlatOutput, KinematicsCursor, Plan, PlannerOptions, ThrustLimit, Waypoint, plan,
+};
 use crate::sim::{Divergence, Dynamics, Outcome, Sensor, check};
 use std::ops::ControlFlow;
 
@@ -160,6 +162,7 @@ fn fly_impl<L: Lanes>(
     let mut miss = vec![f64::INFINITY; n_wp];
 
     let mut cursor = 0usize;
+    let mut kinematics = KinematicsCursor::<L>::default();
     // jerk and snap feed only the flatness feed-forward
     let needs_snap = spec.gains.feedforward;
     let mut r = Reference::default();
@@ -189,7 +192,9 @@ fn fly_impl<L: Lanes>(
             r = reference(&if needs_snap {
                 traj.eval_from(t, &mut cursor)
             } else {
-                traj.eval_kinematics_from(t, &mut cursor)
+                let o = kinematics.eval(traj, t);
+                cursor = kinematics.segment();
+                o
             });
             let noisy;
             let measured = match sensor.as_mut() {

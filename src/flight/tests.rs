@@ -337,3 +337,46 @@ fn a_non_finite_divergence_reports_finite_numbers() {
         assert_eq!(back.outcome, "diverged");
     }
 }
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn avx_and_portable_flights_are_bit_identical() {
+    use super::runner::{fly_avx2, fly_portable};
+    if !crate::math::lanes::avx_available() {
+        return;
+    }
+    let docs = [
+        square(),
+        serde_json::json!({
+            "waypoints": [[0,0,0],[1,1,1],[2,0,1]],
+            "sim": {"noise": {"position_std_m": 0.003, "rate_std_radps": 0.01, "seed": 11}}
+        }),
+        serde_json::json!({
+            "waypoints": [[0,0,1,0],[1,1,1.5,1.2],[2,0,1,-0.7]],
+            "controller": {"feedforward": true, "gyroscopic": true}
+        }),
+        serde_json::json!({
+            "waypoints": [[0,0,0],[3,0,2]],
+            "planner": {"segment_times": [0.9]}
+        }),
+        serde_json::json!({
+            "waypoints": [[0,0,0],[1,1,1]],
+            "vehicle": {"preset": "crazyflie-x"},
+            "controller": {"kp": [4,4,6], "kd": [3,3,4], "kr": [60,60,60], "kw": [5,5,5]}
+        }),
+    ];
+    for doc in docs {
+        let s = spec(doc.clone());
+        let plan = plan_flight(&s).expect("plannable");
+        let (mut fa, mut fp) = (Vec::new(), Vec::new());
+        // SAFETY: AVX2 was detected above.
+        let a = unsafe { fly_avx2(&s, &plan, &mut fa) }.expect("flyable");
+        let p = fly_portable(&s, &plan, &mut fp).expect("flyable");
+        // Debug prints the shortest round-trip form, so equal text is equal bits
+        assert_eq!(format!("{a:?}"), format!("{p:?}"), "{doc}");
+        assert_eq!(fa.len(), fp.len());
+        for (x, y) in fa.iter().zip(&fp) {
+            assert_eq!(format!("{x:?}"), format!("{y:?}"), "{doc}");
+        }
+    }
+}

@@ -38,6 +38,8 @@ pub trait Lanes: Copy {
     fn yzx(self) -> Self;
     /// `[l2, l0, l1, l3]` (x, y, z → z, x, y).
     fn zxy(self) -> Self;
+    /// `[l0, l1, l0, l3]`.
+    fn xyx(self) -> Self;
     /// `[l2, l2, l0, l3]`.
     fn zzx(self) -> Self;
     /// `[l1, l0, l1, l3]`.
@@ -127,6 +129,10 @@ impl Lanes for Scalar {
     #[inline(always)]
     fn zxy(self) -> Self {
         self.pick([2, 0, 1, 3])
+    }
+    #[inline(always)]
+    fn xyx(self) -> Self {
+        self.pick([0, 1, 0, 3])
     }
     #[inline(always)]
     fn zzx(self) -> Self {
@@ -226,6 +232,7 @@ mod avx {
         perm!(swap_halves, { imm([2, 3, 0, 1]) });
         perm!(yzx, { imm([1, 2, 0, 3]) });
         perm!(zxy, { imm([2, 0, 1, 3]) });
+        perm!(xyx, { imm([0, 1, 0, 3]) });
         perm!(zzx, { imm([2, 2, 0, 3]) });
         perm!(yxy, { imm([1, 0, 1, 3]) });
         perm!(wwy, { imm([3, 3, 1, 3]) });
@@ -252,6 +259,7 @@ mod tests {
         assert_eq!(a.swap_halves().0, [3.0, 4.0, 1.0, 2.0]);
         assert_eq!(a.yzx().0, [2.0, 3.0, 1.0, 4.0]);
         assert_eq!(a.zxy().0, [3.0, 1.0, 2.0, 4.0]);
+        assert_eq!(a.xyx().0, [1.0, 2.0, 1.0, 4.0]);
         assert_eq!(a.zzx().0, [3.0, 3.0, 1.0, 4.0]);
         assert_eq!(a.yxy().0, [2.0, 1.0, 2.0, 4.0]);
         assert_eq!(a.wwy().0, [4.0, 4.0, 2.0, 4.0]);
@@ -293,6 +301,7 @@ mod tests {
                 a.swap_halves().to_array(),
                 a.yzx().to_array(),
                 a.zxy().to_array(),
+                a.xyx().to_array(),
                 a.zzx().to_array(),
                 a.yxy().to_array(),
                 a.wwy().to_array(),

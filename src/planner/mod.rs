@@ -69,7 +69,7 @@ mod tests;
 use nalgebra::Vector3;
 
 pub use error::PlanError;
-pub use poly::{FlatOutput, PiecewisePolynomial};
+pub use poly::{FlatOutput, KinematicsCursor, PiecewisePolynomial};
 
 use cleanup::xyzw;
 use feasibility::{GAUSS_NODES, SampleTables, Sampler, gauss_legendre_unit};

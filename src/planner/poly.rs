@@ -1,5 +1,6 @@
 //! Piecewise-polynomial trajectory storage and evaluation.
 
+use crate::math::lanes::Lanes;
 use nalgebra::Vector3;
 
 /// Flat outputs of the quadrotor (Mellinger & Kumar 2011) at one instant:
@@ -295,5 +296,106 @@ impl PiecewisePolynomial {
             *d *= alpha;
         }
         self.recompute_starts();
+    }
+}
+
+/// The most coefficients a segment has (degree 15).
+const MAX_COEFFS: usize = 16;
+
+/// Position, velocity and acceleration of all four axes at once, on lanes
+/// (`[x, y, z, yaw]`), for a monotone sequence of queries such as a control loop.
+///
+/// It keeps the current segment's coefficients arranged by power, with those of the
+/// velocity and acceleration pre-multiplied, so a query is three short Horner loops on
+/// four lanes. The values agree with [`PiecewisePolynomial::eval_kinematics_from`] to
+/// rounding (tested), and are the same bits on any [`Lanes`] implementation.
+#[derive(Clone, Debug)]
+pub struct KinematicsCursor<L> {
+    cursor: usize,
+    loaded: Option<usize>,
+    start: f64,
+    duration: f64,
+    n: usize,
+    pos: [L; MAX_COEFFS],
+    vel: [L; MAX_COEFFS],
+    acc: [L; MAX_COEFFS],
+}
+
+impl<L: Lanes> Default for KinematicsCursor<L> {
+    fn default() -> Self {
+        let z = L::splat(0.0);
+        KinematicsCursor {
+            cursor: 0,
+            loaded: None,
+            start: 0.0,
+            duration: 0.0,
+            n: 0,
+            pos: [z; MAX_COEFFS],
+            vel: [z; MAX_COEFFS],
+            acc: [z; MAX_COEFFS],
+        }
+    }
+}
+
+impl<L: Lanes> KinematicsCursor<L> {
+    /// The segment of the last query (as the `cursor` of
+    /// [`PiecewisePolynomial::eval_from`]).
+    pub fn segment(&self) -> usize {
+        self.cursor
+    }
+
+    fn load(&mut self, traj: &PiecewisePolynomial, segment: usize) {
+        let n = (traj.degree + 1).min(MAX_COEFFS);
+        let c = |axis: usize, j: usize| traj.coefficients(segment, axis).get(j).copied();
+        let lanes = |j: usize, f: f64| {
+            let at = |axis| c(axis, j).unwrap_or(0.0) * f;
+            L::new(at(0), at(1), at(2), at(3))
+        };
+        for j in 0..n {
+            self.pos[j] = lanes(j, 1.0);
+            if j + 1 < n {
+                self.vel[j] = lanes(j + 1, (j + 1) as f64);
+            }
+            if j + 2 < n {
+                self.acc[j] = lanes(j + 2, ((j + 1) * (j + 2)) as f64);
+            }
+        }
+        self.n = n;
+        self.start = traj.starts[segment];
+        self.duration = traj.durations[segment];
+        self.loaded = Some(segment);
+    }
+
+    /// Flat outputs up to acceleration at `t` (s); `jerk` and `snap` are zero. Before
+    /// the start and after the end, the rest points as in
+    /// [`PiecewisePolynomial::eval`].
+    #[inline(always)]
+    pub fn eval(&mut self, traj: &PiecewisePolynomial, t: f64) -> FlatOutput {
+        let Some(i) = traj.segment_from(t, &mut self.cursor) else {
+            return traj.rest_at(t);
+        };
+        if self.loaded != Some(i) {
+            self.load(traj, i);
+        }
+        let n = self.n;
+        let tau = L::splat((t - self.start).clamp(0.0, self.duration));
+        let horner = |c: &[L]| {
+            let mut it = c.iter().rev();
+            let first = it.next().copied().unwrap_or(L::splat(0.0));
+            it.fold(first, |acc, ci| acc.mul(tau).add(*ci))
+        };
+        let p = horner(&self.pos[..n]).to_array();
+        let v = horner(&self.vel[..n.saturating_sub(1)]).to_array();
+        let a = horner(&self.acc[..n.saturating_sub(2)]).to_array();
+        FlatOutput {
+            position: Vector3::new(p[0], p[1], p[2]),
+            velocity: Vector3::new(v[0], v[1], v[2]),
+            acceleration: Vector3::new(a[0], a[1], a[2]),
+            jerk: Vector3::zeros(),
+            snap: Vector3::zeros(),
+            yaw: p[3],
+            yaw_rate: v[3],
+            yaw_acceleration: a[3],
+        }
     }
 }

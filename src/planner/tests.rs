@@ -1517,3 +1517,85 @@ fn kinematics_only_evaluation_matches_the_full_one() {
         assert_eq!(c1, c2);
     }
 }
+
+/// The lane evaluator of the control loop against the polynomial evaluation, for
+/// degrees 3 to 9, times before, inside and after the trajectory, and yaw.
+fn lane_evaluator_agrees<L: crate::math::lanes::Lanes>() {
+    let limit = ThrustLimit {
+        mass_kg: 0.03,
+        gravity_mps2: 9.81,
+        max_thrust_n: 0.575,
+    };
+    let mut rng = Rng(11);
+    for degree in [3usize, 5, 7, 9] {
+        let mut wps = random_waypoints(&mut rng, 7);
+        for (i, w) in wps.iter_mut().enumerate() {
+            w.yaw = 0.4 * i as f64;
+        }
+        let opts = PlannerOptions {
+            degree,
+            ..PlannerOptions::default()
+        };
+        let p = plan(&wps, &opts, &limit).expect("plan");
+        let d = p.trajectory.duration();
+        let mut lanes = KinematicsCursor::<L>::default();
+        let mut cursor = 0;
+        for i in 0..=997 {
+            let t = d * (f64::from(i) / 950.0) - 0.02;
+            let got = lanes.eval(&p.trajectory, t);
+            let want = p.trajectory.eval_kinematics_from(t, &mut cursor);
+            let close =
+                |a: &Vector3<f64>, b: &Vector3<f64>| (a - b).norm() <= 1e-9 * (1.0 + b.norm());
+            assert!(close(&got.position, &want.position), "t {t}");
+            assert!(close(&got.velocity, &want.velocity), "t {t}");
+            assert!(close(&got.acceleration, &want.acceleration), "t {t}");
+            for (a, b) in [
+                (got.yaw, want.yaw),
+                (got.yaw_rate, want.yaw_rate),
+                (got.yaw_acceleration, want.yaw_acceleration),
+            ] {
+                assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "t {t}: {a} {b}");
+            }
+            assert_eq!(got.jerk, Vector3::zeros());
+            assert_eq!(lanes.segment(), cursor);
+        }
+    }
+}
+
+#[test]
+fn lane_evaluator_matches_the_polynomials() {
+    lane_evaluator_agrees::<crate::math::lanes::Scalar>();
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn lane_evaluator_gives_the_same_bits_on_avx() {
+    use crate::math::lanes::{Avx, Scalar, avx_available};
+    #[target_feature(enable = "avx2")]
+    fn run() {
+        lane_evaluator_agrees::<Avx>();
+        let wps = [
+            Waypoint::new(0.0, 0.0, 0.0, 0.0),
+            Waypoint::new(1.0, 2.0, 0.5, 1.0),
+            Waypoint::new(-1.0, 2.5, 1.5, -0.5),
+        ];
+        let limit = ThrustLimit {
+            mass_kg: 0.03,
+            gravity_mps2: 9.81,
+            max_thrust_n: 0.575,
+        };
+        let p = plan(&wps, &PlannerOptions::default(), &limit).expect("plan");
+        let (mut a, mut s) = (
+            KinematicsCursor::<Avx>::default(),
+            KinematicsCursor::<Scalar>::default(),
+        );
+        for i in 0..500 {
+            let t = p.trajectory.duration() * f64::from(i) / 499.0;
+            assert_eq!(a.eval(&p.trajectory, t), s.eval(&p.trajectory, t));
+        }
+    }
+    if avx_available() {
+        // SAFETY: AVX2 was detected just above.
+        unsafe { run() }
+    }
+}
