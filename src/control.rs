@@ -4,7 +4,7 @@
 //! Position law eq. (10), thrust eq. (12) with the gravity factor of eq. (27), desired
 //! attitude eqs. (14)–(17), attitude error eqs. (18)–(21), moment eq. (22).
 
-use crate::math::{E3, Mat3, Vec3, Vec4, hat, vee};
+use crate::math::{E3, Mat3, Vec3, Vec4, hat};
 use crate::model::{State, VehicleParams};
 use nalgebra::Matrix4;
 use std::cell::Cell;
@@ -102,19 +102,20 @@ impl Mixer {
     pub fn mix(&self, u1: f64, u2: &Vec3) -> Mix {
         let f = self.inverse * Vec4::new(u1, u2.x, u2.y, u2.z);
         let mut clamped = 0;
-        let forces = f.map(|fi| {
+        let (mut forces, mut speeds) = (f, f);
+        for i in 0..4 {
+            let fi = f[i];
             let c = if fi.is_nan() {
                 self.f_min
             } else {
                 fi.clamp(self.f_min, self.f_max)
             };
-            if c != fi {
-                clamped += 1;
-            }
-            c
-        });
+            clamped += u32::from(c != fi);
+            forces[i] = c;
+            speeds[i] = (c * self.inv_k_f).sqrt();
+        }
         Mix {
-            rotor_speeds: forces.map(|fi| (fi * self.inv_k_f).sqrt()),
+            rotor_speeds: speeds,
             rotor_forces: forces,
             clamped,
         }
@@ -255,9 +256,12 @@ pub fn desired_rotation_with_heading(f_des: &Vec3, cos: f64, sin: f64) -> Mat3 {
 /// e_R = ½ (R_desᵀ R − Rᵀ R_des)^∨, eq. (18) with the vee map of eq. (19).
 #[inline(always)]
 pub fn attitude_error(r_des: &Mat3, r: &Mat3) -> Vec3 {
-    // Rᵀ R_des is the transpose of R_desᵀ R: one product serves both terms
-    let a = r_des.transpose() * r;
-    vee(&(a - a.transpose())) * 0.5
+    // with A = R_desᵀ R, A_ij = d_i · r_j for the columns d_i of R_des and r_j of R;
+    // Rᵀ R_des = Aᵀ, and the vee map needs only three entries of A − Aᵀ
+    let d = |i: usize| r_des.column(i);
+    let c = |j: usize| r.column(j);
+    let a = |i: usize, j: usize| d(i).dot(&c(j));
+    Vec3::new(a(2, 1) - a(1, 2), a(0, 2) - a(2, 0), a(1, 0) - a(0, 1)) * 0.5
 }
 
 /// Desired angular velocity and acceleration in the desired body frame from the
@@ -290,6 +294,7 @@ fn flat_rates(r_des: &Mat3, thrust_acc: f64, r: &Reference) -> (Vec3, Vec3) {
 mod tests {
     use super::*;
     use crate::math::Quat;
+    use crate::math::vee;
     use nalgebra::Rotation3;
 
     fn hover_state(p: &VehicleParams) -> State {
@@ -341,6 +346,22 @@ mod tests {
         let d = Vec3::new(1e-4, -2e-4, 3e-4);
         let rr = r * Rotation3::new(d).into_inner();
         assert!((attitude_error(&r, &rr) - d).norm() < 1e-10);
+        // large errors: eq. (18) literally, with the matrices and the vee map of eq. (19)
+        for (a, b) in [
+            ((0.3, -0.2, 1.1), (-0.4, 0.5, 0.2)),
+            ((1.0, 0.5, 0.0), (0.1, -0.4, 1.0)),
+        ] {
+            let rd = Quat::from_euler_angles(a.0, a.1, a.2)
+                .to_rotation_matrix()
+                .into_inner();
+            let rb = Quat::from_euler_angles(b.0, b.1, b.2)
+                .to_rotation_matrix()
+                .into_inner();
+            let literal = vee(&(rd.transpose() * rb - rb.transpose() * rd)) * 0.5;
+            let e = attitude_error(&rd, &rb);
+            assert!((e - literal).norm() < 1e-14, "{e:?} {literal:?}");
+            assert!(literal.norm() > 0.1);
+        }
     }
 
     #[test]

@@ -19,9 +19,16 @@ pub struct Dynamics {
     inv_mass: f64,
     yaw_coeff: Vec4,
     lag_rate: Option<f64>,
-    /// The last command and its wrench: without lag the command changes only at control
+    /// The seed model's drive per rotor i, multiplied by ω_i² and summed:
+    /// `[k_f r_y / I_x, −k_f r_x / I_y, ±k_m / I_z, k_f / m]`, i.e. the angular
+    /// acceleration of the moment u2 and the thrust acceleration u1/m.
+    drive_columns: [[f64; 4]; 4],
+    /// The last command and its drive: without lag the command changes only at control
     /// updates, so most physics steps reuse it.
-    memo: std::cell::Cell<Option<(Vec4, Vec3, Vec3)>>,
+    drive_memo: std::cell::Cell<Option<(Vec4, [f64; 4])>>,
+    /// `[(I_z − I_y)/I_x, (I_x − I_z)/I_y, (I_y − I_x)/I_z]`, the gyroscopic term of
+    /// Euler's equation per axis.
+    gyro_coeff: [f64; 3],
 }
 
 /// Time derivative of the integrated state, with the quaternion kept as raw coordinates.
@@ -77,7 +84,21 @@ impl Dynamics {
             inv_mass: 1.0 / params.mass_kg,
             yaw_coeff,
             lag_rate: params.motor_time_constant_s.map(|tau| 1.0 / tau),
-            memo: std::cell::Cell::new(None),
+            drive_columns: std::array::from_fn(|i| {
+                let r = &params.rotors[i];
+                let kf = params.k_f;
+                [
+                    kf * r.position.y / params.inertia.x,
+                    -kf * r.position.x / params.inertia.y,
+                    yaw_coeff[i] / params.inertia.z,
+                    kf / params.mass_kg,
+                ]
+            }),
+            drive_memo: std::cell::Cell::new(None),
+            gyro_coeff: {
+                let (i, ii) = (params.inertia, params.inertia.map(|i| 1.0 / i));
+                [(i.z - i.y) * ii.x, (i.x - i.z) * ii.y, (i.y - i.x) * ii.z]
+            },
         }
     }
 
@@ -92,13 +113,13 @@ impl Dynamics {
     pub fn clamp_command(&self, cmd: &Vec4) -> (Vec4, u32) {
         let (lo, hi) = (self.params.rotor_speed_min, self.params.rotor_speed_max);
         let mut clamped = 0;
-        let out = cmd.map(|w| {
+        let mut out = *cmd;
+        for i in 0..4 {
+            let w = cmd[i];
             let c = if w.is_nan() { lo } else { w.clamp(lo, hi) };
-            if c != w {
-                clamped += 1;
-            }
-            c
-        });
+            clamped += u32::from(c != w);
+            out[i] = c;
+        }
         (out, clamped)
     }
 
@@ -180,7 +201,7 @@ impl Dynamics {
         let cmd = state.rotor_speeds;
         if self.lag_rate.is_none() && self.params.rotor_drag.is_none() {
             // the seed's model: thrust along b3 only, R e3 from the unit quaternion
-            let fz = self.wrench(&cmd).0.z * self.inv_mass;
+            let fz = self.drive::<Scalar>(&cmd)[3];
             let q = state.attitude.coords;
             let (qx, qy, qz, qw) = (q[0], q[1], q[2], q[3]);
             return Vec3::new(
@@ -228,17 +249,29 @@ impl Dynamics {
         k1.dv
     }
 
-    /// Body force and moment of a rotor-speed command without rotor drag, memoised.
+    /// The seed model's angular and thrust acceleration of a rotor-speed command,
+    /// `[u2_x/I_x, u2_y/I_y, u2_z/I_z, u1/m]` (eqs. 5–8), memoised.
     #[inline(always)]
-    fn wrench(&self, cmd: &Vec4) -> (Vec3, Vec3) {
-        match self.memo.get() {
-            Some((c, f, m)) if c == *cmd => (f, m),
-            _ => {
-                let (f, m) = self.body_wrench(cmd, &Vec3::zeros(), &Vec3::zeros());
-                self.memo.set(Some((*cmd, f, m)));
-                (f, m)
-            }
+    fn drive<L: Lanes>(&self, cmd: &Vec4) -> [f64; 4] {
+        if let Some((c, d)) = self.drive_memo.get()
+            && c == *cmd
+        {
+            return d;
         }
+        let w2 = L::new(cmd[0], cmd[1], cmd[2], cmd[3]);
+        let w2 = w2.mul(w2);
+        let col = |i: usize| {
+            let c = &self.drive_columns[i];
+            L::new(c[0], c[1], c[2], c[3])
+        };
+        let d = col(0)
+            .mul(w2.bcast0())
+            .add(col(1).mul(w2.bcast1()))
+            .add(col(2).mul(w2.bcast2()))
+            .add(col(3).mul(w2.bcast3()))
+            .to_array();
+        self.drive_memo.set(Some((*cmd, d)));
+        d
     }
 
     /// RK4 for the seed's model (no motor lag, no rotor drag), where thrust and moment
@@ -253,19 +286,13 @@ impl Dynamics {
     ///   runs on vector registers where the CPU has them and gives the same bits on any.
     #[inline(always)]
     fn step_fixed_wrench<L: Lanes>(&self, state: &mut State, cmd: &Vec4, dt: f64) -> Vec3 {
-        let (f, m) = self.wrench(cmd);
-        let fz = L::splat(f.z * self.inv_mass);
+        let d = self.drive::<L>(cmd);
+        let fz = L::splat(d[3]);
         let g = self.params.gravity;
-        let i = self.params.inertia;
-        let ii = self.inv_inertia;
         // I ω̇ = M − ω × Iω, per axis: ω̇_x = M_x/I_x − (I_z − I_y)/I_x ω_y ω_z, …
-        let mi = L::new(m.x * ii.x, m.y * ii.y, m.z * ii.z, 0.0);
-        let ci = L::new(
-            (i.z - i.y) * ii.x,
-            (i.x - i.z) * ii.y,
-            (i.y - i.x) * ii.z,
-            0.0,
-        );
+        let mi = L::new(d[0], d[1], d[2], 0.0);
+        let gc = &self.gyro_coeff;
+        let ci = L::new(gc[0], gc[1], gc[2], 0.0);
         let k = StageConsts {
             fz,
             mi,

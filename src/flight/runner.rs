@@ -177,6 +177,8 @@ fn fly_impl<L: Lanes>(
     let mut k = 0u64;
     let mut last_frame_k = None;
     let thrust_of = |s: &State| s.rotor_speeds.iter().map(|w| v.k_f * w * w).sum::<f64>();
+    let lagged = v.motor_time_constant_s.is_some();
+    let mut thrust_now = thrust_of(&state);
 
     // countdowns instead of a division per step
     let (mut to_control, mut to_cancel, mut to_frame) = (0u64, 0u64, 0u64);
@@ -269,7 +271,12 @@ fn fly_impl<L: Lanes>(
         let q = state.attitude.coords;
         let cos_tilt = 1.0 - 2.0 * (q.x * q.x + q.y * q.y);
         min_cos_tilt = min_cos_tilt.min(cos_tilt);
-        peak_thrust = peak_thrust.max(thrust_of(&state));
+        // rotor speeds change at every step only with motor lag; otherwise they take
+        // the command, which changes at control updates
+        if lagged || control_now {
+            thrust_now = thrust_of(&state);
+        }
+        peak_thrust = peak_thrust.max(thrust_now);
         if let Some(o) = check(&state, &sim.limits, sim.bounds.as_ref()) {
             outcome = o;
             break;

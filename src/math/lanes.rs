@@ -52,6 +52,8 @@ pub trait Lanes: Copy {
     fn bcast1(self) -> Self;
     /// Lane 2 in every lane.
     fn bcast2(self) -> Self;
+    /// Lane 3 in every lane.
+    fn bcast3(self) -> Self;
     /// The sum `(l0 + l1) + (l2 + l3)` in every lane.
     #[inline(always)]
     fn hsum(self) -> Self {
@@ -158,6 +160,10 @@ impl Lanes for Scalar {
     fn bcast2(self) -> Self {
         Scalar([self.0[2]; 4])
     }
+    #[inline(always)]
+    fn bcast3(self) -> Self {
+        Scalar([self.0[3]; 4])
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -239,6 +245,7 @@ mod avx {
         perm!(bcast0, { imm([0, 0, 0, 0]) });
         perm!(bcast1, { imm([1, 1, 1, 1]) });
         perm!(bcast2, { imm([2, 2, 2, 2]) });
+        perm!(bcast3, { imm([3, 3, 3, 3]) });
         #[inline(always)]
         fn swap_pairs(self) -> Self {
             // within each 128-bit half: cheaper than a cross-half permute
@@ -264,6 +271,7 @@ mod tests {
         assert_eq!(a.yxy().0, [2.0, 1.0, 2.0, 4.0]);
         assert_eq!(a.wwy().0, [4.0, 4.0, 2.0, 4.0]);
         assert_eq!(a.bcast2().0, [3.0; 4]);
+        assert_eq!(a.bcast3().0, [4.0; 4]);
         assert_eq!(a.hsum().0, [10.0; 4]);
     }
 
@@ -308,6 +316,7 @@ mod tests {
                 a.bcast0().to_array(),
                 a.bcast1().to_array(),
                 a.bcast2().to_array(),
+                a.bcast3().to_array(),
                 a.hsum().to_array(),
                 L::splat(x[0]).to_array(),
             ]
