@@ -78,9 +78,10 @@ impl Dynamics {
     pub fn new(params: &VehicleParams) -> Self {
         let yaw_coeff =
             Vec4::from_iterator(params.rotors.iter().map(|r| r.spin.yaw_sign() * params.k_m));
+        let (inertia, inv_inertia) = (params.inertia, params.inertia.map(|i| 1.0 / i));
         Dynamics {
             params: params.clone(),
-            inv_inertia: params.inertia.map(|i| 1.0 / i),
+            inv_inertia,
             inv_mass: 1.0 / params.mass_kg,
             yaw_coeff,
             lag_rate: params.motor_time_constant_s.map(|tau| 1.0 / tau),
@@ -95,10 +96,11 @@ impl Dynamics {
                 ]
             }),
             drive_memo: std::cell::Cell::new(None),
-            gyro_coeff: {
-                let (i, ii) = (params.inertia, params.inertia.map(|i| 1.0 / i));
-                [(i.z - i.y) * ii.x, (i.x - i.z) * ii.y, (i.y - i.x) * ii.z]
-            },
+            gyro_coeff: [
+                (inertia.z - inertia.y) * inv_inertia.x,
+                (inertia.x - inertia.z) * inv_inertia.y,
+                (inertia.y - inertia.x) * inv_inertia.z,
+            ],
         }
     }
 

@@ -65,6 +65,34 @@ pub trait Lanes: Copy {
     }
 }
 
+/// The lane permutations of [`Lanes`] other than `swap_pairs`, as source lane per
+/// destination lane: one table, expanded by each implementation's `$m!(name, indices)`.
+macro_rules! permutes {
+    ($m:ident) => {
+        $m!(rev, [3, 2, 1, 0]);
+        $m!(swap_halves, [2, 3, 0, 1]);
+        $m!(yzx, [1, 2, 0, 3]);
+        $m!(zxy, [2, 0, 1, 3]);
+        $m!(xyx, [0, 1, 0, 3]);
+        $m!(zzx, [2, 2, 0, 3]);
+        $m!(yxy, [1, 0, 1, 3]);
+        $m!(wwy, [3, 3, 1, 3]);
+        $m!(bcast0, [0, 0, 0, 0]);
+        $m!(bcast1, [1, 1, 1, 1]);
+        $m!(bcast2, [2, 2, 2, 2]);
+        $m!(bcast3, [3, 3, 3, 3]);
+    };
+}
+
+macro_rules! scalar_permute {
+    ($name:ident, $i:expr) => {
+        #[inline(always)]
+        fn $name(self) -> Self {
+            self.pick($i)
+        }
+    };
+}
+
 /// The portable implementation: a plain array, any CPU.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Scalar(pub [f64; 4]);
@@ -113,57 +141,10 @@ impl Lanes for Scalar {
         self.map2(o, |a, b| a / b)
     }
     #[inline(always)]
-    fn rev(self) -> Self {
-        self.pick([3, 2, 1, 0])
-    }
-    #[inline(always)]
     fn swap_pairs(self) -> Self {
         self.pick([1, 0, 3, 2])
     }
-    #[inline(always)]
-    fn swap_halves(self) -> Self {
-        self.pick([2, 3, 0, 1])
-    }
-    #[inline(always)]
-    fn yzx(self) -> Self {
-        self.pick([1, 2, 0, 3])
-    }
-    #[inline(always)]
-    fn zxy(self) -> Self {
-        self.pick([2, 0, 1, 3])
-    }
-    #[inline(always)]
-    fn xyx(self) -> Self {
-        self.pick([0, 1, 0, 3])
-    }
-    #[inline(always)]
-    fn zzx(self) -> Self {
-        self.pick([2, 2, 0, 3])
-    }
-    #[inline(always)]
-    fn yxy(self) -> Self {
-        self.pick([1, 0, 1, 3])
-    }
-    #[inline(always)]
-    fn wwy(self) -> Self {
-        self.pick([3, 3, 1, 3])
-    }
-    #[inline(always)]
-    fn bcast0(self) -> Self {
-        Scalar([self.0[0]; 4])
-    }
-    #[inline(always)]
-    fn bcast1(self) -> Self {
-        Scalar([self.0[1]; 4])
-    }
-    #[inline(always)]
-    fn bcast2(self) -> Self {
-        Scalar([self.0[2]; 4])
-    }
-    #[inline(always)]
-    fn bcast3(self) -> Self {
-        Scalar([self.0[3]; 4])
-    }
+    permutes!(scalar_permute);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -189,11 +170,11 @@ mod avx {
 
     // SAFETY (every `unsafe` block below): an `Avx` value is only created and used in
     // code that runs after `avx_available()` returned true (see the type's docs).
-    macro_rules! perm {
-        ($name:ident, $imm:expr) => {
+    macro_rules! avx_permute {
+        ($name:ident, $i:expr) => {
             #[inline(always)]
             fn $name(self) -> Self {
-                Avx(unsafe { _mm256_permute4x64_pd::<$imm>(self.0) })
+                Avx(unsafe { _mm256_permute4x64_pd::<{ imm($i) }>(self.0) })
             }
         };
     }
@@ -234,18 +215,7 @@ mod avx {
         fn div(self, o: Self) -> Self {
             Avx(unsafe { _mm256_div_pd(self.0, o.0) })
         }
-        perm!(rev, { imm([3, 2, 1, 0]) });
-        perm!(swap_halves, { imm([2, 3, 0, 1]) });
-        perm!(yzx, { imm([1, 2, 0, 3]) });
-        perm!(zxy, { imm([2, 0, 1, 3]) });
-        perm!(xyx, { imm([0, 1, 0, 3]) });
-        perm!(zzx, { imm([2, 2, 0, 3]) });
-        perm!(yxy, { imm([1, 0, 1, 3]) });
-        perm!(wwy, { imm([3, 3, 1, 3]) });
-        perm!(bcast0, { imm([0, 0, 0, 0]) });
-        perm!(bcast1, { imm([1, 1, 1, 1]) });
-        perm!(bcast2, { imm([2, 2, 2, 2]) });
-        perm!(bcast3, { imm([3, 3, 3, 3]) });
+        permutes!(avx_permute);
         #[inline(always)]
         fn swap_pairs(self) -> Self {
             // within each 128-bit half: cheaper than a cross-half permute

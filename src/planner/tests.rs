@@ -1521,11 +1521,7 @@ fn kinematics_only_evaluation_matches_the_full_one() {
 /// The lane evaluator of the control loop against the polynomial evaluation, for
 /// degrees 3 to 9, times before, inside and after the trajectory, and yaw.
 fn lane_evaluator_agrees<L: crate::math::lanes::Lanes>() {
-    let limit = ThrustLimit {
-        mass_kg: 0.03,
-        gravity_mps2: 9.81,
-        max_thrust_n: 0.575,
-    };
+    let limit = crazyflie();
     let mut rng = Rng(11);
     for degree in [3usize, 5, 7, 9] {
         let mut wps = random_waypoints(&mut rng, 7);
@@ -1579,12 +1575,7 @@ fn lane_evaluator_gives_the_same_bits_on_avx() {
             Waypoint::new(1.0, 2.0, 0.5, 1.0),
             Waypoint::new(-1.0, 2.5, 1.5, -0.5),
         ];
-        let limit = ThrustLimit {
-            mass_kg: 0.03,
-            gravity_mps2: 9.81,
-            max_thrust_n: 0.575,
-        };
-        let p = plan(&wps, &PlannerOptions::default(), &limit).expect("plan");
+        let p = plan(&wps, &PlannerOptions::default(), &crazyflie()).expect("plan");
         let (mut a, mut s) = (
             KinematicsCursor::<Avx>::default(),
             KinematicsCursor::<Scalar>::default(),
