@@ -1,8 +1,8 @@
 //! Four `f64` lanes for the simulation's inner loop, with a portable implementation
 //! and one on AVX registers.
 //!
-//! Every operation is lane-wise IEEE-754 arithmetic (add, subtract, multiply, divide)
-//! or an exact rearrangement (permutes, multiplying by ±1 or 0), and nothing is fused,
+//! Every operation is lane-wise IEEE-754 arithmetic (add, subtract, multiply, divide,
+//! square root), an exact comparison (`max`, `min`) or an exact rearrangement (permutes, multiplying by ±1 or 0), and nothing is fused,
 //! so a computation written once against [`Lanes`] gives the same bits with either
 //! implementation: a flight is identical on every CPU. The tests below check that on
 //! random inputs.
@@ -23,6 +23,17 @@ pub trait Lanes: Copy {
     fn mul(self, o: Self) -> Self;
     /// Lane-wise `self / o`.
     fn div(self, o: Self) -> Self;
+    /// Lane-wise square root (correctly rounded, as `f64::sqrt`).
+    fn sqrt(self) -> Self;
+    /// Lane-wise `if self > o { self } else { o }` (so `o` when either is NaN).
+    fn max(self, o: Self) -> Self;
+    /// Lane-wise `if self < o { self } else { o }` (so `o` when either is NaN).
+    fn min(self, o: Self) -> Self;
+    /// The four values of `x`.
+    #[inline(always)]
+    fn load(x: &[f64; 4]) -> Self {
+        Self::new(x[0], x[1], x[2], x[3])
+    }
     /// `self + k·h`, rounded as a multiply then an add.
     #[inline(always)]
     fn axpy(self, k: Self, h: f64) -> Self {
@@ -141,6 +152,19 @@ impl Lanes for Scalar {
         self.map2(o, |a, b| a / b)
     }
     #[inline(always)]
+    fn sqrt(self) -> Self {
+        let a = self.0;
+        Scalar([a[0].sqrt(), a[1].sqrt(), a[2].sqrt(), a[3].sqrt()])
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        self.map2(o, |a, b| if a > b { a } else { b })
+    }
+    #[inline(always)]
+    fn min(self, o: Self) -> Self {
+        self.map2(o, |a, b| if a < b { a } else { b })
+    }
+    #[inline(always)]
     fn swap_pairs(self) -> Self {
         self.pick([1, 0, 3, 2])
     }
@@ -215,6 +239,24 @@ mod avx {
         fn div(self, o: Self) -> Self {
             Avx(unsafe { _mm256_div_pd(self.0, o.0) })
         }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            Avx(unsafe { _mm256_sqrt_pd(self.0) })
+        }
+        // MAXPD and MINPD return the second operand unless the comparison holds, which is
+        // the definition of `Lanes::max` and `Lanes::min`.
+        #[inline(always)]
+        fn max(self, o: Self) -> Self {
+            Avx(unsafe { _mm256_max_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn min(self, o: Self) -> Self {
+            Avx(unsafe { _mm256_min_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn load(x: &[f64; 4]) -> Self {
+            Avx(unsafe { _mm256_loadu_pd(x.as_ptr()) })
+        }
         permutes!(avx_permute);
         #[inline(always)]
         fn swap_pairs(self) -> Self {
@@ -273,6 +315,10 @@ mod tests {
                 a.sub(b).to_array(),
                 a.mul(b).to_array(),
                 a.div(b).to_array(),
+                a.sqrt().to_array(),
+                a.max(b).to_array(),
+                a.min(b).to_array(),
+                L::load(&x).to_array(),
                 a.axpy(b, 0.37).to_array(),
                 a.rev().to_array(),
                 a.swap_pairs().to_array(),
@@ -290,6 +336,14 @@ mod tests {
                 a.hsum().to_array(),
                 L::splat(x[0]).to_array(),
             ]
+        }
+        let special = [f64::NAN, 0.0, -0.0, 1.0, f64::INFINITY];
+        for (i, j) in (0..25).map(|n| (n / 5, n % 5)) {
+            let (x, y) = ([special[i]; 4], [special[j]; 4]);
+            let (s, v) = (both::<Scalar>(x, y), both::<Avx>(x, y));
+            for (a, b) in s.iter().zip(&v) {
+                assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "{x:?} {y:?}");
+            }
         }
         for _ in 0..2000 {
             let x = [r(), r(), r(), r()];

@@ -32,6 +32,8 @@ const _: () = assert!(GAUSS_NODES.is_multiple_of(CHUNK));
 const CHUNK: usize = 4;
 type Lanes = [f64; CHUNK];
 
+use crate::math::lanes::Lanes as Vector;
+
 /// Relative slack on the pruning bounds so that rounding differences between
 /// a bound and a sample can never hide a larger sample.
 const BOUND_SLACK: f64 = 1.0 + 1e-9;
@@ -76,8 +78,8 @@ struct Chunk<const N: usize> {
 pub(crate) struct SampleTables<const N: usize> {
     chunks: Vec<Chunk<N>>,
     /// Quadrature weights and velocity monomial rows at the nodes.
-    gauss_w: [f64; GAUSS_NODES],
-    gauss_vel: [[f64; GAUSS_NODES]; N],
+    gauss_w: [[f64; CHUNK]; GAUSS_NODES / CHUNK],
+    gauss_vel: [[[f64; CHUNK]; GAUSS_NODES / CHUNK]; N],
     end_vel: [f64; N],
     end_acc: [f64; N],
 }
@@ -129,13 +131,13 @@ impl<const N: usize> SampleTables<N> {
             }
             chunks.push(c);
         }
-        let mut gauss_w = [0.0; GAUSS_NODES];
-        let mut gauss_vel = [[0.0; GAUSS_NODES]; N];
+        let mut gauss_w = [[0.0; CHUNK]; GAUSS_NODES / CHUNK];
+        let mut gauss_vel = [[[0.0; CHUNK]; GAUSS_NODES / CHUNK]; N];
         for (node, &(s, weight)) in gauss.iter().enumerate().take(GAUSS_NODES) {
             let (_, v, _) = monomials::<N>(s);
-            gauss_w[node] = weight;
+            gauss_w[node / CHUNK][node % CHUNK] = weight;
             for p in 0..N {
-                gauss_vel[p][node] = v[p];
+                gauss_vel[p][node / CHUNK][node % CHUNK] = v[p];
             }
         }
         let (_, end_vel, end_acc) = monomials::<N>(1.0);
@@ -172,11 +174,6 @@ fn eval_lanes<const N: usize>(
 #[inline(always)]
 fn fmax(a: f64, b: f64) -> f64 {
     if a > b { a } else { b }
-}
-
-#[inline(always)]
-fn fmin(a: f64, b: f64) -> f64 {
-    if a < b { a } else { b }
 }
 
 #[inline(always)]
@@ -285,117 +282,106 @@ impl Sampler {
     }
 
     /// Which interior quantities could still raise a maximum, judged from the
-    /// segment's Bernstein control points `b[axis][i]` (xyz, relative to the
+    /// segment's Bernstein control points `b[i]` (lanes x, y, z, yaw; relative to the
     /// start `p0`): returns `(position, velocity, acceleration)` flags.
     #[inline(always)]
-    fn needs<const N: usize>(
+    fn needs<L: Vector, const N: usize>(
         &self,
-        b: &[[f64; N]; 3],
+        b: &[L; N],
         p0: &[f64; 4],
         inv2: f64,
     ) -> (bool, bool, bool) {
         // End control points are waypoints, inside the box by construction.
+        let (mut lo, mut hi) = (b[1], b[1]);
+        for bi in &b[2..N - 1] {
+            lo = lo.min(*bi);
+            hi = hi.max(*bi);
+        }
+        let (lo, hi) = (lo.to_array(), hi.to_array());
         let mut outside = false;
         for ax in 0..3 {
-            let mut lo = b[ax][1];
-            let mut hi = b[ax][1];
-            for i in 2..N - 1 {
-                lo = fmin(lo, b[ax][i]);
-                hi = fmax(hi, b[ax][i]);
-            }
-            outside |= lo + p0[ax] < self.box_min[ax] || hi + p0[ax] > self.box_max[ax];
+            outside |= lo[ax] + p0[ax] < self.box_min[ax] || hi[ax] + p0[ax] > self.box_max[ax];
         }
 
         // Velocity control points are (N−1)·Δb, acceleration ones
-        // (N−1)(N−2)·Δ²b (normalised time).
+        // (N−1)(N−2)·Δ²b (normalised time). The yaw lane is masked out of the norms.
+        let xyz = L::new(1.0, 1.0, 1.0, 0.0);
         let n = (N - 1) as f64;
-        let mut speed = [0.0; N];
-        for ax in 0..3 {
-            for i in 0..N - 1 {
-                let d = b[ax][i + 1] - b[ax][i];
-                speed[i] += d * d;
-            }
+        let mut vmax = L::splat(0.0);
+        for i in 0..N - 1 {
+            let d = b[i + 1].sub(b[i]).mul(xyz);
+            vmax = vmax.max(d.mul(d).hsum());
         }
-        let mut vmax: f64 = 0.0;
-        for &v in speed.iter().take(N - 1) {
-            vmax = fmax(vmax, v);
-        }
+        let vmax = vmax.to_array()[0];
         let need_vel = vmax * (n * n * inv2) * BOUND_SLACK >= self.peak_speed_sq;
 
-        let g = self.gravity;
-        let scale = n * (n - 1.0) * inv2;
-        let mut acc = [[0.0; N]; 3];
-        for ax in 0..3 {
-            for i in 0..N - 2 {
-                acc[ax][i] = (b[ax][i + 2] - 2.0 * b[ax][i + 1] + b[ax][i]) * scale;
-            }
-        }
-        let mut tmax: f64 = 0.0;
-        let mut amax: f64 = 0.0;
+        let g = L::new(0.0, 0.0, self.gravity, 0.0);
+        let scale = L::splat(n * (n - 1.0) * inv2);
+        let two = L::splat(2.0);
+        let mut acc = [L::splat(0.0); N];
+        let (mut tmax, mut amax) = (L::splat(0.0), L::splat(0.0));
         for i in 0..N - 2 {
-            let horiz = acc[0][i] * acc[0][i] + acc[1][i] * acc[1][i];
-            let az_g = acc[2][i] + g;
-            tmax = fmax(tmax, horiz + az_g * az_g);
-            amax = fmax(amax, horiz + acc[2][i] * acc[2][i]);
+            let a = b[i + 2]
+                .sub(two.mul(b[i + 1]))
+                .add(b[i])
+                .mul(scale)
+                .mul(xyz);
+            acc[i] = a;
+            let t = a.add(g);
+            tmax = tmax.max(t.mul(t).hsum());
+            amax = amax.max(a.mul(a).hsum());
         }
+        let (tmax, amax) = (tmax.to_array()[0], amax.to_array()[0]);
         let mut need_acc =
             tmax * BOUND_SLACK >= self.peak_thrust_sq || amax * BOUND_SLACK >= self.peak_acc_sq;
         if let (false, Some(c)) = (need_acc, self.margin_c) {
             let beta = 1.0 / fmax(self.alpha_sq, 1.0);
             let mut mmax: f64 = 0.0;
-            for i in 0..N - 2 {
-                let horiz = acc[0][i] * acc[0][i] + acc[1][i] * acc[1][i];
-                let bz = beta * acc[2][i] + g;
+            for a in acc.iter().take(N - 2) {
+                let a = a.to_array();
+                let horiz = a[0] * a[0] + a[1] * a[1];
+                let bz = beta * a[2] + self.gravity;
                 mmax = fmax(mmax, beta * beta * horiz + bz * bz);
             }
-            need_acc = mmax * BOUND_SLACK > c + g * g;
+            need_acc = mmax * BOUND_SLACK > c + self.gravity * self.gravity;
         }
         (outside, need_vel, need_acc)
     }
 
     /// Samples one segment.
     ///
-    /// `a[p][axis]` are its normalised-time power coefficients relative to the
-    /// start point `p0` (so `a[0]` is zero), axes x, y, z, yaw; `bern`, if
-    /// given, its xyz Bernstein control points `bern[axis][i]` relative to
-    /// `p0` (used to skip
-    /// samples that cannot matter); `t0` and `dur` its start time and duration
-    /// in seconds; `sample_end` whether to sample `s = 1` too (needed when the
-    /// next segment does not start with the same acceleration, or for the
-    /// last segment).
+    /// `a[p]` are its normalised-time power coefficients relative to the start point
+    /// `p0` (so `a[0]` is zero), lanes x, y, z, yaw; `bern`, if given, its Bernstein
+    /// control points relative to `p0` in the same lanes (used to skip samples that
+    /// cannot matter); `t0` and `dur` its start time and duration in seconds;
+    /// `sample_end` whether to sample `s = 1` too (needed when the next segment does
+    /// not start with the same acceleration, or for the last segment).
     #[allow(clippy::too_many_arguments)]
-    #[inline]
-    pub fn segment<const N: usize>(
+    #[inline(always)]
+    pub fn segment<L: Vector, const N: usize>(
         &mut self,
         tables: &SampleTables<N>,
-        a: &[[f64; 4]; N],
+        a: &[L; N],
         p0: &[f64; 4],
-        bern: Option<&[[f64; N]; 3]>,
+        bern: Option<&[L; N]>,
         t0: f64,
         dur: f64,
         sample_end: bool,
     ) {
         let inv = 1.0 / dur;
         let inv2 = inv * inv;
-        let v0 = [a[1][0] * inv, a[1][1] * inv, a[1][2] * inv];
-        let a0 = [
-            2.0 * a[2][0] * inv2,
-            2.0 * a[2][1] * inv2,
-            2.0 * a[2][2] * inv2,
-        ];
-        self.knot(t0, v0, a0);
+        let v0 = a[1].mul(L::splat(inv)).to_array();
+        let a0 = L::splat(2.0).mul(a[2]).mul(L::splat(inv2)).to_array();
+        self.knot(t0, [v0[0], v0[1], v0[2]], [a0[0], a0[1], a0[2]]);
         if sample_end {
-            let mut v1 = [0.0; 3];
-            let mut a1 = [0.0; 3];
-            for ax in 0..3 {
-                for p in 1..N {
-                    v1[ax] += tables.end_vel[p] * a[p][ax];
-                    a1[ax] += tables.end_acc[p] * a[p][ax];
-                }
-                v1[ax] *= inv;
-                a1[ax] *= inv2;
+            let (mut v1, mut a1) = (L::splat(0.0), L::splat(0.0));
+            for p in 1..N {
+                v1 = v1.add(L::splat(tables.end_vel[p]).mul(a[p]));
+                a1 = a1.add(L::splat(tables.end_acc[p]).mul(a[p]));
             }
-            self.knot(t0 + dur, v1, a1);
+            let v1 = v1.mul(L::splat(inv)).to_array();
+            let a1 = a1.mul(L::splat(inv2)).to_array();
+            self.knot(t0 + dur, [v1[0], v1[1], v1[2]], [a1[0], a1[1], a1[2]]);
         }
 
         let (need_pos, need_vel, need_acc) = match bern {
@@ -403,10 +389,11 @@ impl Sampler {
             None => (true, true, true),
         };
         if need_pos || need_vel || need_acc {
+            let a: [[f64; 4]; N] = std::array::from_fn(|p| a[p].to_array());
             for chunk in &tables.chunks {
                 self.chunk(
                     chunk,
-                    a,
+                    &a,
                     p0,
                     t0,
                     dur,
@@ -417,28 +404,22 @@ impl Sampler {
             }
         }
 
-        // Speed at the quadrature nodes, in groups of CHUNK nodes so each
-        // table row is loaded once for all three axes.
+        // Speed at the quadrature nodes, CHUNK nodes a vector: each coefficient is
+        // broadcast once and serves both groups.
+        let coef: [[L; 3]; N] =
+            std::array::from_fn(|p| [a[p].bcast0(), a[p].bcast1(), a[p].bcast2()]);
         let mut total = 0.0;
         for group in 0..GAUSS_NODES / CHUNK {
-            let mut v = [[0.0; CHUNK]; 3];
+            let mut v = [L::splat(0.0); 3];
             for p in 1..N {
-                let row = &tables.gauss_vel[p][group * CHUNK..(group + 1) * CHUNK];
+                let row = L::load(&tables.gauss_vel[p][group]);
                 for ax in 0..3 {
-                    let c = a[p][ax];
-                    for lane in 0..CHUNK {
-                        v[ax][lane] += row[lane] * c;
-                    }
+                    v[ax] = v[ax].add(row.mul(coef[p][ax]));
                 }
             }
-            let w = &tables.gauss_w[group * CHUNK..(group + 1) * CHUNK];
-            let mut part = [0.0; CHUNK];
-            for lane in 0..CHUNK {
-                let sq =
-                    v[0][lane] * v[0][lane] + v[1][lane] * v[1][lane] + v[2][lane] * v[2][lane];
-                part[lane] = w[lane] * sq.sqrt();
-            }
-            total += (part[0] + part[1]) + (part[2] + part[3]);
+            let sq = v[0].mul(v[0]).add(v[1].mul(v[1])).add(v[2].mul(v[2]));
+            let part = L::load(&tables.gauss_w[group]).mul(sq.sqrt());
+            total += part.hsum().to_array()[0];
         }
         self.arc += total;
     }

@@ -71,6 +71,7 @@ use nalgebra::Vector3;
 pub use error::PlanError;
 pub use poly::{FlatOutput, KinematicsCursor, PiecewisePolynomial};
 
+use crate::math::lanes::{Lanes, Scalar};
 use cleanup::xyzw;
 use feasibility::{GAUSS_NODES, SampleTables, Sampler, gauss_legendre_unit};
 use solve::{Consts, Derivs};
@@ -376,6 +377,8 @@ fn validate(
 
 /// Everything the per-degree kernels need besides the geometry.
 struct SampleSetup {
+    /// Use the portable kernels even where AVX2 is available (tests compare the two).
+    portable: bool,
     interior: usize,
     gauss: Vec<(f64, f64)>,
     fresh: Sampler,
@@ -386,8 +389,38 @@ const NON_FINITE_RESULT: PlanError = PlanError::NumericalFailure {
 };
 
 /// Builds the spline for one degree and samples it in the same pass.
-#[allow(clippy::needless_range_loop)] // fixed-size numeric kernel reads best indexed
+///
+/// The per-segment kernels run on four lanes (x, y, z, yaw): on AVX2 registers where
+/// the CPU has them, otherwise on plain arrays. Both compute the same IEEE operations
+/// in the same order, so a plan is bit for bit the same either way (tested).
 fn construct<const K: usize, const N: usize, const M: usize>(
+    pts: &[Waypoint],
+    durations: Vec<f64>,
+    continuity: Continuity,
+    setup: &SampleSetup,
+) -> Result<(PiecewisePolynomial, Sampler), PlanError> {
+    #[cfg(target_arch = "x86_64")]
+    if !setup.portable && crate::math::lanes::avx_available() {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { construct_avx2::<K, N, M>(pts, durations, continuity, setup) };
+    }
+    construct_with::<Scalar, K, N, M>(pts, durations, continuity, setup)
+}
+
+/// [`construct_with`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn construct_avx2<const K: usize, const N: usize, const M: usize>(
+    pts: &[Waypoint],
+    durations: Vec<f64>,
+    continuity: Continuity,
+    setup: &SampleSetup,
+) -> Result<(PiecewisePolynomial, Sampler), PlanError> {
+    construct_with::<crate::math::lanes::Avx, K, N, M>(pts, durations, continuity, setup)
+}
+
+#[inline(always)]
+fn construct_with<L: Lanes, const K: usize, const N: usize, const M: usize>(
     pts: &[Waypoint],
     durations: Vec<f64>,
     continuity: Continuity,
@@ -417,73 +450,16 @@ fn construct<const K: usize, const N: usize, const M: usize>(
     // the next one's start sample and only the final end is added.
     let end_every_segment = K == 2 && !smooth;
     let mut coefficients = Vec::new();
-    let mut sampler = setup.fresh.clone();
-    let mut finite = true;
-    let emit = |j: usize, ys: &Derivs<M>, ye: &Derivs<M>, slot: &mut [f64]| {
-        let dur = durations[j];
-        let tau = dur * inv_ref;
-        let p0 = xyzw(&pts[j]);
-        let p1 = xyzw(&pts[j + 1]);
-        // Hermite data in normalised time, positions relative to p0.
-        let mut ds = [[0.0; 4]; N];
-        for ax in 0..4 {
-            ds[K][ax] = p1[ax] - p0[ax];
-        }
-        let mut tp = 1.0;
-        for i in 0..M {
-            tp *= tau;
-            for ax in 0..4 {
-                ds[1 + i][ax] = tp * ys[i][ax];
-                ds[K + 1 + i][ax] = tp * ye[i][ax];
-            }
-        }
-        // Power coefficients in s (relative to p0). Rows below K are
-        // diagonal: the s^p coefficient is the p-th start derivative / p!.
-        let mut a = [[0.0; 4]; N];
-        for p in 1..K {
-            for ax in 0..4 {
-                a[p][ax] = consts.h[p][p] * ds[p][ax];
-            }
-        }
-        for p in K..N {
-            for d in 1..N {
-                let h = consts.h[p][d];
-                for ax in 0..4 {
-                    a[p][ax] += h * ds[d][ax];
-                }
-            }
-        }
-        // xyz Bernstein control points (relative to p0) for sample pruning.
-        let mut b = [[0.0; N]; 3];
-        for i in 0..K {
-            for ax in 0..3 {
-                let mut lo = 0.0;
-                let mut hi = ds[K][ax];
-                for r in 1..=i {
-                    lo += consts.bern_start[i][r] * ds[r][ax];
-                    hi += consts.bern_end[i][r] * ds[K + r][ax];
-                }
-                b[ax][i] = lo;
-                b[ax][N - 1 - i] = hi;
-            }
-        }
-        // Local-time coefficients c_p = a_p / T^p.
-        let inv = 1.0 / dur;
-        let mut scale = [0.0; N];
-        let mut f = 1.0;
-        for p in 0..N {
-            scale[p] = f;
-            f *= inv;
-        }
-        for (ax, row) in slot.chunks_exact_mut(N).enumerate().take(4) {
-            row[0] = p0[ax];
-            for p in 1..N {
-                row[p] = a[p][ax] * scale[p];
-                finite &= row[p].is_finite();
-            }
-        }
-        let sample_end = end_every_segment || j + 1 == segments;
-        sampler.segment(&tables, &a, &p0, Some(&b), starts[j], dur, sample_end);
+    let mut emitter = Emitter::<L, K, N, M> {
+        consts: &consts,
+        tables: &tables,
+        pts,
+        durations: &durations,
+        starts: &starts,
+        inv_ref,
+        end_every_segment,
+        sampler: setup.fresh.clone(),
+        nan_probe: L::splat(0.0),
     };
     solve::solve_and_emit(
         &consts,
@@ -492,14 +468,104 @@ fn construct<const K: usize, const N: usize, const M: usize>(
         inv_ref,
         smooth,
         &mut coefficients,
-        emit,
+        &mut emitter,
     )?;
-    if !finite {
+    if emitter.nan_probe.hsum().to_array()[0] != 0.0 {
         return Err(NON_FINITE_RESULT);
     }
+    let sampler = emitter.sampler;
     let poly =
         PiecewisePolynomial::from_parts(2 * K - 1, starts, durations, coefficients, first, last);
     Ok((poly, sampler))
+}
+
+/// Turns the solved derivatives of one segment into its coefficients and samples it
+/// (the per-segment half of [`construct_with`]).
+struct Emitter<'a, L, const K: usize, const N: usize, const M: usize> {
+    consts: &'a Consts<K, N, M>,
+    tables: &'a SampleTables<N>,
+    pts: &'a [Waypoint],
+    durations: &'a [f64],
+    starts: &'a [f64],
+    inv_ref: f64,
+    end_every_segment: bool,
+    sampler: Sampler,
+    /// `x · 0` is ±0 for finite `x` and NaN otherwise: the sum of every coefficient
+    /// times 0 finds, with one comparison at the end, any that is not finite.
+    nan_probe: L,
+}
+
+impl<L: Lanes, const K: usize, const N: usize, const M: usize> solve::Emit<M>
+    for &mut Emitter<'_, L, K, N, M>
+{
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // fixed-size numeric kernel reads best indexed
+    fn emit(&mut self, j: usize, ys: &Derivs<M>, ye: &Derivs<M>, slot: &mut [f64]) {
+        let consts = self.consts;
+        let zero = L::splat(0.0);
+        let dur = self.durations[j];
+        let tau = dur * self.inv_ref;
+        let p0 = xyzw(&self.pts[j]);
+        let p1 = xyzw(&self.pts[j + 1]);
+        // Hermite data in normalised time, positions relative to p0.
+        let mut ds = [zero; N];
+        ds[K] = L::load(&p1).sub(L::load(&p0));
+        let mut tp = 1.0;
+        for i in 0..M {
+            tp *= tau;
+            ds[1 + i] = L::splat(tp).mul(L::load(&ys[i]));
+            ds[K + 1 + i] = L::splat(tp).mul(L::load(&ye[i]));
+        }
+        // Power coefficients in s (relative to p0). Rows below K are
+        // diagonal: the s^p coefficient is the p-th start derivative / p!.
+        let mut a = [zero; N];
+        for p in 1..K {
+            a[p] = L::splat(consts.h[p][p]).mul(ds[p]);
+        }
+        for p in K..N {
+            let mut acc = zero;
+            for d in 1..N {
+                acc = acc.add(L::splat(consts.h[p][d]).mul(ds[d]));
+            }
+            a[p] = acc;
+        }
+        // Bernstein control points (relative to p0) for sample pruning.
+        let mut b = [zero; N];
+        for i in 0..K {
+            let (mut lo, mut hi) = (zero, ds[K]);
+            for r in 1..=i {
+                lo = lo.add(L::splat(consts.bern_start[i][r]).mul(ds[r]));
+                hi = hi.add(L::splat(consts.bern_end[i][r]).mul(ds[K + r]));
+            }
+            b[i] = lo;
+            b[N - 1 - i] = hi;
+        }
+        // Local-time coefficients c_p = a_p / T^p, stored axis by axis.
+        let inv = 1.0 / dur;
+        let mut f = inv;
+        for p in 1..N {
+            let c = a[p].mul(L::splat(f));
+            self.nan_probe = self.nan_probe.add(c.mul(zero));
+            let c = c.to_array();
+            for ax in 0..4 {
+                slot[ax * N + p] = c[ax];
+            }
+            f *= inv;
+        }
+        for ax in 0..4 {
+            slot[ax * N] = p0[ax];
+        }
+        let sample_end = self.end_every_segment || j + 1 == self.durations.len();
+        self.sampler.segment(
+            self.tables,
+            &a,
+            &p0,
+            Some(&b),
+            self.starts[j],
+            dur,
+            sample_end,
+        );
+    }
 }
 
 /// Samples an existing spline again (after time scaling), without pruning.
@@ -532,8 +598,9 @@ fn resample<const K: usize, const N: usize, const M: usize>(
                 f *= dur;
             }
         }
+        let a: [Scalar; N] = std::array::from_fn(|p| Scalar(a[p]));
         let sample_end = end_every_segment || j + 1 == segments;
-        sampler.segment(&tables, &a, &p0, None, t0, dur, sample_end);
+        sampler.segment(&tables, &a, &p0, None::<&[Scalar; N]>, t0, dur, sample_end);
     }
     Ok(sampler)
 }
@@ -567,6 +634,16 @@ pub fn plan(
     waypoints: &[Waypoint],
     options: &PlannerOptions,
     limit: &ThrustLimit,
+) -> Result<Plan, PlanError> {
+    plan_on(waypoints, options, limit, false)
+}
+
+/// [`plan`], on the portable kernels when `portable` (the result is the same bits).
+fn plan_on(
+    waypoints: &[Waypoint],
+    options: &PlannerOptions,
+    limit: &ThrustLimit,
+    portable: bool,
 ) -> Result<Plan, PlanError> {
     validate(waypoints, options, limit)?;
     let k = options.degree.div_ceil(2);
@@ -617,6 +694,7 @@ pub fn plan(
         (c >= 0.0).then_some(c)
     });
     let setup = SampleSetup {
+        portable,
         interior: options.feasibility_samples_per_segment,
         gauss: gauss_legendre_unit(GAUSS_NODES),
         fresh: Sampler::new(g, box_min, box_max, margin_c),

@@ -547,6 +547,22 @@ const MAX_REFINEMENT_STEPS: usize = 4;
 /// See the module documentation for the fast path (`K <= 4`, factor stored
 /// in the coefficient buffer), the general path and the regularised,
 /// refined fallback for numerically singular systems.
+/// Receives the solved end derivatives of one segment (see [`solve_and_emit`]).
+pub(crate) trait Emit<const M: usize> {
+    /// `(segment, start, end, slot)`.
+    fn emit(&mut self, j: usize, start: &Derivs<M>, end: &Derivs<M>, slot: &mut [f64]);
+}
+
+impl<const M: usize, F: FnMut(usize, &Derivs<M>, &Derivs<M>, &mut [f64])> Emit<M> for F {
+    #[inline(always)]
+    fn emit(&mut self, j: usize, start: &Derivs<M>, end: &Derivs<M>, slot: &mut [f64]) {
+        self(j, start, end, slot)
+    }
+}
+
+/// Inlined into its caller, so that an [`Emit`] whose method is inlined too is
+/// compiled with the caller's target features (the planner's AVX2 copy).
+#[inline(always)]
 pub(crate) fn solve_and_emit<const K: usize, const N: usize, const M: usize, F>(
     c: &Consts<K, N, M>,
     pts: &[Waypoint],
@@ -557,7 +573,7 @@ pub(crate) fn solve_and_emit<const K: usize, const N: usize, const M: usize, F>(
     mut emit: F,
 ) -> Result<(), PlanError>
 where
-    F: FnMut(usize, &Derivs<M>, &Derivs<M>, &mut [f64]),
+    F: Emit<M>,
 {
     let width = 4 * N;
     let segments = durations.len().min(pts.len().saturating_sub(1));
@@ -567,7 +583,7 @@ where
     if !smooth || segments < 2 {
         storage.resize(segments * width, 0.0);
         for (j, slot) in storage.chunks_exact_mut(width).enumerate().rev() {
-            emit(j, &zero, &zero, slot);
+            emit.emit(j, &zero, &zero, slot);
         }
         return Ok(());
     }
@@ -591,11 +607,11 @@ where
                     y[i][ax] = x[i][ax] * b.sigma[i];
                 }
             }
-            emit(w, &y, &next_y, slot);
+            emit.emit(w, &y, &next_y, slot);
             next = Some((b.f, x));
             next_y = y;
         }
-        emit(0, &zero, &next_y, &mut storage[..width]);
+        emit.emit(0, &zero, &next_y, &mut storage[..width]);
         return Ok(());
     }
 
@@ -637,11 +653,11 @@ where
                     y[i][ax] = x[i][ax] * b.sigma[i];
                 }
             }
-            emit(w, &y, &next_y, &mut storage[w * width..(w + 1) * width]);
+            emit.emit(w, &y, &next_y, &mut storage[w * width..(w + 1) * width]);
             next = Some((b.f, x));
             next_y = y;
         }
-        emit(0, &zero, &next_y, &mut storage[..width]);
+        emit.emit(0, &zero, &next_y, &mut storage[..width]);
         return Ok(());
     }
     factor(&mut blocks, REGULARISATION)?;
@@ -778,10 +794,10 @@ where
                 y[i][ax] = x[i][ax] * b.sigma[i];
             }
         }
-        emit(w, &y, &next_y, &mut storage[w * width..(w + 1) * width]);
+        emit.emit(w, &y, &next_y, &mut storage[w * width..(w + 1) * width]);
         next_y = y;
     }
-    emit(0, &zero, &next_y, &mut storage[..width]);
+    emit.emit(0, &zero, &next_y, &mut storage[..width]);
     Ok(())
 }
 

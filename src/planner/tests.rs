@@ -1590,3 +1590,33 @@ fn lane_evaluator_gives_the_same_bits_on_avx() {
         unsafe { run() }
     }
 }
+
+#[test]
+fn avx_and_portable_kernels_give_the_same_plan() {
+    // `plan` takes the AVX2 kernels where the CPU has them; the portable ones must give
+    // the same bits (Debug prints every f64 exactly, signed zeros included)
+    let mut rng = Rng(0x5EED_1A7E);
+    let mut cases = 0;
+    for degree in [3, 5, 7, 9, 15] {
+        for continuity in [Continuity::Smooth, Continuity::Stop] {
+            for margin in [None, Some(0.9)] {
+                let n = 2 + (rng.next_u64() % 40) as usize;
+                let wps = random_waypoints(&mut rng, n);
+                let opts = PlannerOptions {
+                    thrust_margin: margin,
+                    feasibility_samples_per_segment: 1 + (rng.next_u64() % 12) as usize,
+                    ..options(degree, continuity)
+                };
+                let fast = plan(&wps, &opts, &crazyflie());
+                let portable = plan_on(&wps, &opts, &crazyflie(), true);
+                assert_eq!(
+                    format!("{fast:?}"),
+                    format!("{portable:?}"),
+                    "degree {degree}, {continuity:?}, margin {margin:?}"
+                );
+                cases += usize::from(fast.is_ok());
+            }
+        }
+    }
+    assert!(cases >= 15, "most cases plan: {cases}");
+}
