@@ -176,7 +176,11 @@ fn fly_impl<L: Lanes>(
     let mut t_flown_traj = 0.0;
     let mut k = 0u64;
     let mut last_frame_k = None;
-    let thrust_of = |s: &State| s.rotor_speeds.iter().map(|w| v.k_f * w * w).sum::<f64>();
+    // the same sum, in the same order, as Σ k_f ω²
+    let thrust_of = |s: &State| {
+        let w = &s.rotor_speeds;
+        0.0 + v.k_f * w[0] * w[0] + v.k_f * w[1] * w[1] + v.k_f * w[2] * w[2] + v.k_f * w[3] * w[3]
+    };
     let lagged = v.motor_time_constant_s.is_some();
     let mut thrust_now = thrust_of(&state);
 
@@ -184,7 +188,8 @@ fn fly_impl<L: Lanes>(
     let (mut to_control, mut to_cancel, mut to_frame) = (0u64, 0u64, 0u64);
     let mut v0 = state.velocity.norm();
     while k < steps {
-        let t = k as f64 * dt;
+        // k < 2⁵³, so the signed conversion (one instruction) is exact
+        let t = k as i64 as f64 * dt;
         let control_now = to_control == 0;
         if control_now {
             to_control = control_every;
@@ -223,10 +228,12 @@ fn fly_impl<L: Lanes>(
                 } else {
                     (seg, seg + 1)
                 };
-                for (j, m) in miss.iter_mut().enumerate().take(hi + 1).skip(lo) {
+                // at most two waypoints: a plain index loop, not an iterator chain
+                #[allow(clippy::needless_range_loop)]
+                for j in lo..=hi {
                     let d = (state.position - plan.waypoints[j].position).norm();
-                    if d < *m {
-                        *m = d;
+                    if d < miss[j] {
+                        miss[j] = d;
                     }
                 }
             }
