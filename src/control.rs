@@ -82,6 +82,9 @@ pub struct Mix {
     pub rotor_speeds: Vec4,
     /// Rotor thrusts after clamping (N).
     pub rotor_forces: Vec4,
+    /// `rotor_forces / k_f`, the squares of `rotor_speeds` before the square root
+    /// (rad²/s²).
+    pub rotor_speeds_sq: Vec4,
     /// Number of rotors whose force had to be clamped to [F_min, F_max].
     pub clamped: u32,
 }
@@ -102,7 +105,7 @@ impl Mixer {
     pub fn mix(&self, u1: f64, u2: &Vec3) -> Mix {
         let f = self.inverse * Vec4::new(u1, u2.x, u2.y, u2.z);
         let mut clamped = 0;
-        let (mut forces, mut speeds) = (f, f);
+        let (mut forces, mut speeds, mut squares) = (f, f, f);
         for i in 0..4 {
             let fi = f[i];
             let c = if fi.is_nan() {
@@ -112,11 +115,13 @@ impl Mixer {
             };
             clamped += u32::from(c != fi);
             forces[i] = c;
-            speeds[i] = (c * self.inv_k_f).sqrt();
+            squares[i] = c * self.inv_k_f;
+            speeds[i] = squares[i].sqrt();
         }
         Mix {
             rotor_speeds: speeds,
             rotor_forces: forces,
+            rotor_speeds_sq: squares,
             clamped,
         }
     }
@@ -238,11 +243,18 @@ pub fn desired_rotation(f_des: &Vec3, yaw: f64) -> Mat3 {
 #[inline(always)]
 pub fn desired_rotation_with_heading(f_des: &Vec3, cos: f64, sin: f64) -> Mat3 {
     let n = f_des.norm();
-    let b3 = if n > 1e-12 { f_des * (1.0 / n) } else { E3 }; // eq. (15)
     let a_psi = Vec3::new(cos, sin, 0.0); // eq. (14)
-    let mut b2 = b3.cross(&a_psi); // eq. (16)
-    let m = b2.norm();
-    if m > 1e-9 {
+    // eq. (16) takes b3 × a_ψ; with b3 = F/‖F‖ that is (F × a_ψ)/‖F‖, whose direction
+    // F × a_ψ gives without waiting for b3: the two normalisations (a square root and
+    // a division each) run side by side instead of one after the other
+    let (b3, f, f_norm) = if n > 1e-12 {
+        (f_des * (1.0 / n), *f_des, n) // eq. (15)
+    } else {
+        (E3, E3, 1.0)
+    };
+    let mut b2 = f.cross(&a_psi);
+    let m = b2.norm(); // ‖f‖ · ‖b3 × a_ψ‖
+    if m > 1e-9 * f_norm {
         b2 *= 1.0 / m;
     } else {
         // thrust horizontal and along the heading: any b2 ⟂ b3 in the heading's plane
