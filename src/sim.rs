@@ -23,9 +23,9 @@ pub struct Dynamics {
     /// `[k_f r_y / I_x, −k_f r_x / I_y, ±k_m / I_z, k_f / m]`, i.e. the angular
     /// acceleration of the moment u2 and the thrust acceleration u1/m.
     drive_columns: [[f64; 4]; 4],
-    /// The last command and its drive: without lag the command changes only at control
-    /// updates, so most physics steps reuse it.
-    drive_memo: std::cell::Cell<Option<(Vec4, [f64; 4])>>,
+    /// The last squared command and its drive: without lag the command changes only at
+    /// control updates, so most physics steps reuse it.
+    drive_memo: std::cell::Cell<Option<([f64; 4], [f64; 4])>>,
     /// `[(I_z − I_y)/I_x, (I_x − I_z)/I_y, (I_y − I_x)/I_z]`, the gyroscopic term of
     /// Euler's equation per axis.
     gyro_coeff: [f64; 3],
@@ -203,7 +203,13 @@ impl Dynamics {
         let cmd = state.rotor_speeds;
         if self.lag_rate.is_none() && self.params.rotor_drag.is_none() {
             // the seed's model: thrust along b3 only, R e3 from the unit quaternion
-            let fz = self.drive::<Scalar>(&cmd)[3];
+            let sq = [
+                cmd[0] * cmd[0],
+                cmd[1] * cmd[1],
+                cmd[2] * cmd[2],
+                cmd[3] * cmd[3],
+            ];
+            let fz = self.drive::<Scalar>(&sq)[3];
             let q = state.attitude.coords;
             let (qx, qy, qz, qw) = (q[0], q[1], q[2], q[3]);
             return Vec3::new(
@@ -227,10 +233,31 @@ impl Dynamics {
     /// [`step`](Self::step) on the given lane implementation (the same bits with any).
     #[inline(always)]
     pub fn step_with<L: Lanes>(&self, state: &mut State, cmd: &Vec4, dt: f64) -> Vec3 {
+        let sq = [
+            cmd[0] * cmd[0],
+            cmd[1] * cmd[1],
+            cmd[2] * cmd[2],
+            cmd[3] * cmd[3],
+        ];
+        self.step_with_squares::<L>(state, cmd, &sq, dt)
+    }
+
+    /// [`step_with`](Self::step_with) given also the squared command `cmd_sq` (rad²/s²),
+    /// which the seed model's thrust and moment use (k_f ω², k_m ω²). A caller that
+    /// has ω² before its square root (the mixer's F/k_f) passes it here, so the step
+    /// does not wait for the root: it must equal `cmd` squared to rounding.
+    #[inline(always)]
+    pub fn step_with_squares<L: Lanes>(
+        &self,
+        state: &mut State,
+        cmd: &Vec4,
+        cmd_sq: &[f64; 4],
+        dt: f64,
+    ) -> Vec3 {
         if self.lag_rate.is_none() {
             state.rotor_speeds = *cmd;
             if self.params.rotor_drag.is_none() {
-                return self.step_fixed_wrench::<L>(state, cmd, dt);
+                return self.step_fixed_wrench::<L>(state, cmd_sq, dt);
             }
         }
         let x0 = Raw::from_state(state);
@@ -251,17 +278,16 @@ impl Dynamics {
         k1.dv
     }
 
-    /// The seed model's angular and thrust acceleration of a rotor-speed command,
-    /// `[u2_x/I_x, u2_y/I_y, u2_z/I_z, u1/m]` (eqs. 5–8), memoised.
+    /// The seed model's angular and thrust acceleration of a squared rotor-speed
+    /// command, `[u2_x/I_x, u2_y/I_y, u2_z/I_z, u1/m]` (eqs. 5–8), memoised on it.
     #[inline(always)]
-    fn drive<L: Lanes>(&self, cmd: &Vec4) -> [f64; 4] {
+    fn drive<L: Lanes>(&self, cmd_sq: &[f64; 4]) -> [f64; 4] {
         if let Some((c, d)) = self.drive_memo.get()
-            && c == *cmd
+            && c == *cmd_sq
         {
             return d;
         }
-        let w2 = L::new(cmd[0], cmd[1], cmd[2], cmd[3]);
-        let w2 = w2.mul(w2);
+        let w2 = L::load(cmd_sq);
         let col = |i: usize| {
             let c = &self.drive_columns[i];
             L::new(c[0], c[1], c[2], c[3])
@@ -272,7 +298,7 @@ impl Dynamics {
             .add(col(2).mul(w2.bcast2()))
             .add(col(3).mul(w2.bcast3()))
             .to_array();
-        self.drive_memo.set(Some((*cmd, d)));
+        self.drive_memo.set(Some((*cmd_sq, d)));
         d
     }
 
@@ -287,8 +313,8 @@ impl Dynamics {
     /// - it is written on four lanes ([`Lanes`]; the fourth lane pads 3-vectors), so it
     ///   runs on vector registers where the CPU has them and gives the same bits on any.
     #[inline(always)]
-    fn step_fixed_wrench<L: Lanes>(&self, state: &mut State, cmd: &Vec4, dt: f64) -> Vec3 {
-        let d = self.drive::<L>(cmd);
+    fn step_fixed_wrench<L: Lanes>(&self, state: &mut State, cmd_sq: &[f64; 4], dt: f64) -> Vec3 {
+        let d = self.drive::<L>(cmd_sq);
         let fz = L::splat(d[3]);
         let g = self.params.gravity;
         // I ω̇ = M − ω × Iω, per axis: ω̇_x = M_x/I_x − (I_z − I_y)/I_x ω_y ω_z, …

@@ -380,3 +380,27 @@ fn avx_and_portable_flights_are_bit_identical() {
         }
     }
 }
+
+#[test]
+fn the_telemetry_rate_does_not_change_the_flight() {
+    // frames read the vehicle's acceleration through the same memoised drive as the
+    // physics; the flight must come out the same bits whatever the frame rate
+    let with_rate = |hz: f64| {
+        let mut doc = square();
+        doc["sim"] = serde_json::json!({ "telemetry_rate_hz": hz });
+        let (mut r, frames) = run(doc);
+        let last = *frames.last().expect("a last frame");
+        r.frames = 0;
+        (r, last)
+    };
+    let (a, fa) = with_rate(1000.0);
+    for hz in [100.0, 8.0, 1.0] {
+        let (b, fb) = with_rate(hz);
+        assert_eq!(format!("{a:?}"), format!("{b:?}"), "report at {hz} Hz");
+        assert_eq!(
+            format!("{fa:?}"),
+            format!("{fb:?}"),
+            "final frame at {hz} Hz"
+        );
+    }
+}
