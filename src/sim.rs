@@ -23,9 +23,6 @@ pub struct Dynamics {
     /// `[k_f r_y / I_x, −k_f r_x / I_y, ±k_m / I_z, k_f / m]`, i.e. the angular
     /// acceleration of the moment u2 and the thrust acceleration u1/m.
     drive_columns: [[f64; 4]; 4],
-    /// The last squared command and its drive: without lag the command changes only at
-    /// control updates, so most physics steps reuse it.
-    drive_memo: std::cell::Cell<Option<([f64; 4], [f64; 4])>>,
     /// `[(I_z − I_y)/I_x, (I_x − I_z)/I_y, (I_y − I_x)/I_z]`, the gyroscopic term of
     /// Euler's equation per axis.
     gyro_coeff: [f64; 3],
@@ -95,7 +92,6 @@ impl Dynamics {
                     kf / params.mass_kg,
                 ]
             }),
-            drive_memo: std::cell::Cell::new(None),
             gyro_coeff: [
                 (inertia.z - inertia.y) * inv_inertia.x,
                 (inertia.x - inertia.z) * inv_inertia.y,
@@ -209,7 +205,7 @@ impl Dynamics {
                 cmd[2] * cmd[2],
                 cmd[3] * cmd[3],
             ];
-            let fz = self.drive::<Scalar>(&sq)[3];
+            let fz = self.drive_of_squares::<Scalar>(&sq)[3];
             let q = state.attitude.coords;
             let (qx, qy, qz, qw) = (q[0], q[1], q[2], q[3]);
             return Vec3::new(
@@ -239,25 +235,27 @@ impl Dynamics {
             cmd[2] * cmd[2],
             cmd[3] * cmd[3],
         ];
-        self.step_with_squares::<L>(state, cmd, &sq, dt)
+        let drive = self.drive_of_squares::<L>(&sq);
+        self.step_with_drive::<L>(state, cmd, &drive, dt)
     }
 
-    /// [`step_with`](Self::step_with) given also the squared command `cmd_sq` (rad²/s²),
-    /// which the seed model's thrust and moment use (k_f ω², k_m ω²). A caller that
-    /// has ω² before its square root (the mixer's F/k_f) passes it here, so the step
-    /// does not wait for the root: it must equal `cmd` squared to rounding.
+    /// [`step_with`](Self::step_with) given also the seed model's drive of the command,
+    /// `[u2/I, u1/m]` ([`drive_of_squares`](Self::drive_of_squares) of its squares, or
+    /// [`drive_of_wrench`](Self::drive_of_wrench) of the wrench it was mixed from when no
+    /// rotor saturated). Models with motor lag or rotor drag ignore `drive` and use
+    /// `cmd`.
     #[inline(always)]
-    pub fn step_with_squares<L: Lanes>(
+    pub fn step_with_drive<L: Lanes>(
         &self,
         state: &mut State,
         cmd: &Vec4,
-        cmd_sq: &[f64; 4],
+        drive: &[f64; 4],
         dt: f64,
     ) -> Vec3 {
         if self.lag_rate.is_none() {
             state.rotor_speeds = *cmd;
             if self.params.rotor_drag.is_none() {
-                return self.step_fixed_wrench::<L>(state, cmd_sq, dt);
+                return self.step_fixed_wrench::<L>(state, drive, dt);
             }
         }
         let x0 = Raw::from_state(state);
@@ -279,27 +277,27 @@ impl Dynamics {
     }
 
     /// The seed model's angular and thrust acceleration of a squared rotor-speed
-    /// command, `[u2_x/I_x, u2_y/I_y, u2_z/I_z, u1/m]` (eqs. 5–8), memoised on it.
+    /// command `ω²` (rad²/s²), `[u2_x/I_x, u2_y/I_y, u2_z/I_z, u1/m]` (eqs. 5–8).
     #[inline(always)]
-    fn drive<L: Lanes>(&self, cmd_sq: &[f64; 4]) -> [f64; 4] {
-        if let Some((c, d)) = self.drive_memo.get()
-            && c == *cmd_sq
-        {
-            return d;
-        }
+    pub fn drive_of_squares<L: Lanes>(&self, cmd_sq: &[f64; 4]) -> [f64; 4] {
         let w2 = L::load(cmd_sq);
-        let col = |i: usize| {
-            let c = &self.drive_columns[i];
-            L::new(c[0], c[1], c[2], c[3])
-        };
-        let d = col(0)
+        let col = |i: usize| L::load(&self.drive_columns[i]);
+        col(0)
             .mul(w2.bcast0())
             .add(col(1).mul(w2.bcast1()))
             .add(col(2).mul(w2.bcast2()))
             .add(col(3).mul(w2.bcast3()))
-            .to_array();
-        self.drive_memo.set(Some((*cmd_sq, d)));
-        d
+            .to_array()
+    }
+
+    /// The same drive of a thrust `u1` (N) and moment `u2` (N·m): what rotors mixed
+    /// from them without saturation produce, since the allocation matrix times its
+    /// inverse is the identity (tested against [`drive_of_squares`](Self::drive_of_squares)
+    /// of the mixer's output).
+    #[inline(always)]
+    pub fn drive_of_wrench(&self, u1: f64, u2: &Vec3) -> [f64; 4] {
+        let i = &self.inv_inertia;
+        [u2.x * i.x, u2.y * i.y, u2.z * i.z, u1 * self.inv_mass]
     }
 
     /// RK4 for the seed's model (no motor lag, no rotor drag), where thrust and moment
@@ -313,8 +311,7 @@ impl Dynamics {
     /// - it is written on four lanes ([`Lanes`]; the fourth lane pads 3-vectors), so it
     ///   runs on vector registers where the CPU has them and gives the same bits on any.
     #[inline(always)]
-    fn step_fixed_wrench<L: Lanes>(&self, state: &mut State, cmd_sq: &[f64; 4], dt: f64) -> Vec3 {
-        let d = self.drive::<L>(cmd_sq);
+    fn step_fixed_wrench<L: Lanes>(&self, state: &mut State, d: &[f64; 4], dt: f64) -> Vec3 {
         let fz = L::splat(d[3]);
         let g = self.params.gravity;
         // I ω̇ = M − ω × Iω, per axis: ω̇_x = M_x/I_x − (I_z − I_y)/I_x ω_y ω_z, …

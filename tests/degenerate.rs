@@ -692,7 +692,7 @@ async fn a_flight_whose_state_turns_non_finite_reports_finite_numbers() {
     // absurd but valid vehicles: the state is NaN within a few steps. The report used to
     // carry NaN as its distance, which made `report` null on a completed flight.
     for vehicle in [
-        json!({"k_m": 1e300}),
+        json!({"inertia": [1e-300, 1.43e-5, 2.89e-5]}),
         json!({"motor_time_constant_s": 1e-300}),
         json!({"rotor_drag": true, "k_d": 1e300, "k_z": 1e300}),
     ] {

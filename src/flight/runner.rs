@@ -167,7 +167,7 @@ fn fly_impl<L: Lanes>(
     let needs_snap = spec.gains.feedforward;
     let mut r = Reference::default();
     let mut rotor_cmd = state.rotor_speeds;
-    let mut rotor_sq = rotor_cmd.component_mul(&rotor_cmd).into();
+    let mut drive = [0.0; 4];
     let mut saturated = false;
     let mut outcome = Outcome::Completed;
     let (mut err2_sum, mut err_max) = (0.0f64, 0.0f64);
@@ -215,14 +215,21 @@ fn fly_impl<L: Lanes>(
             let c = controller.update(measured, &r);
             let (clamped, n) = dynamics.clamp_command(&c.mix.rotor_speeds);
             rotor_cmd = clamped;
-            // the thrust and moment take ω²: the mixer's F/k_f before its square root,
-            // unless the speed limits changed a command
-            let sq = if n == 0 {
-                c.mix.rotor_speeds_sq
+            // The seed model's drive [u2/I, u1/m] for the steps to the next update.
+            // Unsaturated, the rotors produce exactly the commanded wrench (A·A⁻¹ = I),
+            // so it is taken from the wrench and the mixer's square roots stay off the
+            // chain from one step to the next; otherwise from ω² of the clamped rotors
+            // (the mixer's F/k_f, or the square of a speed the limits changed).
+            drive = if c.mix.clamped == 0 && n == 0 {
+                dynamics.drive_of_wrench(c.thrust, &c.moment)
             } else {
-                clamped.component_mul(&clamped)
+                let sq = if n == 0 {
+                    c.mix.rotor_speeds_sq
+                } else {
+                    clamped.component_mul(&clamped)
+                };
+                dynamics.drive_of_squares::<L>(&[sq[0], sq[1], sq[2], sq[3]])
             };
-            rotor_sq = [sq[0], sq[1], sq[2], sq[3]];
             saturated = c.mix.clamped > 0 || n > 0;
             saturated_steps += u64::from(saturated);
             control_steps += 1;
@@ -270,7 +277,7 @@ fn fly_impl<L: Lanes>(
                 break;
             }
         }
-        dynamics.step_with_squares::<L>(&mut state, &rotor_cmd, &rotor_sq, dt);
+        dynamics.step_with_drive::<L>(&mut state, &rotor_cmd, &drive, dt);
         k += 1;
         let v1 = state.velocity.norm();
         // a step that made the state non-finite ends the flight (`check` below) and

@@ -314,7 +314,8 @@ fn a_non_finite_divergence_reports_finite_numbers() {
     // used to add NaN to the distance flown (and so the average speed), and over HTTP a
     // completed flight then showed `report: null`
     for vehicle in [
-        serde_json::json!({"k_m": 1e300}),
+        // Euler's gyroscopic coefficient (I_z − I_y)/I_x overflows with the first rates
+        serde_json::json!({"inertia": [1e-300, 1.43e-5, 2.89e-5]}),
         serde_json::json!({"motor_time_constant_s": 1e-300}),
         serde_json::json!({"rotor_drag": true, "k_d": 1e300, "k_z": 1e300}),
     ] {
@@ -402,5 +403,52 @@ fn the_telemetry_rate_does_not_change_the_flight() {
             format!("{fb:?}"),
             "final frame at {hz} Hz"
         );
+    }
+}
+
+#[test]
+fn unsaturated_mixing_drives_the_vehicle_with_the_commanded_wrench() {
+    // the flight loop takes the drive from the wrench when no rotor saturates; that must
+    // be what the mixed rotor speeds produce through eqs. (5)–(8)
+    use crate::control::Mixer;
+    use crate::sim::Dynamics;
+    for preset in [crate::model::VehicleParams::crazyflie(), {
+        let mut x = crate::model::VehicleParams::crazyflie_x();
+        x.motor_time_constant_s = None;
+        x.rotor_drag = None;
+        x
+    }] {
+        let dynamics = Dynamics::new(&preset);
+        let mixer = Mixer::new(&preset).expect("mixable");
+        let hover = preset.mass_kg * preset.gravity;
+        let mut checked = 0;
+        for i in 0..400 {
+            let f = (i as f64 * 0.618_034).fract();
+            let g = (i as f64 * 0.414_214).fract() - 0.5;
+            let h = (i as f64 * 0.732_051).fract() - 0.5;
+            let u1 = hover * (0.3 + 1.2 * f);
+            let u2 = crate::math::Vec3::new(2e-4 * g, -2e-4 * h, 2e-6 * (g + h));
+            let mix = mixer.mix(u1, &u2);
+            if mix.clamped > 0 {
+                continue;
+            }
+            let w = mix.rotor_speeds;
+            let sq = [w[0] * w[0], w[1] * w[1], w[2] * w[2], w[3] * w[3]];
+            let from_rotors = dynamics.drive_of_squares::<crate::math::lanes::Scalar>(&sq);
+            let from_wrench = dynamics.drive_of_wrench(u1, &u2);
+            for k in 0..4 {
+                // the yaw moment is a difference of four k_m ω² terms, each much larger
+                // than the result: allow for that cancellation
+                let scale = from_rotors[k].abs().max(if k == 3 { 1.0 } else { 1e-3 });
+                assert!(
+                    (from_rotors[k] - from_wrench[k]).abs() <= 1e-10 * scale,
+                    "{k}: {} vs {}",
+                    from_rotors[k],
+                    from_wrench[k]
+                );
+            }
+            checked += 1;
+        }
+        assert!(checked > 300, "mostly unsaturated: {checked}");
     }
 }
