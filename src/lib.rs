@@ -29,11 +29,12 @@
 //! - The numerical core (`math`, `model`, `sim`, `control`, `planner`) is pure: no async,
 //!   no I/O, no wall clock, no global state. Time comes in as `t` and `dt`; randomness from
 //!   a seed. The same spec gives bit-identical output.
-//! - Which CPU path runs never changes a result: [`flight::fly`] runs its loop on AVX2
-//!   registers where the CPU has them (detected once) and on plain arrays elsewhere. The
-//!   lane code is written once against [`math::lanes::Lanes`], whose operations are
-//!   lane-wise IEEE arithmetic with nothing fused, so both give the same bits (tested op
-//!   by op and on whole flights).
+//! - Which CPU path runs never changes a result: [`flight::fly`] and the planner's
+//!   per-segment kernels run on AVX2 registers where the CPU has them (detected once)
+//!   and on plain arrays elsewhere. The lane code is written once against
+//!   [`math::lanes::Lanes`], whose operations are lane-wise IEEE arithmetic and exact
+//!   comparisons with nothing fused, so both give the same bits (tested op by op, on
+//!   whole flights and on plans).
 //! - A failed flight is an outcome (`diverged`, `left_bounds`, `timeout`, `cancelled`),
 //!   never a panic. Input that can be wrong is checked at the edge (`flight`, `http`) and
 //!   every error names its field.
