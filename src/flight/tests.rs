@@ -384,8 +384,8 @@ fn avx_and_portable_flights_are_bit_identical() {
 
 #[test]
 fn the_telemetry_rate_does_not_change_the_flight() {
-    // frames read the vehicle's acceleration through the same memoised drive as the
-    // physics; the flight must come out the same bits whatever the frame rate
+    // frames read the vehicle's state and acceleration; they must never feed back into
+    // the physics, so the flight comes out the same bits whatever the frame rate
     let with_rate = |hz: f64| {
         let mut doc = square();
         doc["sim"] = serde_json::json!({ "telemetry_rate_hz": hz });
