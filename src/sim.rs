@@ -70,6 +70,17 @@ impl Raw {
     }
 }
 
+/// `ω²` of a rotor-speed command, per rotor (rad²/s²).
+#[inline(always)]
+pub fn squares(cmd: &Vec4) -> [f64; 4] {
+    [
+        cmd[0] * cmd[0],
+        cmd[1] * cmd[1],
+        cmd[2] * cmd[2],
+        cmd[3] * cmd[3],
+    ]
+}
+
 impl Dynamics {
     /// Precompute the constant parts of the model.
     pub fn new(params: &VehicleParams) -> Self {
@@ -199,13 +210,7 @@ impl Dynamics {
         let cmd = state.rotor_speeds;
         if self.lag_rate.is_none() && self.params.rotor_drag.is_none() {
             // the seed's model: thrust along b3 only, R e3 from the unit quaternion
-            let sq = [
-                cmd[0] * cmd[0],
-                cmd[1] * cmd[1],
-                cmd[2] * cmd[2],
-                cmd[3] * cmd[3],
-            ];
-            let fz = self.drive_of_squares::<Scalar>(&sq)[3];
+            let fz = self.drive_of_squares::<Scalar>(&squares(&cmd))[3];
             let q = state.attitude.coords;
             let (qx, qy, qz, qw) = (q[0], q[1], q[2], q[3]);
             return Vec3::new(
@@ -229,13 +234,7 @@ impl Dynamics {
     /// [`step`](Self::step) on the given lane implementation (the same bits with any).
     #[inline(always)]
     pub fn step_with<L: Lanes>(&self, state: &mut State, cmd: &Vec4, dt: f64) -> Vec3 {
-        let sq = [
-            cmd[0] * cmd[0],
-            cmd[1] * cmd[1],
-            cmd[2] * cmd[2],
-            cmd[3] * cmd[3],
-        ];
-        let drive = self.drive_of_squares::<L>(&sq);
+        let drive = self.drive_of_squares::<L>(&squares(cmd));
         self.step_with_drive::<L>(state, cmd, &drive, dt)
     }
 

@@ -11,7 +11,7 @@ use crate::model::State;
 use crate::planner::{
     FlatOutput, KinematicsCursor, Plan, PlannerOptions, ThrustLimit, Waypoint, plan,
 };
-use crate::sim::{Divergence, Dynamics, Outcome, Sensor, check};
+use crate::sim::{Divergence, Dynamics, Outcome, Sensor, check, squares};
 use std::ops::ControlFlow;
 
 /// The thrust limit of a vehicle for the planner's feasibility check.
@@ -224,11 +224,11 @@ fn fly_impl<L: Lanes>(
                 dynamics.drive_of_wrench(c.thrust, &c.moment)
             } else {
                 let sq = if n == 0 {
-                    c.mix.rotor_speeds_sq
+                    c.mix.rotor_speeds_sq.into()
                 } else {
-                    clamped.component_mul(&clamped)
+                    squares(&clamped)
                 };
-                dynamics.drive_of_squares::<L>(&[sq[0], sq[1], sq[2], sq[3]])
+                dynamics.drive_of_squares::<L>(&sq)
             };
             saturated = c.mix.clamped > 0 || n > 0;
             saturated_steps += u64::from(saturated);

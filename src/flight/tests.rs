@@ -432,8 +432,7 @@ fn unsaturated_mixing_drives_the_vehicle_with_the_commanded_wrench() {
             if mix.clamped > 0 {
                 continue;
             }
-            let w = mix.rotor_speeds;
-            let sq = [w[0] * w[0], w[1] * w[1], w[2] * w[2], w[3] * w[3]];
+            let sq = crate::sim::squares(&mix.rotor_speeds);
             let from_rotors = dynamics.drive_of_squares::<crate::math::lanes::Scalar>(&sq);
             let from_wrench = dynamics.drive_of_wrench(u1, &u2);
             for k in 0..4 {

@@ -496,7 +496,7 @@ struct Emitter<'a, L, const K: usize, const N: usize, const M: usize> {
 }
 
 impl<L: Lanes, const K: usize, const N: usize, const M: usize> solve::Emit<M>
-    for &mut Emitter<'_, L, K, N, M>
+    for Emitter<'_, L, K, N, M>
 {
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // fixed-size numeric kernel reads best indexed

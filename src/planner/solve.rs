@@ -533,8 +533,14 @@ fn fast_forward<const K: usize, const N: usize, const M: usize>(
 /// Largest number of iterative-refinement steps of the regularised fallback.
 const MAX_REFINEMENT_STEPS: usize = 4;
 
+/// Receives the solved end derivatives of one segment (see [`solve_and_emit`]).
+pub(crate) trait Emit<const M: usize> {
+    /// `(segment, start, end, slot)`.
+    fn emit(&mut self, j: usize, start: &Derivs<M>, end: &Derivs<M>, slot: &mut [f64]);
+}
+
 /// Solves the smoothness equations and hands every segment to
-/// `emit(segment, start, end, slot)`, from the last segment to the first,
+/// `emit.emit(segment, start, end, slot)`, from the last segment to the first,
 /// where `start`/`end` are its end derivatives and `slot` is its
 /// `4·N`-value chunk of `storage` (the caller's coefficient buffer, which is
 /// also used as scratch space for the factor when it fits).
@@ -547,19 +553,7 @@ const MAX_REFINEMENT_STEPS: usize = 4;
 /// See the module documentation for the fast path (`K <= 4`, factor stored
 /// in the coefficient buffer), the general path and the regularised,
 /// refined fallback for numerically singular systems.
-/// Receives the solved end derivatives of one segment (see [`solve_and_emit`]).
-pub(crate) trait Emit<const M: usize> {
-    /// `(segment, start, end, slot)`.
-    fn emit(&mut self, j: usize, start: &Derivs<M>, end: &Derivs<M>, slot: &mut [f64]);
-}
-
-impl<const M: usize, F: FnMut(usize, &Derivs<M>, &Derivs<M>, &mut [f64])> Emit<M> for F {
-    #[inline(always)]
-    fn emit(&mut self, j: usize, start: &Derivs<M>, end: &Derivs<M>, slot: &mut [f64]) {
-        self(j, start, end, slot)
-    }
-}
-
+///
 /// Inlined into its caller, so that an [`Emit`] whose method is inlined too is
 /// compiled with the caller's target features (the planner's AVX2 copy).
 #[inline(always)]
@@ -570,7 +564,7 @@ pub(crate) fn solve_and_emit<const K: usize, const N: usize, const M: usize, F>(
     inv_ref: f64,
     smooth: bool,
     storage: &mut Vec<f64>,
-    mut emit: F,
+    emit: &mut F,
 ) -> Result<(), PlanError>
 where
     F: Emit<M>,
