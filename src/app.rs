@@ -150,7 +150,8 @@ pub async fn start(args: &ServeArgs, extras: Extras) -> anyhow::Result<Server> {
             fault_hook: extras.fault_hook,
         },
         store.clone(),
-    );
+    )
+    .context("starting the simulation threads")?;
     let caps = Caps {
         max_waypoints: args.max_waypoints as usize,
         max_sim_time_s: f64::from(args.max_sim_time_s),

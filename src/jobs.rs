@@ -1,10 +1,13 @@
 //! The worker pool: a bounded queue of accepted flights, a fixed number of workers, and
 //! the live hub that fans frames out to WebSocket subscribers.
 //!
-//! Simulations are CPU-bound and run on tokio's blocking pool (`spawn_blocking`), never on
-//! the async executor's threads, so HTTP stays responsive with every worker busy. Each
-//! worker is an async task that takes a job and flies it on a blocking thread; recording
-//! the start (alongside the flight) and storing the result (afterwards, bounded to two
+//! Simulations are CPU-bound and run on threads of their own ([`SimThreads`], one per
+//! worker), never on the async executor's threads, so HTTP stays responsive with every
+//! worker busy. Those threads run at a lower scheduling priority (nice +10 on Linux): the
+//! async threads and the store's writer, which a flight's progress also waits for, take a
+//! core the moment they need one, and the simulations use every cycle that is left. Each
+//! worker is an async task that takes a job and flies it on a simulation thread; recording
+//! the start (alongside the flight) and storing the result (afterwards, a bounded number
 //! per worker) are tasks of their own, so a worker never waits for the store. At most
 //! `workers` simulations run at once.
 
@@ -283,6 +286,90 @@ impl LiveHub {
     }
 }
 
+/// How much lower than the service's own threads the simulation threads are scheduled
+/// (a nice increment; Linux only). Measured on two cores with both workers busy: with
+/// equal priority the store's writer and the HTTP threads queued behind the simulations
+/// for their time slices, the writer became the limit and the workers sat idle 40 % of
+/// the time waiting for it; at +10 they simulate 99 % of the time.
+pub const SIM_NICE_INCREMENT: i32 = 10;
+
+type SimTask = Box<dyn FnOnce() + Send>;
+
+/// The threads simulations run on: a fixed set, named `quadflight-sim-N`, fed one task at
+/// a time from a shared channel, at a lower priority (see [`SIM_NICE_INCREMENT`]). They
+/// end when the pool that owns them is dropped.
+pub struct SimThreads {
+    tx: Mutex<std::sync::mpsc::Sender<SimTask>>,
+}
+
+impl SimThreads {
+    /// Start `n` threads (at least one).
+    pub fn start(n: usize) -> std::io::Result<Arc<Self>> {
+        let (tx, rx) = std::sync::mpsc::channel::<SimTask>();
+        let rx = Arc::new(Mutex::new(rx));
+        for i in 0..n.max(1) {
+            let rx = rx.clone();
+            std::thread::Builder::new()
+                .name(format!("quadflight-sim-{i}"))
+                .spawn(move || {
+                    lower_priority();
+                    loop {
+                        // the lock is held only while waiting for the next task
+                        let task = rx.lock().unwrap_or_else(|p| p.into_inner()).recv();
+                        match task {
+                            // a panic ends the task, not the thread; its caller sees `None`
+                            Ok(task) => {
+                                let _ =
+                                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(task));
+                            }
+                            Err(_) => break,
+                        }
+                    }
+                })?;
+        }
+        Ok(Arc::new(SimThreads { tx: Mutex::new(tx) }))
+    }
+
+    /// Run `f` on one of the threads and wait for its result without blocking the async
+    /// thread. `None` when `f` panicked or the threads are gone.
+    pub async fn run<T, F>(&self, f: F) -> Option<T>
+    where
+        T: Send + 'static,
+        F: FnOnce() -> T + Send + 'static,
+    {
+        let (done, result) = tokio::sync::oneshot::channel();
+        let task: SimTask = Box::new(move || {
+            let _ = done.send(f());
+        });
+        self.tx
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .send(task)
+            .ok()?;
+        result.await.ok()
+    }
+}
+
+/// Lower the calling thread's scheduling priority by [`SIM_NICE_INCREMENT`]. On Linux the
+/// nice value belongs to the thread, so only the simulation threads are affected. Failure
+/// (a seccomp filter, say) only costs the benefit, so it is logged and ignored.
+fn lower_priority() {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: `nice` has no memory-safety preconditions (it only changes the calling
+        // thread's nice value), and `__errno_location` points at this thread's errno.
+        // (-1 is also a valid new nice value, so errno is what tells failure apart)
+        let failed = unsafe {
+            *libc::__errno_location() = 0;
+            libc::nice(SIM_NICE_INCREMENT) == -1 && *libc::__errno_location() != 0
+        };
+        if failed {
+            let e = std::io::Error::last_os_error();
+            tracing::debug!(error = %e, "could not lower a simulation thread's priority");
+        }
+    }
+}
+
 /// A test-only hook run on the simulation thread before a flight flies (used to inject
 /// panics). `None` in production.
 pub type FaultHook = Arc<dyn Fn(&str) + Send + Sync>;
@@ -345,15 +432,22 @@ pub struct JobPool {
     tasks: Mutex<Vec<tokio::task::JoinHandle<()>>>,
     /// Finished flights whose result is being stored (see `Worker::run_job`).
     storing: Arc<Semaphore>,
+    /// The threads the simulations run on.
+    sims: Arc<SimThreads>,
 }
 
-/// Finished flights per worker that may wait for the store.
-const STORING_PER_WORKER: usize = 2;
+/// Finished flights per worker that may wait for the store. Each holds its frames and
+/// blob (about 0.5 MB for a 12-s flight). Measured on two cores: with 2 the store's
+/// group commits held about 4 writes and the workers waited for permits; with 8 they
+/// hold about 10 and the workers simulate all the time; 16 was no faster.
+const STORING_PER_WORKER: usize = 8;
 
 impl JobPool {
-    /// Start `config.workers` workers on the current tokio runtime.
-    pub fn start(config: PoolConfig, store: Arc<dyn RunStore>) -> Arc<Self> {
+    /// Start `config.workers` workers on the current tokio runtime, and as many
+    /// simulation threads. Fails only if the operating system refuses the threads.
+    pub fn start(config: PoolConfig, store: Arc<dyn RunStore>) -> std::io::Result<Arc<Self>> {
         let capacity = config.queue_capacity.max(1);
+        let sims = SimThreads::start(config.workers.max(1))?;
         let (tx, rx) = mpsc::channel::<Job>(capacity);
         let rx = Arc::new(tokio::sync::Mutex::new(rx));
         let (shutdown, _) = watch::channel(false);
@@ -367,6 +461,7 @@ impl JobPool {
             abort: Arc::new(AtomicBool::new(false)),
             tasks: Mutex::new(Vec::new()),
             storing: Arc::new(Semaphore::new(config.workers.max(1) * STORING_PER_WORKER)),
+            sims,
         });
         let mut tasks = Vec::new();
         for _ in 0..pool.workers {
@@ -379,11 +474,12 @@ impl JobPool {
                 abort: pool.abort.clone(),
                 fault: config.fault_hook.clone(),
                 storing: pool.storing.clone(),
+                sims: pool.sims.clone(),
             };
             tasks.push(tokio::spawn(w.run()));
         }
         *pool.tasks.lock().unwrap_or_else(|p| p.into_inner()) = tasks;
-        pool
+        Ok(pool)
     }
 
     /// Reserve a place in the queue, or fail at once if it is full or shutting down.
@@ -483,6 +579,7 @@ struct Worker {
     abort: Arc<AtomicBool>,
     fault: Option<FaultHook>,
     storing: Arc<Semaphore>,
+    sims: Arc<SimThreads>,
 }
 
 /// How a simulation thread ended.
@@ -665,12 +762,12 @@ impl Worker {
         });
     }
 
-    /// Fly `job` on the blocking pool, recording into `live`, and encode the result there
-    /// too: all of it is CPU work that must stay off the async threads.
+    /// Fly `job` on a simulation thread, recording into `live`, and encode the result
+    /// there too: all of it is CPU work that must stay off the async threads.
     async fn simulate(&self, job: Job, live: Arc<LiveFlight>) -> Ran {
         let abort = self.abort.clone();
         let fault = self.fault.clone();
-        let handle = tokio::task::spawn_blocking(move || {
+        let ran = self.sims.run(move || {
             let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 if let Some(hook) = &fault {
                     hook(&job.id);
@@ -699,10 +796,9 @@ impl Worker {
                 Err(p) => Ran::Panicked(panic_message(&p)),
             }
         });
-        match handle.await {
-            Ok(r) => r,
-            Err(e) => Ran::Panicked(e.to_string()),
-        }
+        // the closure catches its own panics, so `None` means the thread went away
+        ran.await
+            .unwrap_or_else(|| Ran::Panicked("the simulation thread stopped".to_string()))
     }
 }
 
@@ -744,6 +840,40 @@ mod tests {
             crate::flight::from_json(r#"{"waypoints": [[0,0,0],[1,0,1]]}"#).expect("document");
         let spec = doc.to_spec(&crate::flight::Caps::default()).expect("spec");
         Arc::new(crate::flight::plan_flight(&spec).expect("plan"))
+    }
+
+    #[tokio::test]
+    async fn simulation_threads_run_below_the_service_and_survive_panics() {
+        let sims = SimThreads::start(2).expect("threads");
+        let name = sims
+            .run(|| std::thread::current().name().map(str::to_string))
+            .await
+            .expect("ran");
+        assert!(
+            name.is_some_and(|n| n.starts_with("quadflight-sim-")),
+            "named threads"
+        );
+        #[cfg(target_os = "linux")]
+        {
+            // SAFETY: getpriority only reads the calling thread's nice value.
+            let own = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
+            let theirs = sims
+                .run(|| unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) })
+                .await
+                .expect("ran");
+            assert_eq!(theirs, (own + SIM_NICE_INCREMENT).min(19));
+        }
+        assert!(
+            sims.run(|| panic!("boom")).await.is_none(),
+            "a panic is None"
+        );
+        for i in 0..4 {
+            assert_eq!(
+                sims.run(move || i * 2).await,
+                Some(i * 2),
+                "threads still serve"
+            );
+        }
     }
 
     #[test]

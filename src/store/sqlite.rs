@@ -233,6 +233,25 @@ impl SqliteStore {
         T: Send + 'static,
         F: for<'c> FnOnce(&'c mut SqliteConnection) -> WriteFuture<'c, T> + Send + 'static,
     {
+        self.write_in(true, f).await
+    }
+
+    /// [`Self::write`] without a savepoint of its own: for writes that cannot fail on their
+    /// own (guarded updates of an existing row), which saves two statements and the
+    /// savepoint's journal. Any error of such a write fails its whole group.
+    async fn write_bare<T, F>(&self, f: F) -> Result<T, StoreError>
+    where
+        T: Send + 'static,
+        F: for<'c> FnOnce(&'c mut SqliteConnection) -> WriteFuture<'c, T> + Send + 'static,
+    {
+        self.write_in(false, f).await
+    }
+
+    async fn write_in<T, F>(&self, savepoint: bool, f: F) -> Result<T, StoreError>
+    where
+        T: Send + 'static,
+        F: for<'c> FnOnce(&'c mut SqliteConnection) -> WriteFuture<'c, T> + Send + 'static,
+    {
         let (done, answer) = tokio::sync::oneshot::channel::<Result<T, StoreError>>();
         let op: WriteOp = Box::new(move |conn| {
             Box::pin(async move {
@@ -243,6 +262,17 @@ impl SqliteStore {
                         return Err(e);
                     }
                 };
+                if !savepoint {
+                    return match f(conn).await {
+                        Ok(value) => Ok(Box::new(move |committed: Result<(), StoreError>| {
+                            let _ = done.send(committed.map(|()| value));
+                        }) as Answer),
+                        Err(e) => {
+                            let _ = done.send(Err(e.clone()));
+                            Err(e)
+                        }
+                    };
+                }
                 let ran: Result<T, StoreError> = async {
                     let mut savepoint = conn.begin().await.map_err(map_err)?;
                     let value = f(&mut savepoint).await?;
@@ -278,7 +308,7 @@ impl SqliteStore {
         at: OffsetDateTime,
     ) -> Result<bool, StoreError> {
         let (id, at) = (id.to_string(), format_ts(at)?);
-        self.write(move |c| {
+        self.write_bare(move |c| {
             Box::pin(async move {
                 let result = sqlx::query(sql)
                     .bind(id)
@@ -733,7 +763,7 @@ impl RunStore for SqliteStore {
         let id = id.to_string();
         // The guarded UPDATE decides whether this call is the one that finishes the
         // flight; the telemetry is written only if it is.
-        self.write(move |c| {
+        self.write_bare(move |c| {
             Box::pin(async move {
                 let updated = sqlx::query(
                     "UPDATE flights SET status = $2, finished_at = $3, report = $4, error = $5, \
