@@ -1,15 +1,16 @@
 //! The worker pool: a bounded queue of accepted flights, a fixed number of workers, and
 //! the live hub that fans frames out to WebSocket subscribers.
 //!
-//! Simulations are CPU-bound and run on threads of their own ([`SimThreads`], one per
-//! worker), never on the async executor's threads, so HTTP stays responsive with every
-//! worker busy. Those threads run at a lower scheduling priority (nice +10 on Linux): the
-//! async threads and the store's writer, which a flight's progress also waits for, take a
-//! core the moment they need one, and the simulations use every cycle that is left. Each
-//! worker is an async task that takes a job and flies it on a simulation thread; recording
-//! the start (alongside the flight) and storing the result (afterwards, a bounded number
-//! per worker) are tasks of their own, so a worker never waits for the store. At most
-//! `workers` simulations run at once.
+//! Simulations are CPU-bound, so the workers are threads of their own (named
+//! `quadflight-sim-N`, one per worker), never the async executor's threads, and HTTP stays
+//! responsive with every worker busy. They run at a lower scheduling priority (nice +10 on
+//! Linux): the async threads and the store's writer, which a flight's progress also waits
+//! for, take a core the moment they need one, and the simulations use every cycle that is
+//! left. A worker takes the next job from the queue itself, flies it and encodes the
+//! result; recording the start (alongside the flight) and storing the result (afterwards,
+//! a bounded number per worker) are async tasks it spawns, so a worker never waits for
+//! the store or for an async thread to pass it work. At most `workers` simulations run at
+//! once.
 
 use crate::flight::{FlightReport, FlightSpec, Frame, TelemetrySink, fly};
 use crate::planner::Plan;
@@ -293,63 +294,6 @@ impl LiveHub {
 /// the time waiting for it; at +10 they simulate 99 % of the time.
 pub const SIM_NICE_INCREMENT: i32 = 10;
 
-type SimTask = Box<dyn FnOnce() + Send>;
-
-/// The threads simulations run on: a fixed set, named `quadflight-sim-N`, fed one task at
-/// a time from a shared channel, at a lower priority (see [`SIM_NICE_INCREMENT`]). They
-/// end when the pool that owns them is dropped.
-pub struct SimThreads {
-    tx: Mutex<std::sync::mpsc::Sender<SimTask>>,
-}
-
-impl SimThreads {
-    /// Start `n` threads (at least one).
-    pub fn start(n: usize) -> std::io::Result<Arc<Self>> {
-        let (tx, rx) = std::sync::mpsc::channel::<SimTask>();
-        let rx = Arc::new(Mutex::new(rx));
-        for i in 0..n.max(1) {
-            let rx = rx.clone();
-            std::thread::Builder::new()
-                .name(format!("quadflight-sim-{i}"))
-                .spawn(move || {
-                    lower_priority();
-                    loop {
-                        // the lock is held only while waiting for the next task
-                        let task = rx.lock().unwrap_or_else(|p| p.into_inner()).recv();
-                        match task {
-                            // a panic ends the task, not the thread; its caller sees `None`
-                            Ok(task) => {
-                                let _ =
-                                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(task));
-                            }
-                            Err(_) => break,
-                        }
-                    }
-                })?;
-        }
-        Ok(Arc::new(SimThreads { tx: Mutex::new(tx) }))
-    }
-
-    /// Run `f` on one of the threads and wait for its result without blocking the async
-    /// thread. `None` when `f` panicked or the threads are gone.
-    pub async fn run<T, F>(&self, f: F) -> Option<T>
-    where
-        T: Send + 'static,
-        F: FnOnce() -> T + Send + 'static,
-    {
-        let (done, result) = tokio::sync::oneshot::channel();
-        let task: SimTask = Box::new(move || {
-            let _ = done.send(f());
-        });
-        self.tx
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .send(task)
-            .ok()?;
-        result.await.ok()
-    }
-}
-
 /// Lower the calling thread's scheduling priority by [`SIM_NICE_INCREMENT`]. On Linux the
 /// nice value belongs to the thread, so only the simulation threads are affected. Failure
 /// (a seccomp filter, say) only costs the benefit, so it is logged and ignored.
@@ -429,11 +373,9 @@ pub struct JobPool {
     workers: usize,
     shutdown: watch::Sender<bool>,
     abort: Arc<AtomicBool>,
-    tasks: Mutex<Vec<tokio::task::JoinHandle<()>>>,
+    threads: Mutex<Vec<std::thread::JoinHandle<()>>>,
     /// Finished flights whose result is being stored (see `Worker::run_job`).
     storing: Arc<Semaphore>,
-    /// The threads the simulations run on.
-    sims: Arc<SimThreads>,
 }
 
 /// Finished flights per worker that may wait for the store. Each holds its frames and
@@ -443,28 +385,28 @@ pub struct JobPool {
 const STORING_PER_WORKER: usize = 8;
 
 impl JobPool {
-    /// Start `config.workers` workers on the current tokio runtime, and as many
-    /// simulation threads. Fails only if the operating system refuses the threads.
+    /// Start `config.workers` worker threads, which hand their async work (store writes)
+    /// to the current tokio runtime. Fails only if the operating system refuses a thread.
     pub fn start(config: PoolConfig, store: Arc<dyn RunStore>) -> std::io::Result<Arc<Self>> {
         let capacity = config.queue_capacity.max(1);
-        let sims = SimThreads::start(config.workers.max(1))?;
         let (tx, rx) = mpsc::channel::<Job>(capacity);
         let rx = Arc::new(tokio::sync::Mutex::new(rx));
         let (shutdown, _) = watch::channel(false);
+        let workers = config.workers.max(1);
         let pool = Arc::new(JobPool {
             tx,
             hub: Arc::new(LiveHub::default()),
             stats: Arc::new(PoolStats::default()),
             capacity,
-            workers: config.workers.max(1),
+            workers,
             shutdown,
             abort: Arc::new(AtomicBool::new(false)),
-            tasks: Mutex::new(Vec::new()),
-            storing: Arc::new(Semaphore::new(config.workers.max(1) * STORING_PER_WORKER)),
-            sims,
+            threads: Mutex::new(Vec::new()),
+            storing: Arc::new(Semaphore::new(workers * STORING_PER_WORKER)),
         });
-        let mut tasks = Vec::new();
-        for _ in 0..pool.workers {
+        let rt = tokio::runtime::Handle::current();
+        let mut threads = Vec::new();
+        for i in 0..workers {
             let w = Worker {
                 rx: rx.clone(),
                 store: store.clone(),
@@ -474,11 +416,21 @@ impl JobPool {
                 abort: pool.abort.clone(),
                 fault: config.fault_hook.clone(),
                 storing: pool.storing.clone(),
-                sims: pool.sims.clone(),
+                rt: rt.clone(),
             };
-            tasks.push(tokio::spawn(w.run()));
+            let spawned = std::thread::Builder::new()
+                .name(format!("quadflight-sim-{i}"))
+                .spawn(move || w.run());
+            match spawned {
+                Ok(t) => threads.push(t),
+                Err(e) => {
+                    // the threads already started end when they see the shutdown
+                    let _ = pool.shutdown.send(true);
+                    return Err(e);
+                }
+            }
         }
-        *pool.tasks.lock().unwrap_or_else(|p| p.into_inner()) = tasks;
+        *pool.threads.lock().unwrap_or_else(|p| p.into_inner()) = threads;
         Ok(pool)
     }
 
@@ -520,11 +472,11 @@ impl JobPool {
         self.workers
     }
 
-    /// True while every worker task is alive and no shutdown was asked for.
+    /// True while every worker thread is alive and no shutdown was asked for.
     pub fn healthy(&self) -> bool {
         !*self.shutdown.borrow()
             && self
-                .tasks
+                .threads
                 .lock()
                 .map(|t| t.iter().all(|h| !h.is_finished()))
                 .unwrap_or(false)
@@ -560,9 +512,11 @@ impl JobPool {
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
         self.abort.store(true, Ordering::SeqCst);
-        let tasks = std::mem::take(&mut *self.tasks.lock().unwrap_or_else(|p| p.into_inner()));
-        for t in tasks {
-            let _ = tokio::time::timeout(Duration::from_secs(2), t).await;
+        // the workers stop within a physics step of the abort; wait for them, bounded
+        let threads = std::mem::take(&mut *self.threads.lock().unwrap_or_else(|p| p.into_inner()));
+        let deadline = Instant::now() + Duration::from_secs(2);
+        while threads.iter().any(|t| !t.is_finished()) && Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(10)).await;
         }
         // results still on their way to the store
         let all = (self.workers * STORING_PER_WORKER) as u32;
@@ -579,12 +533,13 @@ struct Worker {
     abort: Arc<AtomicBool>,
     fault: Option<FaultHook>,
     storing: Arc<Semaphore>,
-    sims: Arc<SimThreads>,
+    /// The runtime the worker's async work (store writes, waiting for a job) runs on.
+    rt: tokio::runtime::Handle,
 }
 
-/// How a simulation thread ended.
+/// How a simulation ended.
 enum Ran {
-    /// The report, its JSON and the encoded telemetry, all made on the blocking thread.
+    /// The report, its JSON and the encoded telemetry, all made on the worker thread.
     Flew(Box<FlightReport>, serde_json::Value, Vec<u8>),
     Aborted,
     Panicked(String),
@@ -635,22 +590,26 @@ pub fn decode_telemetry(blob: &[u8]) -> Result<Vec<Frame>, String> {
 }
 
 impl Worker {
-    async fn run(mut self) {
+    /// The worker thread: take a job (a queued one is taken at once, with no hand-off
+    /// between threads), fly it, pass its result on, repeat until shutdown.
+    fn run(mut self) {
+        lower_priority();
         loop {
-            let job = {
-                let mut rx = self.rx.lock().await;
+            let (rx, shutdown) = (self.rx.clone(), &mut self.shutdown);
+            let job = self.rt.block_on(async move {
+                let mut rx = rx.lock().await;
                 tokio::select! {
                     biased;
-                    _ = self.shutdown.wait_for(|s| *s) => None,
+                    _ = shutdown.wait_for(|s| *s) => None,
                     j = rx.recv() => j,
                 }
-            };
+            });
             let Some(job) = job else { break };
-            self.run_job(job).await;
+            self.run_job(job);
         }
     }
 
-    async fn run_job(&self, job: Job) {
+    fn run_job(&self, job: Job) {
         let id = job.id.clone();
         let Some(live) = self.hub.get(&id) else {
             return;
@@ -664,7 +623,7 @@ impl Worker {
         // that first waits for the start to be recorded, so the two land in order.
         let mark = {
             let (store, live, id) = (self.store.clone(), live.clone(), id.clone());
-            tokio::spawn(async move {
+            self.rt.spawn(async move {
                 let marked = store.mark_running(&id, started).await;
                 if !matches!(marked, Ok(true)) {
                     live.cancel.store(true, Ordering::SeqCst);
@@ -673,7 +632,7 @@ impl Worker {
             })
         };
         let t0 = Instant::now();
-        let ran = self.simulate(job, live.clone()).await;
+        let ran = self.simulate(job, &live);
         self.stats
             .wall_micros
             .fetch_add(t0.elapsed().as_micros() as u64, Ordering::Relaxed);
@@ -710,14 +669,14 @@ impl Worker {
         };
         // the permits bound how many finished flights (frames and blob) wait in memory;
         // the semaphore is never closed, so this only waits
-        let permit = self.storing.clone().acquire_owned().await;
+        let permit = self.rt.block_on(self.storing.clone().acquire_owned());
         let (store, hub, stats, abort) = (
             self.store.clone(),
             self.hub.clone(),
             self.stats.clone(),
             self.abort.clone(),
         );
-        tokio::spawn(async move {
+        self.rt.spawn(async move {
             let end = |status: Option<FlightStatus>| {
                 stats.running.fetch_sub(1, Ordering::SeqCst);
                 if let Some(s) = status {
@@ -762,43 +721,36 @@ impl Worker {
         });
     }
 
-    /// Fly `job` on a simulation thread, recording into `live`, and encode the result
-    /// there too: all of it is CPU work that must stay off the async threads.
-    async fn simulate(&self, job: Job, live: Arc<LiveFlight>) -> Ran {
-        let abort = self.abort.clone();
-        let fault = self.fault.clone();
-        let ran = self.sims.run(move || {
-            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                if let Some(hook) = &fault {
-                    hook(&job.id);
-                }
-                live.reserve(expected_frames(&job.spec, &job.plan));
-                let mut sink = LiveSink {
-                    live: &live,
-                    abort: &abort,
-                    start: Instant::now(),
-                    factor: job.spec.sim.realtime_factor,
-                };
-                fly(&job.spec, &job.plan, &mut sink)
-            }));
-            match result {
-                Ok(Ok(report)) => {
-                    if abort.load(Ordering::SeqCst) && report.outcome == "cancelled" {
-                        Ran::Aborted
-                    } else {
-                        let telemetry = live.encode();
-                        let value =
-                            serde_json::to_value(&report).unwrap_or(serde_json::Value::Null);
-                        Ran::Flew(Box::new(report), value, telemetry)
-                    }
-                }
-                Ok(Err(e)) => Ran::Error(e.to_string()),
-                Err(p) => Ran::Panicked(panic_message(&p)),
+    /// Fly `job`, recording into `live`, and encode the result: all of it CPU work, on
+    /// this worker thread.
+    fn simulate(&self, job: Job, live: &LiveFlight) -> Ran {
+        let abort = &*self.abort;
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            if let Some(hook) = &self.fault {
+                hook(&job.id);
             }
-        });
-        // the closure catches its own panics, so `None` means the thread went away
-        ran.await
-            .unwrap_or_else(|| Ran::Panicked("the simulation thread stopped".to_string()))
+            live.reserve(expected_frames(&job.spec, &job.plan));
+            let mut sink = LiveSink {
+                live,
+                abort,
+                start: Instant::now(),
+                factor: job.spec.sim.realtime_factor,
+            };
+            fly(&job.spec, &job.plan, &mut sink)
+        }));
+        match result {
+            Ok(Ok(report)) => {
+                if abort.load(Ordering::SeqCst) && report.outcome == "cancelled" {
+                    Ran::Aborted
+                } else {
+                    let telemetry = live.encode();
+                    let value = serde_json::to_value(&report).unwrap_or(serde_json::Value::Null);
+                    Ran::Flew(Box::new(report), value, telemetry)
+                }
+            }
+            Ok(Err(e)) => Ran::Error(e.to_string()),
+            Err(p) => Ran::Panicked(panic_message(&p)),
+        }
     }
 }
 
@@ -842,38 +794,94 @@ mod tests {
         Arc::new(crate::flight::plan_flight(&spec).expect("plan"))
     }
 
-    #[tokio::test]
-    async fn simulation_threads_run_below_the_service_and_survive_panics() {
-        let sims = SimThreads::start(2).expect("threads");
-        let name = sims
-            .run(|| std::thread::current().name().map(str::to_string))
-            .await
-            .expect("ran");
-        assert!(
-            name.is_some_and(|n| n.starts_with("quadflight-sim-")),
-            "named threads"
-        );
-        #[cfg(target_os = "linux")]
-        {
-            // SAFETY: getpriority only reads the calling thread's nice value.
-            let own = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
-            let theirs = sims
-                .run(|| unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) })
+    /// Submit `n` short flights to a pool whose fault hook records, on the thread that
+    /// flies each one, that thread's name and nice value; the first flight panics.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn workers_are_named_low_priority_threads_that_survive_panics() {
+        use crate::store::{MemoryStore, NewFlight};
+        let seen: Arc<Mutex<Vec<(String, i32)>>> = Arc::default();
+        let hook: FaultHook = {
+            let seen = seen.clone();
+            Arc::new(move |id: &str| {
+                let name = std::thread::current().name().unwrap_or("").to_string();
+                #[cfg(target_os = "linux")]
+                // SAFETY: getpriority only reads the calling thread's nice value.
+                let nice = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
+                #[cfg(not(target_os = "linux"))]
+                let nice = 0;
+                seen.lock().expect("lock").push((name, nice));
+                assert!(id != "f0", "injected panic");
+            })
+        };
+        let store: Arc<dyn RunStore> = Arc::new(MemoryStore::new());
+        let pool = JobPool::start(
+            PoolConfig {
+                workers: 2,
+                queue_capacity: 8,
+                fault_hook: Some(hook),
+            },
+            store.clone(),
+        )
+        .expect("pool");
+        let ids: Vec<String> = (0..4).map(|i| format!("f{i}")).collect();
+        for id in &ids {
+            store
+                .insert_flight(&NewFlight {
+                    id: id.clone(),
+                    created_at: now(),
+                    request: serde_json::json!({}),
+                })
                 .await
-                .expect("ran");
-            assert_eq!(theirs, (own + SIM_NICE_INCREMENT).min(19));
+                .expect("insert");
+            let doc: crate::flight::FlightDocument =
+                crate::flight::from_json(r#"{"waypoints": [[0,0,0],[0.5,0,0]]}"#)
+                    .expect("document");
+            let spec = doc.to_spec(&crate::flight::Caps::default()).expect("spec");
+            let plan = Arc::new(crate::flight::plan_flight(&spec).expect("plan"));
+            let job = Job {
+                id: id.clone(),
+                spec,
+                plan,
+            };
+            pool.try_reserve().expect("room").send(job);
         }
-        assert!(
-            sims.run(|| panic!("boom")).await.is_none(),
-            "a panic is None"
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            let mut done = 0;
+            for id in &ids {
+                let f = store.get_flight(id).await.expect("get").expect("exists");
+                done += usize::from(f.status.is_finished());
+            }
+            if done == ids.len() {
+                break;
+            }
+            assert!(Instant::now() < deadline, "flights did not finish");
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        let first = store.get_flight("f0").await.expect("get").expect("exists");
+        assert_eq!(
+            first.status,
+            FlightStatus::Failed,
+            "the panic is a failed flight"
         );
-        for i in 0..4 {
-            assert_eq!(
-                sims.run(move || i * 2).await,
-                Some(i * 2),
-                "threads still serve"
-            );
+        for id in &ids[1..] {
+            let f = store.get_flight(id).await.expect("get").expect("exists");
+            assert_eq!(f.status, FlightStatus::Completed, "{id} after the panic");
         }
+        assert!(pool.healthy(), "a panic does not take a worker down");
+        let seen = seen.lock().expect("lock").clone();
+        assert_eq!(seen.len(), ids.len());
+        #[cfg(target_os = "linux")]
+        // SAFETY: as above.
+        let own = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
+        for (name, nice) in seen {
+            assert!(name.starts_with("quadflight-sim-"), "flown on {name:?}");
+            #[cfg(target_os = "linux")]
+            assert_eq!(nice, (own + SIM_NICE_INCREMENT).min(19), "nice value");
+            let _ = nice;
+        }
+        pool.shutdown(Duration::from_secs(1)).await;
+        assert!(!pool.healthy());
     }
 
     #[test]
