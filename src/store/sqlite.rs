@@ -236,10 +236,13 @@ impl SqliteStore {
         self.write_in(true, f).await
     }
 
-    /// [`Self::write`] without a savepoint of its own: for writes that cannot fail on their
-    /// own (guarded updates of an existing row), which saves two statements and the
-    /// savepoint's journal. Any error of such a write fails its whole group.
-    async fn write_bare<T, F>(&self, f: F) -> Result<T, StoreError>
+    /// [`Self::write`] without a savepoint of its own, for a write that leaves nothing
+    /// behind when it fails: one statement (SQLite undoes a failed statement by itself),
+    /// or statements of which only the first can fail on its own. It saves the two
+    /// statements of the savepoint, two round trips to the connection's thread, and the
+    /// savepoint's journal. A write that fails on its own (a duplicate id) is still
+    /// answered alone; a failure of the database fails the group, as in [`Self::write`].
+    async fn write_single<T, F>(&self, f: F) -> Result<T, StoreError>
     where
         T: Send + 'static,
         F: for<'c> FnOnce(&'c mut SqliteConnection) -> WriteFuture<'c, T> + Send + 'static,
@@ -262,24 +265,17 @@ impl SqliteStore {
                         return Err(e);
                     }
                 };
-                if !savepoint {
-                    return match f(conn).await {
-                        Ok(value) => Ok(Box::new(move |committed: Result<(), StoreError>| {
-                            let _ = done.send(committed.map(|()| value));
-                        }) as Answer),
-                        Err(e) => {
-                            let _ = done.send(Err(e.clone()));
-                            Err(e)
-                        }
-                    };
-                }
-                let ran: Result<T, StoreError> = async {
-                    let mut savepoint = conn.begin().await.map_err(map_err)?;
-                    let value = f(&mut savepoint).await?;
-                    savepoint.commit().await.map_err(map_err)?;
-                    Ok(value)
-                }
-                .await;
+                let ran: Result<T, StoreError> = if savepoint {
+                    async {
+                        let mut savepoint = conn.begin().await.map_err(map_err)?;
+                        let value = f(&mut savepoint).await?;
+                        savepoint.commit().await.map_err(map_err)?;
+                        Ok(value)
+                    }
+                    .await
+                } else {
+                    f(conn).await
+                };
                 match ran {
                     Ok(value) => Ok(Box::new(move |committed: Result<(), StoreError>| {
                         let _ = done.send(committed.map(|()| value));
@@ -308,7 +304,7 @@ impl SqliteStore {
         at: OffsetDateTime,
     ) -> Result<bool, StoreError> {
         let (id, at) = (id.to_string(), format_ts(at)?);
-        self.write_bare(move |c| {
+        self.write_single(move |c| {
             Box::pin(async move {
                 let result = sqlx::query(sql)
                     .bind(id)
@@ -563,7 +559,7 @@ fn flight_from_row(row: &SqliteRow) -> Result<FlightRecord, StoreError> {
 impl RunStore for SqliteStore {
     async fn ping(&self) -> Result<(), StoreError> {
         let now = format_ts(OffsetDateTime::now_utc())?;
-        self.write(move |c| {
+        self.write_single(move |c| {
             Box::pin(async move {
                 sqlx::query(
                     "INSERT INTO store_heartbeat (id, beat_at) VALUES (1, $1) \
@@ -583,7 +579,7 @@ impl RunStore for SqliteStore {
         let id = plan.id.clone();
         let created_at = format_ts(plan.created_at)?;
         let (request, body) = (to_json(&plan.request)?, to_json(&plan.plan)?);
-        self.write(move |c| {
+        self.write_single(move |c| {
             Box::pin(async move {
                 sqlx::query(
                     "INSERT INTO plans (id, created_at, request, plan) VALUES ($1, $2, $3, $4)",
@@ -623,31 +619,28 @@ impl RunStore for SqliteStore {
         let request = to_json(&flight.request)?;
 
         let id = flight.id.clone();
+        // One call, two statements: the row takes the next `seq`, then the counter moves
+        // on. A duplicate id fails the INSERT, which SQLite undoes, and the UPDATE never
+        // runs, so a failed insert consumes no `seq` without a savepoint.
         let seq = self
-            .write(move |c| {
+            .write_single(move |c| {
                 Box::pin(async move {
-                    let seq: i64 = sqlx::query_scalar(
-                        "UPDATE store_counters SET value = value + 1 \
-                         WHERE name = 'flight_seq' RETURNING value",
-                    )
-                    .fetch_optional(&mut *c)
-                    .await
-                    .map_err(map_err)?
-                    .ok_or_else(|| {
-                        StoreError::Corrupt("the flight_seq counter row is missing".to_string())
-                    })?;
-                    sqlx::query(
+                    let rows = sqlx::query(
                         "INSERT INTO flights (id, seq, status, created_at, request, attempts) \
-                         VALUES ($1, $2, 'queued', $3, $4, 0)",
+                         SELECT $1, value + 1, 'queued', $2, $3, 0 FROM store_counters \
+                         WHERE name = 'flight_seq' RETURNING seq; \
+                         UPDATE store_counters SET value = value + 1 WHERE name = 'flight_seq'",
                     )
                     .bind(id.as_str())
-                    .bind(seq)
                     .bind(created_at)
                     .bind(request)
-                    .execute(&mut *c)
+                    .fetch_all(&mut *c)
                     .await
                     .map_err(|e| map_insert_err(e, "flight", &id))?;
-                    Ok(seq)
+                    let row = rows.first().ok_or_else(|| {
+                        StoreError::Corrupt("the flight_seq counter row is missing".to_string())
+                    })?;
+                    col::<i64>(row, "seq")
                 })
             })
             .await?;
@@ -763,37 +756,41 @@ impl RunStore for SqliteStore {
         let id = id.to_string();
         // The guarded UPDATE decides whether this call is the one that finishes the
         // flight; the telemetry is written only if it is.
-        self.write_bare(move |c| {
+        self.write_single(move |c| {
             Box::pin(async move {
-                let updated = sqlx::query(
-                    "UPDATE flights SET status = $2, finished_at = $3, report = $4, error = $5, \
-                     telemetry_bytes = $6 WHERE id = $1 AND status IN ('queued', 'running')",
-                )
-                .bind(id.as_str())
-                .bind(status.as_str())
-                .bind(finished_at)
-                .bind(report)
-                .bind(error)
-                .bind(telemetry_bytes)
-                .execute(&mut *c)
-                .await
-                .map_err(map_err)?
-                .rows_affected();
-                if updated == 0 {
-                    return Ok(false);
-                }
-                if let Some(data) = telemetry {
-                    sqlx::query(
-                        "INSERT INTO flight_telemetry (flight_id, data) VALUES ($1, $2) \
+                // The guarded UPDATE decides; the INSERT runs only if it changed the row
+                // (`changes()` is the count of the statement before it). One call.
+                let query = match &telemetry {
+                    Some(_) => sqlx::query(
+                        "UPDATE flights SET status = $2, finished_at = $3, report = $4, \
+                         error = $5, telemetry_bytes = $6 \
+                         WHERE id = $1 AND status IN ('queued', 'running'); \
+                         INSERT INTO flight_telemetry (flight_id, data) \
+                         SELECT $1, $7 WHERE changes() > 0 \
                          ON CONFLICT (flight_id) DO UPDATE SET data = excluded.data",
-                    )
+                    ),
+                    None => sqlx::query(
+                        "UPDATE flights SET status = $2, finished_at = $3, report = $4, \
+                         error = $5, telemetry_bytes = $6 \
+                         WHERE id = $1 AND status IN ('queued', 'running')",
+                    ),
+                };
+                let mut query = query
                     .bind(id.as_str())
-                    .bind(data)
+                    .bind(status.as_str())
+                    .bind(finished_at)
+                    .bind(report)
+                    .bind(error)
+                    .bind(telemetry_bytes);
+                if let Some(data) = telemetry {
+                    query = query.bind(data);
+                }
+                let changed = query
                     .execute(&mut *c)
                     .await
-                    .map_err(map_err)?;
-                }
-                Ok(true)
+                    .map_err(map_err)?
+                    .rows_affected();
+                Ok(changed > 0)
             })
         })
         .await
