@@ -321,11 +321,51 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
 
 /// Build a runtime and run [`serve`].
 pub fn serve_blocking(args: ServeArgs) -> anyhow::Result<()> {
+    tune_allocator();
     tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
         .context("starting the async runtime")?
         .block_on(serve(args))
+}
+
+/// Keep flight-sized buffers in the allocator's heap (glibc on Linux only). Every flight
+/// allocates and frees a few buffers of a few hundred kilobytes (its frames, its blob,
+/// SQLite's copy of the blob). By default glibc serves those with fresh `mmap`s, or trims
+/// them back to the system soon after they are freed, so each flight paid for its pages
+/// again: page faults and zeroing were about 8 % of the service's CPU. Measured on two
+/// cores: 8–10 % less CPU per flight with these settings, for a resident size that stays
+/// near its peak instead of shrinking between bursts. Settings the operator gave through
+/// glibc's own `MALLOC_MMAP_THRESHOLD_` / `MALLOC_TRIM_THRESHOLD_` win.
+fn tune_allocator() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        /// Allocations below this come from the heap, not their own mapping.
+        const MMAP_THRESHOLD: libc::c_int = 16 << 20;
+        /// Free memory at the top of the heap kept for reuse before it is returned.
+        const TRIM_THRESHOLD: libc::c_int = 64 << 20;
+        for (var, param, value) in [
+            (
+                "MALLOC_MMAP_THRESHOLD_",
+                libc::M_MMAP_THRESHOLD,
+                MMAP_THRESHOLD,
+            ),
+            (
+                "MALLOC_TRIM_THRESHOLD_",
+                libc::M_TRIM_THRESHOLD,
+                TRIM_THRESHOLD,
+            ),
+        ] {
+            if std::env::var_os(var).is_none() {
+                // SAFETY: mallopt only changes allocator tunables; it is called before the
+                // runtime starts its threads.
+                let ok = unsafe { libc::mallopt(param, value) };
+                if ok != 1 {
+                    tracing::debug!(parameter = var, "mallopt refused a setting");
+                }
+            }
+        }
+    }
 }
 
 /// `quadflight healthcheck`: GET `{url}/healthz`, succeed on 200.
