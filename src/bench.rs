@@ -154,7 +154,14 @@ pub fn run(quick: bool) -> BenchReport {
         std::hint::black_box(crate::flight::encode_frames(&frames));
     });
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let per_thread = if quick { 10 } else { 40 };
+    // long enough (about a second of one core's flights on each thread) that the figure
+    // is the machine's sustained rate, comparable with a service run of several seconds;
+    // 40 flights (50 ms) varied by ±20 % between runs
+    let per_thread = if quick {
+        10
+    } else {
+        ((1.0 / secs).ceil() as usize).clamp(40, 2_000)
+    };
     let t0 = Instant::now();
     std::thread::scope(|s| {
         for _ in 0..threads {
