@@ -139,10 +139,11 @@ const MAX_CHOSEN_ORDER: usize = 11;
 const ORDER_WINDOW: usize = 64;
 
 /// The columns' predictors: the backward differences of each column's last values,
-/// `d[j][col]` the j-th, kept to the column's order. A column's next value is predicted
-/// as the sum of its differences (the polynomial through its last `order + 1` values,
-/// extrapolated one step), summed from `d[0]` up. A whole row is predicted and pushed at
-/// once, the columns side by side with a mask per depth, so the loops vectorise.
+/// `d[j][col]` the j-th, kept for every column to the deepest order in use. A column's
+/// next value is predicted as the sum of its differences up to its own order (the
+/// polynomial through its last `order + 1` values, extrapolated one step), summed from
+/// `d[0]` up, the deeper ones masked out. A whole row is predicted and pushed at once,
+/// the columns side by side, so the loops vectorise.
 struct Differences {
     d: [[u64; FRAME_VALUES]; MAX_ORDER + 1],
     /// `active[j][col]`: all ones where depth `j` is within the column's order.

@@ -754,11 +754,10 @@ impl RunStore for SqliteStore {
         let finished_at = format_ts(at)?;
 
         let id = id.to_string();
-        // The guarded UPDATE decides whether this call is the one that finishes the
-        // flight; the telemetry is written only if it is.
         self.write_single(move |c| {
             Box::pin(async move {
-                // The guarded UPDATE decides; the INSERT runs only if it changed the row
+                // The guarded UPDATE decides whether this call is the one that finishes
+                // the flight; the telemetry INSERT runs only if it changed the row
                 // (`changes()` is the count of the statement before it). One call.
                 let query = match &telemetry {
                     Some(_) => sqlx::query(
