@@ -93,6 +93,10 @@ enum Cmd {
         /// Duration of the run.
         #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=600))]
         seconds: u64,
+        /// First run the same clients for the same time against `GET /healthz`, the
+        /// cheapest route: the floor this machine, client and HTTP stack set.
+        #[arg(long)]
+        baseline: bool,
     },
     /// Watch one paced flight from many WebSocket clients.
     Ws {
@@ -176,8 +180,9 @@ async fn main() {
             base,
             clients,
             seconds,
+            baseline,
         } => match loopback_base(&base) {
-            Ok(b) => plans(b, clients as usize, seconds).await,
+            Ok(b) => plans(b, clients as usize, seconds, baseline).await,
             Err(e) => Err(e),
         },
         Cmd::Ws {
@@ -517,8 +522,9 @@ async fn flights(base: Url, shape: Shape, timeout_s: u64) -> Res<Value> {
 }
 
 /// `plans`: `clients` clients posting a 10-waypoint plan in a loop for `seconds`.
-async fn plans(base: Url, clients: usize, seconds: u64) -> Res<Value> {
+async fn plans(base: Url, clients: usize, seconds: u64, baseline: bool) -> Res<Value> {
     let http = client(clients)?;
+    let http_b = http.clone();
     let url = endpoint(&base, "/v1/plans")?;
     let doc = Arc::new(ten_waypoint_plan());
     // one request first: the plan must keep all ten waypoints, and the service must answer
@@ -538,18 +544,90 @@ async fn plans(base: Url, clients: usize, seconds: u64) -> Res<Value> {
     }
     let kept = probe["kept_indices"].as_array().map_or(0, Vec::len);
 
+    // the floor: the same clients on the cheapest route, in the same process and minute
+    let baseline = if baseline {
+        let health = endpoint(&base, "/healthz")?;
+        let run = closed_loop(clients, seconds, move || http_get(&http_b, &health)).await?;
+        Some(run.summary(200))
+    } else {
+        None
+    };
+    let run = {
+        let (http, url) = (http.clone(), url.clone());
+        closed_loop(clients, seconds, move || http.post(url.clone()).json(&*doc)).await?
+    };
+    let ClosedLoop {
+        lat,
+        codes,
+        errors,
+        elapsed,
+    } = run;
+    let ok = codes.get(&201).copied().unwrap_or(0);
+    let ms = |p: f64| round3(percentile(&lat, p) * 1e3);
+    let complete = errors.is_empty() && ok == lat.len() as u64;
+    Ok(json!({
+        "measurement": "plans",
+        "complete": complete,
+        "clients": clients,
+        "seconds": seconds,
+        "waypoints_kept": kept,
+        "elapsed_s": round3(elapsed),
+        "requests": lat.len(),
+        "by_status": codes,
+        "transport_errors": errors.len(),
+        "first_transport_errors": errors.iter().take(5).collect::<Vec<_>>(),
+        "requests_per_s": round3(lat.len() as f64 / elapsed),
+        "created_per_s": round3(ok as f64 / elapsed),
+        "latency_ms": {"p50": ms(0.5), "p90": ms(0.9), "p99": ms(0.99), "max": ms(1.0)},
+        "baseline_healthz": baseline,
+    }))
+}
+
+fn http_get(http: &Client, url: &Url) -> reqwest::RequestBuilder {
+    http.get(url.clone())
+}
+
+/// Every request of a closed-loop run: each client sends its next request as soon as
+/// the previous answer's body is read.
+struct ClosedLoop {
+    /// Latencies (s), sorted.
+    lat: Vec<f64>,
+    codes: BTreeMap<u16, u64>,
+    errors: Vec<String>,
+    elapsed: f64,
+}
+
+impl ClosedLoop {
+    /// Throughput and percentiles, `complete` if every answer had status `expect`.
+    fn summary(&self, expect: u16) -> Value {
+        let ms = |p: f64| round3(percentile(&self.lat, p) * 1e3);
+        let ok = self.codes.get(&expect).copied().unwrap_or(0);
+        json!({
+            "complete": self.errors.is_empty() && ok == self.lat.len() as u64,
+            "requests": self.lat.len(),
+            "requests_per_s": round3(self.lat.len() as f64 / self.elapsed),
+            "latency_ms": {"p50": ms(0.5), "p90": ms(0.9), "p99": ms(0.99), "max": ms(1.0)},
+        })
+    }
+}
+
+/// `clients` clients sending `request()` in a loop for `seconds`.
+async fn closed_loop<F>(clients: usize, seconds: u64, request: F) -> Res<ClosedLoop>
+where
+    F: Fn() -> reqwest::RequestBuilder + Clone + Send + 'static,
+{
     let t0 = Instant::now();
     let deadline = t0 + Duration::from_secs(seconds);
     let mut tasks = Vec::new();
     for _ in 0..clients {
-        let (http, url, doc) = (http.clone(), url.clone(), doc.clone());
+        let request = request.clone();
         tasks.push(tokio::spawn(async move {
             let mut lat = Vec::new();
             let mut codes: BTreeMap<u16, u64> = BTreeMap::new();
             let mut errors: Vec<String> = Vec::new();
             while Instant::now() < deadline {
                 let t = Instant::now();
-                let r = match http.post(url.clone()).json(&*doc).send().await {
+                let r = match request().send().await {
                     Ok(resp) => {
                         let code = resp.status().as_u16();
                         resp.bytes().await.map(|_| code)
@@ -578,24 +656,12 @@ async fn plans(base: Url, clients: usize, seconds: u64) -> Res<Value> {
     }
     let elapsed = t0.elapsed().as_secs_f64();
     lat.sort_by(f64::total_cmp);
-    let ok = codes.get(&201).copied().unwrap_or(0);
-    let ms = |p: f64| round3(percentile(&lat, p) * 1e3);
-    let complete = errors.is_empty() && ok == lat.len() as u64;
-    Ok(json!({
-        "measurement": "plans",
-        "complete": complete,
-        "clients": clients,
-        "seconds": seconds,
-        "waypoints_kept": kept,
-        "elapsed_s": round3(elapsed),
-        "requests": lat.len(),
-        "by_status": codes,
-        "transport_errors": errors.len(),
-        "first_transport_errors": errors.iter().take(5).collect::<Vec<_>>(),
-        "requests_per_s": round3(lat.len() as f64 / elapsed),
-        "created_per_s": round3(ok as f64 / elapsed),
-        "latency_ms": {"p50": ms(0.5), "p90": ms(0.9), "p99": ms(0.99), "max": ms(1.0)},
-    }))
+    Ok(ClosedLoop {
+        lat,
+        codes,
+        errors,
+        elapsed,
+    })
 }
 
 /// What the live stream says; fields not needed here are skipped.
