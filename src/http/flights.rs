@@ -41,7 +41,7 @@ pub async fn resolve_document(state: &AppState, doc: &FlightDocument) -> ApiResu
             format!("no plan with id {plan_id:?}"),
         ))
     })?;
-    let pd: PlanDocument = serde_json::from_value(rec.request)
+    let pd: PlanDocument = serde_json::from_str(&rec.request)
         .map_err(|e| ApiError::internal("stored plan request unreadable", e))?;
     Ok(FlightDocument {
         waypoints: Some(pd.waypoints),

@@ -4,7 +4,7 @@ use super::AppState;
 use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{ApiJson, ApiQuery};
 use super::resources::{PlanResource, PlanSamples, RateQuery, rfc3339};
-use crate::flight::{PlanDocument, PlanView, SpecError, plan_waypoints};
+use crate::flight::{Caps, PlanDocument, PlanView, SpecError, plan_waypoints};
 use crate::planner::Plan;
 use crate::store::PlanRecord;
 use axum::extract::{Path, State};
@@ -18,25 +18,31 @@ pub async fn plan_blocking(
     doc: PlanDocument,
 ) -> ApiResult<(Plan, crate::planner::Continuity)> {
     let caps = state.caps;
-    tokio::task::spawn_blocking(move || -> Result<_, SpecError> {
-        let (wps, opts, vehicle) = doc.to_parts(&caps)?;
-        let plan = plan_waypoints(&wps, &opts, &vehicle)?;
-        check_figures(&plan)?;
-        if plan.trajectory.duration() > caps.max_duration_s {
-            return Err(SpecError::combination(
-                "planner",
-                format!(
-                    "the planned trajectory lasts {:.1} s, more than the {} s allowed",
-                    plan.trajectory.duration(),
-                    caps.max_duration_s
-                ),
-            ));
-        }
-        Ok((plan, opts.continuity))
-    })
-    .await
-    .map_err(|e| ApiError::internal("planning failed", e))?
-    .map_err(ApiError::from)
+    tokio::task::spawn_blocking(move || plan_document(&doc, &caps))
+        .await
+        .map_err(|e| ApiError::internal("planning failed", e))?
+        .map_err(ApiError::from)
+}
+
+/// Plan a document within the service's limits.
+fn plan_document(
+    doc: &PlanDocument,
+    caps: &Caps,
+) -> Result<(Plan, crate::planner::Continuity), SpecError> {
+    let (wps, opts, vehicle) = doc.to_parts(caps)?;
+    let plan = plan_waypoints(&wps, &opts, &vehicle)?;
+    check_figures(&plan)?;
+    if plan.trajectory.duration() > caps.max_duration_s {
+        return Err(SpecError::combination(
+            "planner",
+            format!(
+                "the planned trajectory lasts {:.1} s, more than the {} s allowed",
+                plan.trajectory.duration(),
+                caps.max_duration_s
+            ),
+        ));
+    }
+    Ok((plan, opts.continuity))
 }
 
 /// A plan's figures must be numbers: JSON has no infinity (serde writes `null`), and the
@@ -94,33 +100,29 @@ pub async fn create_plan(
     State(state): State<AppState>,
     ApiJson(doc): ApiJson<PlanDocument>,
 ) -> ApiResult<impl IntoResponse> {
-    let request = serde_json::to_value(&doc).map_err(|e| ApiError::internal("encoding", e))?;
-    let (plan, continuity) = plan_blocking(&state, doc).await?;
+    let caps = state.caps;
     let id = uuid::Uuid::new_v4().to_string();
     let created_at = OffsetDateTime::now_utc();
-    // a plan of thousands of segments is megabytes of JSON: build it off the async threads
-    let (plan_value, body) = {
-        let id = id.clone();
-        tokio::task::spawn_blocking(move || -> Result<_, serde_json::Error> {
-            let view = PlanView::new(&plan, continuity, true);
-            let value = serde_json::to_value(&view)?;
-            let body = serde_json::to_vec(&PlanResource {
-                id,
-                created_at: rfc3339(created_at),
-                plan: view,
-            })?;
-            Ok((value, body))
-        })
-        .await
-        .map_err(|e| ApiError::internal("encoding the plan failed", e))?
-        .map_err(|e| ApiError::internal("encoding the plan failed", e))?
-    };
-    let record = PlanRecord {
-        id,
-        created_at,
-        request,
-        plan: plan_value,
-    };
+    // one trip to a blocking thread: plan, then write the request, the plan and the
+    // response body once each (a plan of thousands of segments is megabytes of JSON)
+    let record = tokio::task::spawn_blocking(move || -> ApiResult<_> {
+        let (plan, continuity) = plan_document(&doc, &caps)?;
+        let encoding = |e| ApiError::internal("encoding the plan failed", e);
+        let request = serde_json::to_string(&doc).map_err(encoding)?;
+        let view = PlanView::new(&plan, continuity, true);
+        let plan = serde_json::to_string(&view).map_err(encoding)?;
+        let body = resource_body(&id, &rfc3339(created_at), &plan).map_err(encoding)?;
+        let record = PlanRecord {
+            id,
+            created_at,
+            request,
+            plan,
+        };
+        Ok((record, body))
+    })
+    .await
+    .map_err(|e| ApiError::internal("planning failed", e))?;
+    let (record, body) = record?;
     state.store.insert_plan(&record).await?;
     let mut headers = HeaderMap::new();
     if let Ok(v) = HeaderValue::from_str(&format!("/v1/plans/{}", record.id)) {
@@ -131,6 +133,25 @@ pub async fn create_plan(
         HeaderValue::from_static("application/json"),
     );
     Ok((StatusCode::CREATED, headers, body))
+}
+
+/// The JSON of a [`PlanResource`] from the plan's own JSON object, which is not encoded
+/// again: the id and time, then the plan's fields, as `#[serde(flatten)]` writes them.
+fn resource_body(id: &str, created_at: &str, plan: &str) -> Result<Vec<u8>, serde_json::Error> {
+    use serde::ser::Error;
+    let fields = plan
+        .strip_prefix('{')
+        .ok_or_else(|| serde_json::Error::custom("the plan is not a JSON object"))?;
+    let mut out = Vec::with_capacity(fields.len() + 96);
+    out.extend_from_slice(b"{\"id\":");
+    serde_json::to_writer(&mut out, id)?;
+    out.extend_from_slice(b",\"created_at\":");
+    serde_json::to_writer(&mut out, created_at)?;
+    if !fields.trim_start().starts_with('}') {
+        out.push(b',');
+    }
+    out.extend_from_slice(fields.as_bytes());
+    Ok(out)
 }
 
 /// Read a stored plan.
@@ -154,7 +175,7 @@ pub async fn get_plan(
         .get_plan(&id)
         .await?
         .ok_or_else(|| ApiError::not_found("plan", &id))?;
-    let plan: PlanView = serde_json::from_value(rec.plan)
+    let plan: PlanView = serde_json::from_str(&rec.plan)
         .map_err(|e| ApiError::internal("stored plan unreadable", e))?;
     Ok(axum::Json(PlanResource {
         id: rec.id,
@@ -197,7 +218,7 @@ pub async fn plan_samples(
         .get_plan(&id)
         .await?
         .ok_or_else(|| ApiError::not_found("plan", &id))?;
-    let doc: PlanDocument = serde_json::from_value(rec.request)
+    let doc: PlanDocument = serde_json::from_str(&rec.request)
         .map_err(|e| ApiError::internal("stored plan request unreadable", e))?;
     let (plan, _) = plan_blocking(&state, doc).await?;
     let duration = plan.trajectory.duration();
@@ -242,4 +263,41 @@ pub async fn plan_samples(
     .await
     .map_err(|e| ApiError::internal("sampling failed", e))?;
     Ok(axum::Json(samples))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    /// The body written around the plan's own JSON is byte for byte what serialising the
+    /// whole resource gives.
+    #[test]
+    fn the_created_body_is_the_resource_serialised() {
+        let doc: PlanDocument = serde_json::from_value(json!({
+            "waypoints": [[0, 0, 0], [1, 0, 1], [2, 1, 1], [1, 2, 0.5]],
+            "planner": {"degree": 7}
+        }))
+        .expect("document");
+        let (plan, continuity) = plan_document(&doc, &Caps::default()).expect("plan");
+        let view = PlanView::new(&plan, continuity, true);
+        let text = serde_json::to_string(&view).expect("plan JSON");
+        let (id, at) = ("p-\"1\"", "2026-12-17T00:00:00.5Z");
+        let body = resource_body(id, at, &text).expect("body");
+        let whole = serde_json::to_vec(&PlanResource {
+            id: id.to_string(),
+            created_at: at.to_string(),
+            plan: view,
+        })
+        .expect("resource JSON");
+        assert_eq!(String::from_utf8(body), String::from_utf8(whole));
+    }
+
+    #[test]
+    fn the_created_body_of_an_empty_or_odd_plan() {
+        let body = resource_body("a", "t", "{}").expect("empty object");
+        let v: serde_json::Value = serde_json::from_slice(&body).expect("valid JSON");
+        assert_eq!(v, json!({"id": "a", "created_at": "t"}));
+        assert!(resource_body("a", "t", "[1]").is_err());
+    }
 }

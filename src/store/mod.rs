@@ -88,17 +88,19 @@ impl fmt::Display for FlightStatus {
     }
 }
 
-/// A stored trajectory plan.
+/// A stored trajectory plan. The request and the plan are kept as the JSON text they were
+/// written as: a plan is written once per request and read rarely, so the store neither
+/// builds nor walks a document tree for it, and hands back the same text.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlanRecord {
     /// Unique id chosen by the caller.
     pub id: String,
     /// When the plan was created.
     pub created_at: OffsetDateTime,
-    /// The planning request, opaque to the store.
-    pub request: serde_json::Value,
-    /// The computed plan, opaque to the store.
-    pub plan: serde_json::Value,
+    /// The planning request: JSON text, opaque to the store.
+    pub request: String,
+    /// The computed plan: JSON text, opaque to the store.
+    pub plan: String,
 }
 
 /// A stored flight and its current state.

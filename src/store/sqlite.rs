@@ -578,7 +578,7 @@ impl RunStore for SqliteStore {
     async fn insert_plan(&self, plan: &PlanRecord) -> Result<(), StoreError> {
         let id = plan.id.clone();
         let created_at = format_ts(plan.created_at)?;
-        let (request, body) = (to_json(&plan.request)?, to_json(&plan.plan)?);
+        let (request, body) = (plan.request.clone(), plan.plan.clone());
         self.write_single(move |c| {
             Box::pin(async move {
                 sqlx::query(
@@ -607,8 +607,8 @@ impl RunStore for SqliteStore {
             Ok(PlanRecord {
                 id: col(&row, "id")?,
                 created_at: ts_col(&row, "created_at")?,
-                request: json_col(&row, "request")?,
-                plan: json_col(&row, "plan")?,
+                request: col(&row, "request")?,
+                plan: col(&row, "plan")?,
             })
         })
         .transpose()

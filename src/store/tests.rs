@@ -14,6 +14,11 @@ use super::{
 
 type Store = Arc<dyn RunStore>;
 
+/// A JSON document as the text a [`PlanRecord`] holds.
+fn raw(v: serde_json::Value) -> String {
+    v.to_string()
+}
+
 /// A fixed, non-UTC timestamp with sub-second precision, plus `secs`.
 fn ts(secs: i64) -> OffsetDateTime {
     let base = OffsetDateTime::from_unix_timestamp_nanos(1_767_225_600_123_456_789)
@@ -84,8 +89,8 @@ async fn plan_round_trip(store: Store) {
     let plan = PlanRecord {
         id: "plan-1".to_string(),
         created_at: ts(0),
-        request: json!({ "waypoints": [[0.0, 0.0, 1.0], [2.0, 0.5, 1.5]], "name": "héllo" }),
-        plan: json!({ "segments": [{ "t": 1.25, "coeffs": [1, 2, 3] }], "cost": 3.5e-3 }),
+        request: raw(json!({ "waypoints": [[0.0, 0.0, 1.0], [2.0, 0.5, 1.5]], "name": "héllo" })),
+        plan: raw(json!({ "segments": [{ "t": 1.25, "coeffs": [1, 2, 3] }], "cost": 3.5e-3 })),
     };
     store.insert_plan(&plan).await.expect("insert plan");
     let got = store
@@ -601,8 +606,8 @@ fn plan_record(id: &str) -> PlanRecord {
     PlanRecord {
         id: id.to_string(),
         created_at: ts(0),
-        request: json!({ "waypoints": [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]] }),
-        plan: json!({ "id_echo": id }),
+        request: raw(json!({ "waypoints": [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]] })),
+        plan: raw(json!({ "id_echo": id })),
     }
 }
 
@@ -631,7 +636,8 @@ async fn concurrent_plans(store: Store) {
     assert_eq!((ok.len(), dup), (294, 6));
     for id in &ok {
         let got = store.get_plan(id).await.expect("read").expect("stored");
-        assert_eq!(got.plan, json!({ "id_echo": id }));
+        let plan: serde_json::Value = serde_json::from_str(&got.plan).expect("JSON");
+        assert_eq!(plan, json!({ "id_echo": id }));
     }
     let first = store.get_plan("p-dup").await.expect("read").expect("kept");
     assert_eq!(first, plan_record("p-dup"));
@@ -848,8 +854,8 @@ async fn sqlite_restart_keeps_flights() {
             .insert_plan(&PlanRecord {
                 id: "p".into(),
                 created_at: ts(0),
-                request: json!({}),
-                plan: json!([1, 2]),
+                request: raw(json!({})),
+                plan: raw(json!([1, 2])),
             })
             .await
             .expect("plan");
