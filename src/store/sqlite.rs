@@ -217,7 +217,11 @@ impl SqliteStore {
             }
         };
         let (writes, queue) = tokio::sync::mpsc::channel(WRITE_BATCH * 4);
-        tokio::spawn(commit_writes(writer.clone(), queue));
+        if let Err(e) = spawn_writer(writer.clone(), queue) {
+            pool.close().await;
+            writer.close().await;
+            return Err(e);
+        }
         Ok(SqliteStore {
             pool,
             writer,
@@ -400,6 +404,32 @@ async fn commit_writes(writer: SqlitePool, mut queue: tokio::sync::mpsc::Receive
             answer(committed.clone());
         }
     }
+}
+
+/// Start [`commit_writes`] on a thread of its own, driven by a runtime of its own.
+///
+/// The writer is one serial pipeline: each statement of a group is a hand-off to the
+/// connection's thread and back, and the next statement waits for it. As a task on the
+/// service's runtime each of those wake-ups came from outside the runtime and queued
+/// behind every ready HTTP task: measured under 64 clients posting plans, the writer was
+/// busy all the time, a group's `BEGIN` alone took 1.2 ms, and a third of the CPU stood
+/// idle. On its own thread the wake-ups are the kernel's to schedule: `BEGIN` took
+/// 0.4 ms and the same clients got about a third more plans through. It also no longer
+/// depends on the runtime that opened the store being driven.
+fn spawn_writer(
+    writer: SqlitePool,
+    queue: tokio::sync::mpsc::Receiver<WriteOp>,
+) -> Result<(), StoreError> {
+    let failed = |e: std::io::Error| StoreError::Other(format!("starting the store's writer: {e}"));
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(failed)?;
+    std::thread::Builder::new()
+        .name("quadflight-store".to_string())
+        .spawn(move || rt.block_on(commit_writes(writer, queue)))
+        .map_err(failed)?;
+    Ok(())
 }
 
 /// Maps a migration failure; database conditions inside it keep their

@@ -1404,3 +1404,38 @@ async fn sqlite_group_commit_undoes_a_failed_write_alone() {
     assert_eq!(get(&store, "g-dup").await.created_at, first.created_at);
     db.store.close().await;
 }
+
+/// The group-commit writer runs on a thread of its own: a write commits while the runtime
+/// that opened the store is not running at all (with the writer as a task of that runtime,
+/// this write would wait forever).
+#[test]
+fn sqlite_writer_does_not_need_the_opening_runtime() {
+    let current = || {
+        tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .expect("runtime")
+    };
+    let opener = current();
+    let db = opener.block_on(TempDb::new());
+    let store: Store = Arc::new(db.store.clone());
+    // `opener` is idle from here on: nothing drives its tasks
+    let writer = std::thread::spawn(move || {
+        current().block_on(async move {
+            tokio::time::timeout(
+                std::time::Duration::from_secs(20),
+                store.insert_plan(&plan_record("elsewhere")),
+            )
+            .await
+        })
+    });
+    let written = writer.join().expect("the writing thread");
+    assert!(
+        matches!(written, Ok(Ok(()))),
+        "the write did not commit: {written:?}"
+    );
+    let store: Store = Arc::new(db.store.clone());
+    let got = current().block_on(store.get_plan("elsewhere"));
+    assert_eq!(got.expect("read").map(|p| p.id), Some("elsewhere".into()));
+    drop(opener);
+}
