@@ -2,11 +2,14 @@
 //!
 //! Ratios matter more than absolute times on a noisy machine: compare planning at
 //! 1 000 and 10 000 waypoints (linear scaling means a 10× ratio), and a flight with
-//! telemetry against the same flight without (the cost of recording).
+//! telemetry against the same flight without (the cost of recording), and encoding its
+//! telemetry for storage against the flight.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use quadflight::bench::{random_waypoints, ten_second_flight};
-use quadflight::flight::{Discard, Frame, fly, plan_flight, plan_waypoints};
+use quadflight::flight::{
+    Discard, Frame, decode_frames, encode_frames, fly, plan_flight, plan_waypoints,
+};
 use quadflight::model::VehicleParams;
 use quadflight::planner::PlannerOptions;
 use std::hint::black_box;
@@ -51,5 +54,25 @@ fn flight(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, planning, flight);
+/// The stored blob of the same flight: encoding it is work the service adds to each
+/// flight on the simulation thread, so it is measured against the flight it stores.
+fn telemetry(c: &mut Criterion) {
+    let spec = ten_second_flight();
+    let plan = match plan_flight(&spec) {
+        Ok(p) => p,
+        Err(e) => panic!("built-in plan: {e}"),
+    };
+    let mut frames: Vec<Frame> = Vec::new();
+    if let Err(e) = fly(&spec, &plan, &mut frames) {
+        panic!("built-in flight: {e}");
+    }
+    let blob = encode_frames(&frames);
+    let mut g = c.benchmark_group("telemetry_12s");
+    g.throughput(Throughput::Elements(frames.len() as u64));
+    g.bench_function("encode", |b| b.iter(|| black_box(encode_frames(&frames))));
+    g.bench_function("decode", |b| b.iter(|| black_box(decode_frames(&blob))));
+    g.finish();
+}
+
+criterion_group!(benches, planning, flight, telemetry);
 criterion_main!(benches);
