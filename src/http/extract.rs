@@ -12,9 +12,26 @@ pub struct ApiJson<T>(pub T);
 
 /// Parse JSON bytes, classifying errors as the API does: text that is not JSON is 400;
 /// JSON of the wrong shape (a wrong type, an unknown field, an array of the wrong length)
-/// is 422 naming the field. Parsing first into a `Value` keeps the two apart: serde reports
-/// some shape errors, such as a too-long fixed array, as syntax errors otherwise.
+/// is 422 naming the field.
+///
+/// A body is read straight into `T` first, with no document tree in between. Only when
+/// that fails is it parsed again the slower way, which keeps the two kinds apart: first
+/// into a `Value` (400 if that fails), then into `T` from the `Value` (serde reports some
+/// shape errors, such as a too-long fixed array, as syntax errors when reading text). So
+/// every answer, error or not, is the one the slower way alone gives; a body that only
+/// the slower way accepts (a key given twice: the `Value` keeps the last) is accepted.
 pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    if let Ok(value) = T::deserialize(&mut de)
+        && de.end().is_ok()
+    {
+        return Ok(value);
+    }
+    parse_json_via_value(bytes)
+}
+
+/// [`parse_json`] the slower way, for its errors.
+fn parse_json_via_value<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     let value: serde_json::Value = serde_json::from_slice(bytes).map_err(|e| {
         ApiError::bad_request("malformed_json", format!("the body is not valid JSON: {e}"))
     })?;
@@ -95,4 +112,86 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequestParts<S> for ApiQuery<T> {
 
 fn form_urlencoded_parse(q: &str) -> form_urlencoded::Parse<'_> {
     form_urlencoded::parse(q.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::flight::{FlightDocument, PlanDocument};
+    use proptest::prelude::*;
+
+    /// What a parse answers, comparable: the document as JSON, or the error's parts.
+    fn outcome<T: serde::Serialize>(r: Result<T, ApiError>) -> Result<String, String> {
+        r.map(|v| serde_json::to_string(&v).expect("serialisable"))
+            .map_err(|e| format!("{} {} {:?} {}", e.status, e.code, e.field, e.message))
+    }
+
+    fn same_as_via_value(body: &[u8]) {
+        assert_eq!(
+            outcome(parse_json::<FlightDocument>(body)),
+            outcome(parse_json_via_value::<FlightDocument>(body)),
+            "{}",
+            String::from_utf8_lossy(body)
+        );
+        assert_eq!(
+            outcome(parse_json::<PlanDocument>(body)),
+            outcome(parse_json_via_value::<PlanDocument>(body)),
+            "{}",
+            String::from_utf8_lossy(body)
+        );
+    }
+
+    const GOOD: &str = r#"{"waypoints": [[0,0,0],[2,0,0.5],[2,2,1]],
+        "planner": {"degree": 7, "segment_times": [2, 2.5]},
+        "vehicle": {"mass_kg": 0.03}, "sim": {"realtime_factor": 0, "noise": {"seed": 7}}}"#;
+
+    #[test]
+    fn the_fast_path_answers_as_the_value_path_does() {
+        assert!(parse_json::<FlightDocument>(GOOD.as_bytes()).is_ok());
+        assert!(
+            parse_json::<PlanDocument>(GOOD.as_bytes()).is_err(),
+            "a plan has no sim"
+        );
+        for body in [
+            GOOD,
+            r#"{"waypoints": [[0,0,0],[1,0,0]]}"#,
+            r#"{"waypoints": [[0,0,0],[1,0,0]], "waypoints": [[0,0,0],[0,1,0]]}"#,
+            r#"{"waypoints": [[0,0,0],[1,0,1e400]]}"#,
+            r#"{"waypoints": [[0,0,0],[1,0,0,0]]}"#,
+            r#"{"waypoints": [[0,0,0],[1,0]]}"#,
+            r#"{"waypoints": [[0,0,0],[1,0,"z"]]}"#,
+            r#"{"waypoints": [[0,0,0],[1,0,0]], "wings": 2}"#,
+            r#"{"waypoints": [[0,0,0],[1,0,0]]} trailing"#,
+            r#"{"waypoints": [[0,0,0],[1,0,0]]"#,
+            r#"{"plan_id": "p", "sim": {"realtime_factor": "fast"}}"#,
+            r#"[]"#,
+            r#"null"#,
+            "",
+            "{not json",
+        ] {
+            same_as_via_value(body.as_bytes());
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+        /// A valid document with a few bytes replaced, dropped or repeated.
+        #[test]
+        fn damaged_documents_get_the_same_answer(
+            edits in proptest::collection::vec((0usize..400, 0u8..4, 0usize..12), 1..4)
+        ) {
+            let alphabet = br#"{}[],:"0.-e1 x"#;
+            let mut body = GOOD.as_bytes().to_vec();
+            for (at, kind, pick) in edits {
+                let at = at % body.len();
+                match kind {
+                    0 => body[at] = alphabet[pick % alphabet.len()],
+                    1 => { body.remove(at); }
+                    2 => body.insert(at, body[at]),
+                    _ => body.insert(at, alphabet[pick % alphabet.len()]),
+                }
+            }
+            same_as_via_value(&body);
+        }
+    }
 }
