@@ -19,7 +19,7 @@
 //! | [`planner`] | waypoint clean-up, time allocation (eq. 28), piecewise polynomials solved with a banded (block-tridiagonal) system, feasibility and envelope |
 //! | [`flight`] | the boundary: JSON documents in, validated [`flight::FlightSpec`], [`flight::fly`] with a caller-supplied telemetry sink that can cancel, [`flight::FlightReport`] out; Foxglove channels, schemas and MCAP export ([`flight::foxglove`]) |
 //! | [`jobs`] | the worker pool: a bounded queue and worker threads of their own (nice +10 on Linux) that take jobs and fly them, never on the async executor's threads; the live hub |
-//! | [`store`] | run results behind the [`store::RunStore`] trait; the embedded default is SQLite, with one writing connection and group commit |
+//! | [`store`] | run results behind the [`store::RunStore`] trait; the embedded default is SQLite, with one writing connection and group commit on a thread of its own |
 //! | [`http`] | routes, extractors, the JSON error type, WebSocket streaming (the JSON `live` stream and the Foxglove protocol at `/foxglove`), the OpenAPI document, the embedded dashboard (`static/`) |
 //! | [`app`] | configuration, start-up, graceful shutdown (the only place `anyhow` is used) |
 //! | [`bench`] | the standard workloads behind `quadflight bench` |

@@ -1,8 +1,9 @@
 //! Run store: durable storage for the plans and flights of the service.
 //!
-//! The store knows nothing about the flight engine. Requests, plans and
-//! reports are opaque JSON documents ([`serde_json::Value`]) and telemetry is
-//! an opaque, already compressed byte blob.
+//! The store knows nothing about the flight engine. Flight requests and
+//! reports are opaque JSON documents ([`serde_json::Value`]), a plan and its
+//! request opaque JSON text, and telemetry an opaque, already compressed byte
+//! blob.
 //!
 //! Two implementations of [`RunStore`] are provided:
 //!

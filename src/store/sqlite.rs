@@ -8,8 +8,8 @@
 //! write is durable before its call returns, without qualification. The cost is
 //! kept down by group commit: all writes go through one connection, and those
 //! waiting while it is busy share the next transaction and its one fsync (see
-//! `commit_writes`). Reads use a pool of other connections and, under WAL, never
-//! wait for the writer.
+//! `commit_writes`, which runs on a thread of its own). Reads use a pool of other
+//! connections and, under WAL, never wait for the writer.
 //!
 //! All SQL sticks to statements PostgreSQL also understands (`$n`
 //! placeholders, `RETURNING`, `ON CONFLICT ... DO UPDATE`), so porting the
