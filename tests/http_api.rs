@@ -543,6 +543,57 @@ async fn fly_a_stored_plan_by_id() {
     s.server.shutdown().await;
 }
 
+/// Small plans are made on the async thread and large ones on a blocking thread: both
+/// answer the same way, the created plan reads back as it was answered, and a flight
+/// of the large one flies it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn small_and_large_plans_answer_alike() {
+    let (_d, s) = fresh().await;
+    let ring = |n: usize| -> Vec<[f64; 3]> {
+        (0..n)
+            .map(|i| {
+                let a = i as f64 * 0.7;
+                [2.0 * a.cos(), 2.0 * a.sin(), 1.0 + 0.05 * i as f64]
+            })
+            .collect()
+    };
+    for n in [3usize, 16, 17, 40] {
+        let (code, plan) = s.post("/v1/plans", &json!({"waypoints": ring(n)})).await;
+        assert_eq!(code, 201, "{n} waypoints: {plan}");
+        assert_eq!(
+            plan["kept_indices"].as_array().map(Vec::len),
+            Some(n),
+            "{n}"
+        );
+        assert_eq!(plan["segment_times"].as_array().map(Vec::len), Some(n - 1));
+        let (code, again) = s
+            .get(&format!("/v1/plans/{}", plan["id"].as_str().expect("id")))
+            .await;
+        assert_eq!((code, &again), (200, &plan), "{n} waypoints read back");
+        let (code, bad) = s
+            .post(
+                "/v1/plans",
+                &json!({"waypoints": ring(n), "planner": {"degree": 6}}),
+            )
+            .await;
+        assert_eq!(code, 422, "{n}: {bad}");
+        assert_eq!(error_shape(&bad).1.as_deref(), Some("planner.degree"));
+        if n == 40 {
+            let id = s
+                .submit(&json!({"plan_id": plan["id"], "sim": {"max_time_s": 2.0}}))
+                .await;
+            let f = s
+                .wait_status(&id, &["completed"], Duration::from_secs(60))
+                .await;
+            assert_eq!(
+                f["report"]["planned_distance_m"],
+                plan["planned_distance_m"]
+            );
+        }
+    }
+    s.server.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn health_readiness_metrics_and_docs() {
     let (_d, s) = fresh().await;

@@ -12,12 +12,21 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::IntoResponse;
 use time::OffsetDateTime;
 
-/// Plan on a blocking thread (large plans take milliseconds).
+/// Documents of at most this many waypoints are planned (and a plan's response encoded)
+/// on the async thread: that takes tens of microseconds at most (degree 15 included),
+/// less than the hand-off to a blocking thread and back. Larger plans take
+/// milliseconds and go to a blocking thread.
+const INLINE_WAYPOINTS: usize = 16;
+
+/// Plan on a blocking thread, unless the document is small.
 pub async fn plan_blocking(
     state: &AppState,
     doc: PlanDocument,
 ) -> ApiResult<(Plan, crate::planner::Continuity)> {
     let caps = state.caps;
+    if doc.waypoints.len() <= INLINE_WAYPOINTS {
+        return plan_document(&doc, &caps).map_err(ApiError::from);
+    }
     tokio::task::spawn_blocking(move || plan_document(&doc, &caps))
         .await
         .map_err(|e| ApiError::internal("planning failed", e))?
@@ -103,9 +112,11 @@ pub async fn create_plan(
     let caps = state.caps;
     let id = uuid::Uuid::new_v4().to_string();
     let created_at = OffsetDateTime::now_utc();
-    // one trip to a blocking thread: plan, then write the request, the plan and the
-    // response body once each (a plan of thousands of segments is megabytes of JSON)
-    let record = tokio::task::spawn_blocking(move || -> ApiResult<_> {
+    // plan, then write the request, the plan and the response body once each; on one
+    // trip to a blocking thread unless the plan is small (a plan of thousands of
+    // segments is megabytes of JSON)
+    let small = doc.waypoints.len() <= INLINE_WAYPOINTS;
+    let work = move || -> ApiResult<_> {
         let (plan, continuity) = plan_document(&doc, &caps)?;
         let encoding = |e| ApiError::internal("encoding the plan failed", e);
         let request = serde_json::to_string(&doc).map_err(encoding)?;
@@ -119,10 +130,14 @@ pub async fn create_plan(
             plan,
         };
         Ok((record, body))
-    })
-    .await
-    .map_err(|e| ApiError::internal("planning failed", e))?;
-    let (record, body) = record?;
+    };
+    let (record, body) = if small {
+        work()?
+    } else {
+        tokio::task::spawn_blocking(work)
+            .await
+            .map_err(|e| ApiError::internal("planning failed", e))??
+    };
     state.store.insert_plan(&record).await?;
     let mut headers = HeaderMap::new();
     if let Ok(v) = HeaderValue::from_str(&format!("/v1/plans/{}", record.id)) {
