@@ -524,7 +524,6 @@ async fn flights(base: Url, shape: Shape, timeout_s: u64) -> Res<Value> {
 /// `plans`: `clients` clients posting a 10-waypoint plan in a loop for `seconds`.
 async fn plans(base: Url, clients: usize, seconds: u64, baseline: bool) -> Res<Value> {
     let http = client(clients)?;
-    let http_b = http.clone();
     let url = endpoint(&base, "/v1/plans")?;
     let doc = Arc::new(ten_waypoint_plan());
     // one request first: the plan must keep all ten waypoints, and the service must answer
@@ -546,45 +545,36 @@ async fn plans(base: Url, clients: usize, seconds: u64, baseline: bool) -> Res<V
 
     // the floor: the same clients on the cheapest route, in the same process and minute
     let baseline = if baseline {
-        let health = endpoint(&base, "/healthz")?;
-        let run = closed_loop(clients, seconds, move || http_get(&http_b, &health)).await?;
+        let (http, health) = (http.clone(), endpoint(&base, "/healthz")?);
+        let run = closed_loop(clients, seconds, move || http.get(health.clone())).await?;
         Some(run.summary(200))
     } else {
         None
     };
-    let run = {
-        let (http, url) = (http.clone(), url.clone());
-        closed_loop(clients, seconds, move || http.post(url.clone()).json(&*doc)).await?
-    };
-    let ClosedLoop {
-        lat,
-        codes,
-        errors,
-        elapsed,
-    } = run;
-    let ok = codes.get(&201).copied().unwrap_or(0);
-    let ms = |p: f64| round3(percentile(&lat, p) * 1e3);
-    let complete = errors.is_empty() && ok == lat.len() as u64;
-    Ok(json!({
-        "measurement": "plans",
-        "complete": complete,
-        "clients": clients,
-        "seconds": seconds,
-        "waypoints_kept": kept,
-        "elapsed_s": round3(elapsed),
-        "requests": lat.len(),
-        "by_status": codes,
-        "transport_errors": errors.len(),
-        "first_transport_errors": errors.iter().take(5).collect::<Vec<_>>(),
-        "requests_per_s": round3(lat.len() as f64 / elapsed),
-        "created_per_s": round3(ok as f64 / elapsed),
-        "latency_ms": {"p50": ms(0.5), "p90": ms(0.9), "p99": ms(0.99), "max": ms(1.0)},
-        "baseline_healthz": baseline,
-    }))
-}
-
-fn http_get(http: &Client, url: &Url) -> reqwest::RequestBuilder {
-    http.get(url.clone())
+    let run = closed_loop(clients, seconds, move || http.post(url.clone()).json(&*doc)).await?;
+    let ok = run.codes.get(&201).copied().unwrap_or(0);
+    let mut out = run.summary(201);
+    // a failed baseline makes the whole run incomplete
+    let baseline_ok = baseline.as_ref().is_none_or(|b| b["complete"] == true);
+    out["complete"] = json!(out["complete"] == true && baseline_ok);
+    for (key, value) in [
+        ("measurement", json!("plans")),
+        ("clients", json!(clients)),
+        ("seconds", json!(seconds)),
+        ("waypoints_kept", json!(kept)),
+        ("elapsed_s", json!(round3(run.elapsed))),
+        ("by_status", json!(run.codes)),
+        ("transport_errors", json!(run.errors.len())),
+        (
+            "first_transport_errors",
+            json!(run.errors.iter().take(5).collect::<Vec<_>>()),
+        ),
+        ("created_per_s", json!(round3(ok as f64 / run.elapsed))),
+        ("baseline_healthz", json!(baseline)),
+    ] {
+        out[key] = value;
+    }
+    Ok(out)
 }
 
 /// Every request of a closed-loop run: each client sends its next request as soon as

@@ -18,13 +18,18 @@ use time::OffsetDateTime;
 /// milliseconds and go to a blocking thread.
 const INLINE_WAYPOINTS: usize = 16;
 
+/// Whether a document is small enough to plan on the async thread.
+fn plan_inline(doc: &PlanDocument) -> bool {
+    doc.waypoints.len() <= INLINE_WAYPOINTS
+}
+
 /// Plan on a blocking thread, unless the document is small.
 pub async fn plan_blocking(
     state: &AppState,
     doc: PlanDocument,
 ) -> ApiResult<(Plan, crate::planner::Continuity)> {
     let caps = state.caps;
-    if doc.waypoints.len() <= INLINE_WAYPOINTS {
+    if plan_inline(&doc) {
         return plan_document(&doc, &caps).map_err(ApiError::from);
     }
     tokio::task::spawn_blocking(move || plan_document(&doc, &caps))
@@ -115,7 +120,7 @@ pub async fn create_plan(
     // plan, then write the request, the plan and the response body once each; on one
     // trip to a blocking thread unless the plan is small (a plan of thousands of
     // segments is megabytes of JSON)
-    let small = doc.waypoints.len() <= INLINE_WAYPOINTS;
+    let small = plan_inline(&doc);
     let work = move || -> ApiResult<_> {
         let (plan, continuity) = plan_document(&doc, &caps)?;
         let encoding = |e| ApiError::internal("encoding the plan failed", e);

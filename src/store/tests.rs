@@ -14,11 +14,6 @@ use super::{
 
 type Store = Arc<dyn RunStore>;
 
-/// A JSON document as the text a [`PlanRecord`] holds.
-fn raw(v: serde_json::Value) -> String {
-    v.to_string()
-}
-
 /// A fixed, non-UTC timestamp with sub-second precision, plus `secs`.
 fn ts(secs: i64) -> OffsetDateTime {
     let base = OffsetDateTime::from_unix_timestamp_nanos(1_767_225_600_123_456_789)
@@ -89,8 +84,10 @@ async fn plan_round_trip(store: Store) {
     let plan = PlanRecord {
         id: "plan-1".to_string(),
         created_at: ts(0),
-        request: raw(json!({ "waypoints": [[0.0, 0.0, 1.0], [2.0, 0.5, 1.5]], "name": "héllo" })),
-        plan: raw(json!({ "segments": [{ "t": 1.25, "coeffs": [1, 2, 3] }], "cost": 3.5e-3 })),
+        request: json!({ "waypoints": [[0.0, 0.0, 1.0], [2.0, 0.5, 1.5]], "name": "héllo" })
+            .to_string(),
+        plan: json!({ "segments": [{ "t": 1.25, "coeffs": [1, 2, 3] }], "cost": 3.5e-3 })
+            .to_string(),
     };
     store.insert_plan(&plan).await.expect("insert plan");
     let got = store
@@ -606,8 +603,8 @@ fn plan_record(id: &str) -> PlanRecord {
     PlanRecord {
         id: id.to_string(),
         created_at: ts(0),
-        request: raw(json!({ "waypoints": [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]] })),
-        plan: raw(json!({ "id_echo": id })),
+        request: json!({ "waypoints": [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]] }).to_string(),
+        plan: json!({ "id_echo": id }).to_string(),
     }
 }
 
@@ -854,8 +851,8 @@ async fn sqlite_restart_keeps_flights() {
             .insert_plan(&PlanRecord {
                 id: "p".into(),
                 created_at: ts(0),
-                request: raw(json!({})),
-                plan: raw(json!([1, 2])),
+                request: json!({}).to_string(),
+                plan: json!([1, 2]).to_string(),
             })
             .await
             .expect("plan");
