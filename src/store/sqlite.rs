@@ -175,8 +175,17 @@ impl SqliteStore {
             // overflow pages instead of 60, each its own WAL frame and write; measured
             // ~5 % less server CPU per flight and ~10 % more plans/s than 4 KiB, and no
             // gain from 64 KiB. An existing file keeps its page size.
+            //
+            // Temporary storage in memory: inside a group commit every statement that
+            // writes several pages (a flight row and its indexes, a telemetry blob) keeps
+            // a statement journal, and with file temp storage any journal over 64 KiB
+            // (four of these pages) spilled to a fresh temporary file, created, written,
+            // truncated and closed in every group. It was a tenth of SQLite's threads'
+            // time under the flight load. The journal holds only the pages of the
+            // statement that is running.
             let options = options
                 .page_size(PAGE_SIZE)
+                .pragma("temp_store", "memory")
                 .journal_mode(SqliteJournalMode::Wal)
                 .synchronous(SqliteSynchronous::Full);
             let pool_options = SqlitePoolOptions::new()
