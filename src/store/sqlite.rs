@@ -70,13 +70,12 @@ struct KeepAlive {
 pub struct SqliteStore {
     /// Readers: under WAL they never wait for the writer.
     pool: SqlitePool,
-    /// The one connection that writes. SQLite has a single writer; with several
-    /// writing connections a loser sleeps in SQLite's busy handler (1, 2, 5, … 100 ms
-    /// steps) instead of queueing, which left the workers idle and stalled requests for
-    /// up to half a second. Here writers queue for this connection in order.
-    writer: SqlitePool,
-    /// Writes, committed in groups by [`commit_writes`].
-    writes: tokio::sync::mpsc::Sender<WriteOp>,
+    /// Writes, committed in groups by [`commit_writes`] on the one connection that
+    /// writes. SQLite has a single writer; with several writing connections a loser
+    /// sleeps in SQLite's busy handler (1, 2, 5, … 100 ms steps) instead of queueing,
+    /// which left the workers idle and stalled requests for up to half a second. Here
+    /// writers queue for that connection in order.
+    writes: tokio::sync::mpsc::Sender<WriteMsg>,
     keep_alive: Option<Arc<KeepAlive>>,
 }
 
@@ -84,7 +83,6 @@ impl fmt::Debug for SqliteStore {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("SqliteStore")
             .field("pool", &self.pool)
-            .field("writer", &self.writer)
             .field("in_memory", &self.keep_alive.is_some())
             .finish()
     }
@@ -195,26 +193,32 @@ impl SqliteStore {
             (pool_options, options, None)
         };
 
+        // A file's writer is a connection of its own, outside any pool: a pooled
+        // connection goes back to its pool through a task on the runtime that drops
+        // it, which costs the writer a ping per group, and a connection dropped on a
+        // runtime that then stops was never returned (the opening runtime's last
+        // one, at the end of the migrations, sometimes was not, and the writer then
+        // waited out the pool's timeout). Migrations run on it first, so readers open
+        // an up-to-date schema.
         let writer = if in_memory {
             None
         } else {
-            let writer = SqlitePoolOptions::new()
-                .max_connections(1)
-                .min_connections(1)
-                .acquire_timeout(ACQUIRE_TIMEOUT)
-                .connect_with(options.clone())
-                .await
-                .map_err(map_err)?;
-            Some(writer)
+            let mut conn = options.connect().await.map_err(map_err)?;
+            if let Err(e) = MIGRATOR.run(&mut conn).await {
+                let _ = conn.close().await;
+                return Err(map_migrate_err(e));
+            }
+            Some(WriterConn::Own(conn))
         };
-        // migrations first, on the writer, so readers open an up-to-date schema
-        if let Some(w) = &writer
-            && let Err(e) = MIGRATOR.run(w).await
-        {
-            w.close().await;
-            return Err(map_migrate_err(e));
-        }
-        let pool = pool_options.connect_with(options).await.map_err(map_err)?;
+        let pool = match pool_options.connect_with(options).await {
+            Ok(p) => p,
+            Err(e) => {
+                if let Some(WriterConn::Own(c)) = writer {
+                    let _ = c.close().await;
+                }
+                return Err(map_err(e));
+            }
+        };
         let writer = match writer {
             Some(w) => w,
             None => {
@@ -222,18 +226,17 @@ impl SqliteStore {
                     pool.close().await;
                     return Err(map_migrate_err(e));
                 }
-                pool.clone()
+                // in memory, readers and the writer share the one connection
+                WriterConn::Pool(pool.clone())
             }
         };
         let (writes, queue) = tokio::sync::mpsc::channel(WRITE_BATCH * 4);
-        if let Err(e) = spawn_writer(writer.clone(), queue) {
+        if let Err(e) = spawn_writer(writer, queue) {
             pool.close().await;
-            writer.close().await;
             return Err(e);
         }
         Ok(SqliteStore {
             pool,
-            writer,
             writes,
             keep_alive,
         })
@@ -304,7 +307,10 @@ impl SqliteStore {
             })
         });
         let closed = || StoreError::Unavailable("the store is closed".to_string());
-        self.writes.send(op).await.map_err(|_| closed())?;
+        self.writes
+            .send(WriteMsg::Op(op))
+            .await
+            .map_err(|_| closed())?;
         answer.await.map_err(|_| closed())?
     }
 
@@ -334,8 +340,12 @@ impl SqliteStore {
     /// Closes all connections (checkpointing the WAL). Calls made afterwards
     /// fail with [`StoreError::Unavailable`].
     pub async fn close(&self) {
+        let (ack, acked) = tokio::sync::oneshot::channel();
+        if self.writes.send(WriteMsg::Close(ack)).await.is_ok() {
+            // an error only means the writer had already stopped
+            let _ = acked.await;
+        }
         self.pool.close().await;
-        self.writer.close().await;
     }
 
     /// The underlying pool, for test-only raw SQL.
@@ -352,13 +362,8 @@ impl SqliteStore {
         sql: &'static str,
     ) -> Result<(), StoreError> {
         let mut conns = Vec::new();
-        for pool in [&self.pool, &self.writer] {
-            for _ in 0..pool.options().get_max_connections() {
-                conns.push(pool.acquire().await.map_err(map_err)?);
-            }
-            if self.keep_alive.is_some() {
-                break; // in memory: one pool serves both
-            }
+        for _ in 0..self.pool.options().get_max_connections() {
+            conns.push(self.pool.acquire().await.map_err(map_err)?);
         }
         for conn in &mut conns {
             sqlx::query(sql)
@@ -366,7 +371,17 @@ impl SqliteStore {
                 .await
                 .map_err(map_err)?;
         }
-        Ok(())
+        drop(conns);
+        if self.keep_alive.is_some() {
+            return Ok(()); // in memory: the pool's one connection is also the writer
+        }
+        self.write_single(move |c| {
+            Box::pin(async move {
+                sqlx::query(sql).execute(c).await.map_err(map_err)?;
+                Ok(())
+            })
+        })
+        .await
     }
 }
 
@@ -384,6 +399,41 @@ type WriteOp = Box<
         + Send,
 >;
 
+/// What the writer's queue carries: a write, or the request to stop.
+enum WriteMsg {
+    Op(WriteOp),
+    /// Close the writer's connection, then answer; writes queued after it are dropped
+    /// and their callers told the store is closed.
+    Close(tokio::sync::oneshot::Sender<()>),
+}
+
+/// The connection the writer commits on.
+enum WriterConn {
+    /// A file database: the writer's own connection, for as long as the writer runs.
+    Own(SqliteConnection),
+    /// In memory: the single pooled connection the readers use too.
+    Pool(SqlitePool),
+}
+
+impl WriterConn {
+    async fn begin(&mut self) -> Result<sqlx::Transaction<'_, Sqlite>, StoreError> {
+        match self {
+            WriterConn::Own(c) => c.begin().await,
+            WriterConn::Pool(p) => p.begin().await,
+        }
+        .map_err(map_err)
+    }
+
+    async fn close(self) {
+        match self {
+            WriterConn::Own(c) => {
+                let _ = c.close().await;
+            }
+            WriterConn::Pool(p) => p.close().await,
+        }
+    }
+}
+
 /// Group commit: every write waiting when the writer is free runs in one transaction,
 /// so one fsync serves them all instead of one each. Writes arrive at thousands a second
 /// (plans; a flight's insert, start and result); the commit, not the statements, was the
@@ -391,27 +441,43 @@ type WriteOp = Box<
 /// once its write is durable. Each write runs in a savepoint, so one that fails on its
 /// own (a duplicate id) is undone alone; a failure of the database itself (full, read
 /// only, I/O) fails the whole group, since SQLite may have rolled it back.
-async fn commit_writes(writer: SqlitePool, mut queue: tokio::sync::mpsc::Receiver<WriteOp>) {
-    let mut batch: Vec<WriteOp> = Vec::with_capacity(WRITE_BATCH);
-    while queue.recv_many(&mut batch, WRITE_BATCH).await > 0 {
-        let mut ops = batch.drain(..);
+async fn commit_writes(mut writer: WriterConn, mut queue: tokio::sync::mpsc::Receiver<WriteMsg>) {
+    let mut batch: Vec<WriteMsg> = Vec::with_capacity(WRITE_BATCH);
+    let mut ops: Vec<WriteOp> = Vec::with_capacity(WRITE_BATCH);
+    let mut closing = None;
+    while closing.is_none() && queue.recv_many(&mut batch, WRITE_BATCH).await > 0 {
+        for msg in batch.drain(..) {
+            match msg {
+                WriteMsg::Op(op) if closing.is_none() => ops.push(op),
+                // after the request to stop: dropped, so its caller hears "closed"
+                WriteMsg::Op(_) => {}
+                WriteMsg::Close(ack) => closing = Some(ack),
+            }
+        }
+        let mut pending = ops.drain(..);
         let mut answers: Vec<Answer> = Vec::with_capacity(WRITE_BATCH);
         let committed = async {
-            let mut tx = writer.begin().await.map_err(map_err)?;
-            for op in ops.by_ref() {
+            let mut tx = writer.begin().await?;
+            for op in pending.by_ref() {
                 answers.push(op(Ok(&mut *tx)).await?);
             }
             tx.commit().await.map_err(map_err)
         }
         .await;
         if let Err(e) = &committed {
-            for op in ops {
+            for op in pending {
                 let _ = op(Err(e.clone())).await;
             }
         }
         for answer in answers {
             answer(committed.clone());
         }
+    }
+    // later writes find the queue closed
+    drop(queue);
+    writer.close().await;
+    if let Some(ack) = closing {
+        let _ = ack.send(());
     }
 }
 
@@ -426,8 +492,8 @@ async fn commit_writes(writer: SqlitePool, mut queue: tokio::sync::mpsc::Receive
 /// 0.4 ms and the same clients got about a third more plans through. It also no longer
 /// depends on the runtime that opened the store being driven.
 fn spawn_writer(
-    writer: SqlitePool,
-    queue: tokio::sync::mpsc::Receiver<WriteOp>,
+    writer: WriterConn,
+    queue: tokio::sync::mpsc::Receiver<WriteMsg>,
 ) -> Result<(), StoreError> {
     let failed = |e: std::io::Error| StoreError::Other(format!("starting the store's writer: {e}"));
     let rt = tokio::runtime::Builder::new_current_thread()

@@ -1280,6 +1280,48 @@ async fn sqlite_closed_store_is_unavailable() {
     );
 }
 
+/// Closing while writes are queued answers every one of them, committed or "unavailable",
+/// and what was committed is there when the file is opened again; the WAL is folded into
+/// the database on close.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sqlite_close_answers_every_queued_write() {
+    let db = TempDb::new().await;
+    let store: Store = Arc::new(db.store.clone());
+    let writes: Vec<_> = (0..200)
+        .map(|i| {
+            let store = store.clone();
+            tokio::spawn(async move { store.insert_plan(&plan_record(&format!("c-{i}"))).await })
+        })
+        .collect();
+    tokio::task::yield_now().await;
+    db.store.close().await;
+    let mut committed = Vec::new();
+    for (i, w) in writes.into_iter().enumerate() {
+        let res = tokio::time::timeout(std::time::Duration::from_secs(20), w)
+            .await
+            .expect("a queued write was never answered")
+            .expect("writer task");
+        match res {
+            Ok(()) => committed.push(format!("c-{i}")),
+            Err(e) => assert!(e.is_unavailable(), "{e:?}"),
+        }
+    }
+    let res = store.insert_plan(&plan_record("after")).await;
+    assert!(
+        res.as_ref().is_err_and(StoreError::is_unavailable),
+        "{res:?}"
+    );
+    let wal = db.dir.path().join("runs.db-wal");
+    let wal_len = std::fs::metadata(&wal).map_or(0, |m| m.len());
+    assert_eq!(wal_len, 0, "the WAL was not checkpointed on close");
+
+    let again: Store = Arc::new(SqliteStore::connect(&db.url()).await.expect("reopen"));
+    for id in &committed {
+        let got = again.get_plan(id).await.expect("read");
+        assert_eq!(got.map(|p| p.id).as_deref(), Some(id.as_str()));
+    }
+}
+
 #[tokio::test]
 async fn sqlite_unrepresentable_timestamp_is_rejected() {
     let db = TempDb::new().await;
