@@ -88,15 +88,16 @@ impl FlightResource {
             started_at: r.started_at.map(rfc3339),
             finished_at: r.finished_at.map(rfc3339),
             attempts: r.attempts,
+            // read from the stored trees in place, without copying them first
             request: if with_request {
-                serde_json::from_value(r.request.clone()).ok()
+                FlightDocument::deserialize(&r.request).ok()
             } else {
                 None
             },
             report: r
                 .report
                 .as_ref()
-                .and_then(|v| serde_json::from_value(v.clone()).ok()),
+                .and_then(|v| FlightReport::deserialize(v).ok()),
             error: r.error.clone(),
             telemetry_bytes: r.telemetry_bytes,
         }
