@@ -15,7 +15,11 @@
 //!   `Retry-After`, waits until every one is finished and reports flights/s from the first
 //!   submit to the last completion, plus the mean stored `telemetry_bytes`.
 //! - `plans` runs `clients` clients that post a 10-waypoint plan in a loop for `seconds`
-//!   and reports requests/s and the p50/p90/p99/max latency of every request.
+//!   and reports requests/s and the p50/p90/p99/max latency of every request. By default
+//!   each client sends its next request as soon as it has the answer (a closed loop, as
+//!   `oha -c` does); `--rate R` offers R requests/s instead, each client on a fixed
+//!   schedule, with latency counted from the scheduled time (so waiting behind a slow
+//!   answer counts). `--baseline` first runs the same load against `GET /healthz`.
 //! - `ws` submits one paced flight (`realtime_factor` 1.0), connects `clients` WebSocket
 //!   clients to its live stream at once and counts, per client, the frame, lagged and done
 //!   messages. A client that attaches after the flight started receives the frames so far
@@ -38,7 +42,7 @@
 
 use clap::{Parser, Subcommand};
 use futures_util::StreamExt;
-use reqwest::header::RETRY_AFTER;
+use reqwest::header::{CONTENT_TYPE, RETRY_AFTER};
 use reqwest::{Client, StatusCode, Url};
 use serde::Deserialize;
 use serde_json::{Value, json};
@@ -97,6 +101,12 @@ enum Cmd {
         /// cheapest route: the floor this machine, client and HTTP stack set.
         #[arg(long)]
         baseline: bool,
+        /// Offered load in requests/s over all clients (0: closed loop, each client sends
+        /// its next request as soon as it has the answer). With a rate each client sends
+        /// on a fixed schedule, and latency counts from the scheduled time, so a client
+        /// that falls behind reports the wait too.
+        #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=1_000_000))]
+        rate: u32,
     },
     /// Watch one paced flight from many WebSocket clients.
     Ws {
@@ -181,8 +191,16 @@ async fn main() {
             clients,
             seconds,
             baseline,
+            rate,
         } => match loopback_base(&base) {
-            Ok(b) => plans(b, clients as usize, seconds, baseline).await,
+            Ok(b) => {
+                let load = Load {
+                    clients: clients as usize,
+                    seconds,
+                    rate: f64::from(rate),
+                };
+                plans(b, load, baseline).await
+            }
             Err(e) => Err(e),
         },
         Cmd::Ws {
@@ -268,8 +286,8 @@ fn round3(x: f64) -> f64 {
     (x * 1e3).round() / 1e3
 }
 
-fn parse_ts(v: &Value) -> Option<OffsetDateTime> {
-    OffsetDateTime::parse(v.as_str()?, &Rfc3339).ok()
+fn parse_ts(v: Option<&str>) -> Option<OffsetDateTime> {
+    OffsetDateTime::parse(v?, &Rfc3339).ok()
 }
 
 /// Counters of one submitter.
@@ -281,18 +299,42 @@ struct SubmitStats {
     errors: Vec<String>,
 }
 
+/// The part of a 202 answer the load generator reads.
+#[derive(Deserialize)]
+struct Accepted {
+    id: String,
+}
+
+/// The parts of a flight the `flights` measurement reads; serde skips the rest of the
+/// body without building it, so the client spends little of the shared CPU on it.
+#[derive(Deserialize)]
+struct Seen {
+    status: String,
+    created_at: Option<String>,
+    finished_at: Option<String>,
+    telemetry_bytes: Option<i64>,
+    report: Option<SeenReport>,
+}
+
+#[derive(Deserialize)]
+struct SeenReport {
+    frames: Option<u64>,
+    outcome: Option<String>,
+}
+
 /// POST one flight; on 503 wait `Retry-After` seconds and try again until `deadline`.
 async fn submit(
     http: &Client,
     url: &Url,
-    doc: &Value,
+    doc: &[u8],
     deadline: Instant,
     stats: &mut SubmitStats,
 ) -> Res<String> {
     loop {
         let resp = http
             .post(url.clone())
-            .json(doc)
+            .header(CONTENT_TYPE, "application/json")
+            .body(doc.to_vec())
             .send()
             .await
             .map_err(|e| format!("POST {url}: {e}"))?;
@@ -312,17 +354,20 @@ async fn submit(
             tokio::time::sleep(wait).await;
             continue;
         }
-        let body: Value = resp
-            .json()
+        let body = resp
+            .bytes()
             .await
             .map_err(|e| format!("POST {url} ({status}): unreadable body: {e}"))?;
         if status != StatusCode::ACCEPTED {
-            return Err(format!("POST {url} answered {status}: {body}"));
+            let text = String::from_utf8_lossy(&body);
+            return Err(format!("POST {url} answered {status}: {text}"));
         }
-        return body["id"]
-            .as_str()
-            .map(str::to_string)
-            .ok_or_else(|| format!("POST {url} answered 202 without an id: {body}"));
+        return serde_json::from_slice::<Accepted>(&body)
+            .map(|a| a.id)
+            .map_err(|e| {
+                let text = String::from_utf8_lossy(&body);
+                format!("POST {url} answered 202 without an id ({e}): {text}")
+            });
     }
 }
 
@@ -349,7 +394,7 @@ async fn flights(base: Url, shape: Shape, timeout_s: u64) -> Res<Value> {
     }));
     let http = client(concurrency + 1)?;
     let url = endpoint(&base, "/v1/flights")?;
-    let doc = Arc::new(ten_second_flight(0.0));
+    let doc = Arc::new(ten_second_flight(0.0).to_string().into_bytes());
     let deadline = Instant::now() + Duration::from_secs(timeout_s);
     let next = Arc::new(AtomicUsize::new(0));
     // accepted ids in the order the service accepted them, for the completion walker
@@ -391,7 +436,7 @@ async fn flights(base: Url, shape: Shape, timeout_s: u64) -> Res<Value> {
 
     // Walk the accepted flights in order (the queue is FIFO), one GET at a time, so the
     // polling adds little load: at most one request per 10 ms while waiting.
-    let mut finished: Vec<Value> = Vec::with_capacity(count);
+    let mut finished: Vec<Seen> = Vec::with_capacity(count);
     let mut poll_errors: Vec<String> = Vec::new();
     let mut last_completion = t0;
     let mut idx = 0;
@@ -410,14 +455,18 @@ async fn flights(base: Url, shape: Shape, timeout_s: u64) -> Res<Value> {
         let furl = endpoint(&base, &format!("/v1/flights/{id}"))?;
         let got = match http.get(furl.clone()).send().await {
             Ok(r) if r.status() == StatusCode::OK => r
-                .json::<Value>()
+                .bytes()
                 .await
-                .map_err(|e| format!("GET {furl}: unreadable body: {e}")),
+                .map_err(|e| format!("GET {furl}: unreadable body: {e}"))
+                .and_then(|b| {
+                    serde_json::from_slice::<Seen>(&b)
+                        .map_err(|e| format!("GET {furl}: unexpected body: {e}"))
+                }),
             Ok(r) => Err(format!("GET {furl} answered {}", r.status())),
             Err(e) => Err(format!("GET {furl}: {e}")),
         };
         match got {
-            Ok(v) if matches!(v["status"].as_str(), Some("queued" | "running")) => {
+            Ok(v) if matches!(v.status.as_str(), "queued" | "running") => {
                 tokio::time::sleep(Duration::from_millis(10)).await;
             }
             Ok(v) => {
@@ -454,29 +503,30 @@ async fn flights(base: Url, shape: Shape, timeout_s: u64) -> Res<Value> {
     let mut bytes = Vec::new();
     let mut frames = Vec::new();
     for f in &finished {
-        let st = f["status"].as_str().unwrap_or("?").to_string();
+        let st = f.status.clone();
         if st == "completed" {
-            if let Some(b) = f["telemetry_bytes"].as_i64() {
+            if let Some(b) = f.telemetry_bytes {
                 bytes.push(b as f64);
             }
-            if let Some(n) = f["report"]["frames"].as_u64() {
+            if let Some(n) = f.report.as_ref().and_then(|r| r.frames) {
                 frames.push(n);
             }
         }
         *by_status.entry(st).or_default() += 1;
-        let outcome = f["report"]["outcome"]
-            .as_str()
-            .unwrap_or("none")
-            .to_string();
+        let outcome = f
+            .report
+            .as_ref()
+            .and_then(|r| r.outcome.clone())
+            .unwrap_or_else(|| "none".to_string());
         *by_outcome.entry(outcome).or_default() += 1;
     }
     let created = finished
         .iter()
-        .filter_map(|f| parse_ts(&f["created_at"]))
+        .filter_map(|f| parse_ts(f.created_at.as_deref()))
         .min();
     let done = finished
         .iter()
-        .filter_map(|f| parse_ts(&f["finished_at"]))
+        .filter_map(|f| parse_ts(f.finished_at.as_deref()))
         .max();
     let server_span_s = match (created, done) {
         (Some(a), Some(b)) => Some(round3((b - a).as_seconds_f64())),
@@ -485,7 +535,8 @@ async fn flights(base: Url, shape: Shape, timeout_s: u64) -> Res<Value> {
     let mut turnaround: Vec<f64> = finished
         .iter()
         .filter_map(|f| {
-            Some((parse_ts(&f["finished_at"])? - parse_ts(&f["created_at"])?).as_seconds_f64())
+            let (end, start) = (f.finished_at.as_deref(), f.created_at.as_deref());
+            Some((parse_ts(end)? - parse_ts(start)?).as_seconds_f64())
         })
         .collect();
     turnaround.sort_by(f64::total_cmp);
@@ -522,7 +573,12 @@ async fn flights(base: Url, shape: Shape, timeout_s: u64) -> Res<Value> {
 }
 
 /// `plans`: `clients` clients posting a 10-waypoint plan in a loop for `seconds`.
-async fn plans(base: Url, clients: usize, seconds: u64, baseline: bool) -> Res<Value> {
+async fn plans(base: Url, load: Load, baseline: bool) -> Res<Value> {
+    let Load {
+        clients,
+        seconds,
+        rate,
+    } = load;
     let http = client(clients)?;
     let url = endpoint(&base, "/v1/plans")?;
     let doc = Arc::new(ten_waypoint_plan());
@@ -546,12 +602,12 @@ async fn plans(base: Url, clients: usize, seconds: u64, baseline: bool) -> Res<V
     // the floor: the same clients on the cheapest route, in the same process and minute
     let baseline = if baseline {
         let (http, health) = (http.clone(), endpoint(&base, "/healthz")?);
-        let run = closed_loop(clients, seconds, move || http.get(health.clone())).await?;
+        let run = run_load(load, move || http.get(health.clone())).await?;
         Some(run.summary(200))
     } else {
         None
     };
-    let run = closed_loop(clients, seconds, move || http.post(url.clone()).json(&*doc)).await?;
+    let run = run_load(load, move || http.post(url.clone()).json(&*doc)).await?;
     let ok = run.codes.get(&201).copied().unwrap_or(0);
     let mut out = run.summary(201);
     // a failed baseline makes the whole run incomplete
@@ -561,6 +617,7 @@ async fn plans(base: Url, clients: usize, seconds: u64, baseline: bool) -> Res<V
         ("measurement", json!("plans")),
         ("clients", json!(clients)),
         ("seconds", json!(seconds)),
+        ("offered_per_s", json!((rate > 0.0).then_some(rate))),
         ("waypoints_kept", json!(kept)),
         ("elapsed_s", json!(round3(run.elapsed))),
         ("by_status", json!(run.codes)),
@@ -577,9 +634,8 @@ async fn plans(base: Url, clients: usize, seconds: u64, baseline: bool) -> Res<V
     Ok(out)
 }
 
-/// Every request of a closed-loop run: each client sends its next request as soon as
-/// the previous answer's body is read.
-struct ClosedLoop {
+/// Every request of a load run (see [`run_load`]).
+struct LoadRun {
     /// Latencies (s), sorted.
     lat: Vec<f64>,
     codes: BTreeMap<u16, u64>,
@@ -587,7 +643,7 @@ struct ClosedLoop {
     elapsed: f64,
 }
 
-impl ClosedLoop {
+impl LoadRun {
     /// Throughput and percentiles, `complete` if every answer had status `expect`.
     fn summary(&self, expect: u16) -> Value {
         let ms = |p: f64| round3(percentile(&self.lat, p) * 1e3);
@@ -601,22 +657,50 @@ impl ClosedLoop {
     }
 }
 
-/// `clients` clients sending `request()` in a loop for `seconds`.
-async fn closed_loop<F>(clients: usize, seconds: u64, request: F) -> Res<ClosedLoop>
+/// How the `plans` measurement loads the service.
+#[derive(Clone, Copy)]
+struct Load {
+    clients: usize,
+    seconds: u64,
+    /// Requests/s over all clients; 0 for a closed loop.
+    rate: f64,
+}
+
+/// `clients` clients sending `request()` in a loop for `seconds`: back to back, or each
+/// on a fixed schedule when a rate is given (client `i` of `n` at `start + (k + i/n) * n /
+/// rate`), its latency counted from the scheduled time.
+async fn run_load<F>(load: Load, request: F) -> Res<LoadRun>
 where
     F: Fn() -> reqwest::RequestBuilder + Clone + Send + 'static,
 {
+    let Load {
+        clients,
+        seconds,
+        rate,
+    } = load;
     let t0 = Instant::now();
     let deadline = t0 + Duration::from_secs(seconds);
+    let interval = (rate > 0.0).then(|| Duration::from_secs_f64(clients as f64 / rate));
     let mut tasks = Vec::new();
-    for _ in 0..clients {
+    for i in 0..clients {
         let request = request.clone();
         tasks.push(tokio::spawn(async move {
             let mut lat = Vec::new();
             let mut codes: BTreeMap<u16, u64> = BTreeMap::new();
             let mut errors: Vec<String> = Vec::new();
+            let mut next = interval.map(|d| t0 + d.mul_f64(i as f64 / clients as f64));
             while Instant::now() < deadline {
-                let t = Instant::now();
+                let t = match (next, interval) {
+                    (Some(at), Some(d)) => {
+                        tokio::time::sleep_until(at.into()).await;
+                        next = Some(at + d);
+                        if at >= deadline {
+                            break;
+                        }
+                        at
+                    }
+                    _ => Instant::now(),
+                };
                 let r = match request().send().await {
                     Ok(resp) => {
                         let code = resp.status().as_u16();
@@ -646,7 +730,7 @@ where
     }
     let elapsed = t0.elapsed().as_secs_f64();
     lat.sort_by(f64::total_cmp);
-    Ok(ClosedLoop {
+    Ok(LoadRun {
         lat,
         codes,
         errors,
@@ -782,7 +866,7 @@ async fn ws(base: Url, clients: usize, timeout_s: u64) -> Res<Value> {
     let id = submit(
         &http,
         &endpoint(&base, "/v1/flights")?,
-        &ten_second_flight(1.0),
+        ten_second_flight(1.0).to_string().as_bytes(),
         deadline,
         &mut stats,
     )
@@ -1003,8 +1087,8 @@ async fn soak_flights(
     let Ok(url) = endpoint(&base, "/v1/flights") else {
         return out;
     };
-    let unpaced = ten_second_flight(0.0);
-    let paced = ten_second_flight(5.0);
+    let unpaced = ten_second_flight(0.0).to_string().into_bytes();
+    let paced = ten_second_flight(5.0).to_string().into_bytes();
     while sh.running() && take(&sh.flights_left) {
         let n = sh.flights_started.fetch_add(1, Ordering::SeqCst);
         let is_paced = n.is_multiple_of(paced_every);
