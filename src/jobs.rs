@@ -376,13 +376,28 @@ pub struct JobPool {
     threads: Mutex<Vec<std::thread::JoinHandle<()>>>,
     /// Finished flights whose result is being stored (see `Worker::run_job`).
     storing: Arc<Semaphore>,
+    /// How many may be (see [`storing_permits`]).
+    storing_permits: usize,
 }
 
 /// Finished flights per worker that may wait for the store. Each holds its frames and
-/// blob (about 0.5 MB for a 12-s flight). Measured on two cores: with 2 the store's
-/// group commits held about 4 writes and the workers waited for permits; with 8 they
-/// hold about 10 and the workers simulate all the time; 16 was no faster.
-const STORING_PER_WORKER: usize = 8;
+/// blob (about 0.5 MB for a 12-s flight). The store's writer stalls now and then (a slow
+/// fsync, a WAL checkpoint inside a commit): the workers go on simulating through a
+/// stall as long as permits last, and sit idle once they run out. Measured on two cores
+/// with two workers, alternately, 3 000 unpaced flights each: with 8 per worker the
+/// cores were 8–28 % idle or waiting for the disk and the service did 337–474 flights/s;
+/// with 16, 4–7 % and 451–526; with 32, 1–3 % and 425–570.
+const STORING_PER_WORKER: usize = 32;
+/// At most this many in all, whatever the number of workers (about 64 MB): with many
+/// workers the writer, not the buffer, sets the pace.
+const STORING_MAX: usize = 128;
+
+/// Finished flights that may wait for the store with `workers` workers.
+fn storing_permits(workers: usize) -> usize {
+    workers
+        .saturating_mul(STORING_PER_WORKER)
+        .clamp(1, STORING_MAX)
+}
 
 impl JobPool {
     /// Start `config.workers` worker threads, which hand their async work (store writes)
@@ -402,7 +417,8 @@ impl JobPool {
             shutdown,
             abort: Arc::new(AtomicBool::new(false)),
             threads: Mutex::new(Vec::new()),
-            storing: Arc::new(Semaphore::new(workers * STORING_PER_WORKER)),
+            storing: Arc::new(Semaphore::new(storing_permits(workers))),
+            storing_permits: storing_permits(workers),
         });
         let rt = tokio::runtime::Handle::current();
         let mut threads = Vec::new();
@@ -519,7 +535,7 @@ impl JobPool {
             tokio::time::sleep(Duration::from_millis(10)).await;
         }
         // results still on their way to the store
-        let all = (self.workers * STORING_PER_WORKER) as u32;
+        let all = u32::try_from(self.storing_permits).unwrap_or(u32::MAX);
         let _ = tokio::time::timeout(Duration::from_secs(2), self.storing.acquire_many(all)).await;
     }
 }
@@ -792,6 +808,19 @@ mod tests {
             crate::flight::from_json(r#"{"waypoints": [[0,0,0],[1,0,1]]}"#).expect("document");
         let spec = doc.to_spec(&crate::flight::Caps::default()).expect("spec");
         Arc::new(crate::flight::plan_flight(&spec).expect("plan"))
+    }
+
+    #[test]
+    fn the_store_buffer_grows_with_the_workers_up_to_its_cap() {
+        assert_eq!(
+            storing_permits(0),
+            1,
+            "never zero: a worker must be able to finish"
+        );
+        assert_eq!(storing_permits(1), STORING_PER_WORKER);
+        assert_eq!(storing_permits(2), 2 * STORING_PER_WORKER);
+        assert_eq!(storing_permits(1_000), STORING_MAX);
+        assert_eq!(storing_permits(usize::MAX), STORING_MAX);
     }
 
     /// Submit `n` short flights to a pool whose fault hook records, on the thread that
