@@ -262,10 +262,12 @@ fn kept_bytes(r: u64) -> usize {
 }
 
 /// For each column, the order (0 = repeat the last value, up to [`MAX_CHOSEN_ORDER`]) that
-/// stores a window of the flight in the fewest bytes. Every order's prediction is a
-/// prefix sum of the deepest table, so one pass prices them all.
+/// stores a window of the flight in the fewest bytes, and the bytes a row of residuals
+/// took in that window with those orders (all eight a value when nothing was scored).
+/// Every order's prediction is a prefix sum of the deepest table, so one pass prices
+/// them all.
 #[inline(always)]
-fn choose_orders(frames: &[Frame]) -> [u8; FRAME_VALUES] {
+fn choose_orders(frames: &[Frame]) -> ([u8; FRAME_VALUES], usize) {
     let start = (frames.len() / 3).min(frames.len().saturating_sub(ORDER_WINDOW));
     let window = &frames[start..frames.len().min(start + ORDER_WINDOW)];
     // zero bytes each order's residuals would drop
@@ -289,14 +291,21 @@ fn choose_orders(frames: &[Frame]) -> [u8; FRAME_VALUES] {
         }
         t.push(&x);
     }
+    let scored = window.len().saturating_sub(MAX_CHOSEN_ORDER + 1);
     let mut orders = [0u8; FRAME_VALUES];
+    let mut dropped = 0usize;
     for (col, o) in orders.iter_mut().enumerate() {
         // the most zero bytes dropped; the lowest order among equals
         let best =
             (0..=MAX_CHOSEN_ORDER).fold(0, |b, k| if cost[k][col] > cost[b][col] { k } else { b });
         *o = best as u8;
+        dropped += cost[best][col] as usize;
     }
-    orders
+    let row_bytes = match scored {
+        0 => FRAME_VALUES * 8,
+        rows => (FRAME_VALUES * 8 * rows - dropped).div_ceil(rows),
+    };
+    (orders, row_bytes)
 }
 
 /// Encode frames for storage, exactly (every f64 kept bit for bit) and compactly. Each of
@@ -352,38 +361,46 @@ fn encode_with<const W: usize>(frames: &[Frame]) -> Vec<u8> {
     let n = frames.len();
     let values = n * FRAME_VALUES;
     let lengths = values.div_ceil(2);
-    let orders = choose_orders(frames);
+    let (orders, row_bytes) = choose_orders(frames);
     let head = BLOB_HEAD + FRAME_VALUES + lengths;
-    // worst case: every value keeps all eight bytes; 8 bytes of slack for the wide stores
-    let mut out = vec![0u8; head + values * 8 + 8];
-    out[..4].copy_from_slice(BLOB_MAGIC);
-    out[4..12].copy_from_slice(&(n as u64).to_le_bytes());
-    out[BLOB_HEAD..BLOB_HEAD + FRAME_VALUES].copy_from_slice(&orders);
-    let (top, data) = out.split_at_mut(head);
-    let nibbles = &mut top[BLOB_HEAD + FRAME_VALUES..];
-    let mut pos = 0usize;
+    // Room for what the window predicts plus a quarter (on a 12-s flight the window, a
+    // third of the way in, saw 17 % fewer bytes a row than the whole flight took). The
+    // rows are appended, so a flight that needs more only grows the vector. Sizing for
+    // the worst case (eight bytes a value) instead meant zeroing three times the blob,
+    // on fresh pages, and holding that capacity until the store took the blob.
+    let mut out = Vec::with_capacity(head + n * (row_bytes + row_bytes / 4) + 8);
+    out.extend_from_slice(BLOB_MAGIC);
+    out.extend_from_slice(&(n as u64).to_le_bytes());
+    out.extend_from_slice(&orders);
+    out.resize(head, 0);
     let mut t = Differences::new(&orders);
-    // FRAME_VALUES is even, so each row's lengths fill whole bytes
-    for ((row, f), nib) in frames
-        .iter()
-        .enumerate()
-        .zip(nibbles.chunks_exact_mut(FRAME_VALUES / 2))
-    {
+    // one row's residuals; 8 bytes of slack for the wide stores
+    let mut buf = [0u8; FRAME_VALUES * 8 + 8];
+    for (row, f) in frames.iter().enumerate() {
         let x = f.to_values();
         let p = t.predict_push::<W>(row, &x);
         let mut lens = [0u8; FRAME_VALUES];
-        for ((&x, p), len) in x.iter().zip(&p).zip(&mut lens) {
+        let mut len = 0usize;
+        for ((&x, p), l) in x.iter().zip(&p).zip(&mut lens) {
             let r = x.to_bits() ^ p;
             // a whole 8-byte store, then advance by the bytes that matter
-            data[pos..pos + 8].copy_from_slice(&r.to_le_bytes());
-            *len = kept_bytes(r) as u8;
-            pos += usize::from(*len);
+            buf[len..len + 8].copy_from_slice(&r.to_le_bytes());
+            *l = kept_bytes(r) as u8;
+            len += usize::from(*l);
         }
-        for (b, pair) in nib.iter_mut().zip(lens.chunks_exact(2)) {
+        // FRAME_VALUES is even, so each row's lengths fill whole bytes
+        let at = BLOB_HEAD + FRAME_VALUES + row * (FRAME_VALUES / 2);
+        for (b, pair) in out[at..at + FRAME_VALUES / 2]
+            .iter_mut()
+            .zip(lens.chunks_exact(2))
+        {
             *b = pair[0] | (pair[1] << 4);
         }
+        out.extend_from_slice(&buf[..len]);
     }
-    out.truncate(head + pos);
+    if out.capacity() > out.len() + out.len() / 4 {
+        out.shrink_to_fit();
+    }
     out
 }
 
@@ -718,6 +735,38 @@ mod tests {
         let orders = &blob[BLOB_HEAD..BLOB_HEAD + FRAME_VALUES];
         assert_eq!(orders[0], 1, "t is a line");
         assert!(orders[20..23].iter().all(|&o| o == 5), "{orders:?}");
+        assert_eq!(bits(&decode_frames(&blob).expect("decodes")), bits(&frames));
+        // the window's estimate sizes the buffer: close to what the flight took, and
+        // the blob holds little more memory than its bytes
+        let (_, row_bytes) = choose_orders(&frames);
+        let data = blob.len() - (BLOB_HEAD + FRAME_VALUES + frames.len() * FRAME_VALUES / 2);
+        let estimate = row_bytes * frames.len();
+        assert!(
+            estimate * 10 >= data * 8 && estimate * 10 <= data * 12,
+            "estimated {estimate} bytes of residuals, took {data}"
+        );
+        assert!(blob.capacity() <= blob.len() + blob.len() / 4);
+    }
+
+    #[test]
+    fn encoding_holds_little_more_memory_than_the_blob() {
+        // noise the window cannot foresee: the buffer grows, then gives back the rest
+        let mut frames = odd_frames(&[0.0, 1.0, -2.5, 7.0e12, f64::NAN], 500, 3);
+        for (i, f) in frames.iter_mut().enumerate().take(200) {
+            let t = i as f64 * 0.01;
+            *f = Frame {
+                t,
+                position: [t.sin(), t.cos(), t * t],
+                ..Frame::default()
+            };
+        }
+        let blob = encode_frames(&frames);
+        assert!(
+            blob.capacity() <= blob.len() + blob.len() / 4,
+            "{} of {}",
+            blob.capacity(),
+            blob.len()
+        );
         assert_eq!(bits(&decode_frames(&blob).expect("decodes")), bits(&frames));
     }
 
