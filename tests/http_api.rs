@@ -543,6 +543,34 @@ async fn fly_a_stored_plan_by_id() {
     s.server.shutdown().await;
 }
 
+/// Ids are UUID v7: they sort in the order the service made them, so each new row's key
+/// lands at the end of the store's primary-key index instead of on a random page.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ids_are_time_ordered_uuids() {
+    let (_d, s) = fresh().await;
+    let mut plans = Vec::new();
+    for _ in 0..5 {
+        let (code, plan) = s.post("/v1/plans", &square()).await;
+        assert_eq!(code, 201, "{plan}");
+        plans.push(plan["id"].as_str().expect("id").to_string());
+    }
+    let mut flights = Vec::new();
+    for _ in 0..3 {
+        flights.push(s.submit(&square()).await);
+    }
+    for ids in [&plans, &flights] {
+        for id in ids.iter() {
+            let u = uuid::Uuid::parse_str(id).expect("a UUID");
+            assert_eq!(u.get_version_num(), 7, "{id}");
+            assert_eq!(u.to_string(), *id, "canonical lower-case form");
+        }
+        let mut sorted = ids.clone();
+        sorted.sort();
+        assert_eq!(&sorted, ids, "ids sort in creation order");
+    }
+    s.server.shutdown().await;
+}
+
 /// Small plans are made on the async thread and large ones on a blocking thread: both
 /// answer the same way, the created plan reads back as it was answered, and a flight
 /// of the large one flies it.

@@ -104,7 +104,9 @@ pub async fn create_flight(
     State(state): State<AppState>,
     ApiJson(doc): ApiJson<FlightDocument>,
 ) -> ApiResult<Response> {
-    let id = uuid::Uuid::new_v4().to_string();
+    // time-ordered (UUID v7): a new row's key goes at the end of the primary-key index
+    // rather than on a random page of it, one page a group commit instead of one a row
+    let id = uuid::Uuid::now_v7().to_string();
     let job = prepare_job(&state, id.clone(), &doc).await?;
     let reservation = state.pool.try_reserve().map_err(|_| {
         ApiError::unavailable(
