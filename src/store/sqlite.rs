@@ -399,9 +399,23 @@ type WriteOp = Box<
         + Send,
 >;
 
-/// What the writer's queue carries: a write, or the request to stop.
+/// A plan to insert, in the columns' text form.
+struct PlanRow {
+    id: String,
+    created_at: String,
+    request: String,
+    plan: String,
+}
+
+/// What the writer's queue carries: a write, a plan to insert, or the request to stop.
 enum WriteMsg {
     Op(WriteOp),
+    /// Plans are data rather than a closure, so that all of a group's go into the
+    /// database in one statement (see [`insert_plans`]).
+    Plan(
+        PlanRow,
+        tokio::sync::oneshot::Sender<Result<(), StoreError>>,
+    ),
     /// Close the writer's connection, then answer; writes queued after it are dropped
     /// and their callers told the store is closed.
     Close(tokio::sync::oneshot::Sender<()>),
@@ -438,26 +452,35 @@ impl WriterConn {
 /// so one fsync serves them all instead of one each. Writes arrive at thousands a second
 /// (plans; a flight's insert, start and result); the commit, not the statements, was the
 /// limit, and a worker waited up to 15 ms for its turn. Each caller still returns only
-/// once its write is durable. Each write runs in a savepoint, so one that fails on its
-/// own (a duplicate id) is undone alone; a failure of the database itself (full, read
-/// only, I/O) fails the whole group, since SQLite may have rolled it back.
+/// once its write is durable. The group's plans go first, in one statement; then each
+/// other write, in a savepoint or as a single statement, so one that fails on its own (a
+/// duplicate id) is undone alone; a failure of the database itself (full, read only,
+/// I/O) fails the whole group, since SQLite may have rolled it back.
 async fn commit_writes(mut writer: WriterConn, mut queue: tokio::sync::mpsc::Receiver<WriteMsg>) {
     let mut batch: Vec<WriteMsg> = Vec::with_capacity(WRITE_BATCH);
     let mut ops: Vec<WriteOp> = Vec::with_capacity(WRITE_BATCH);
+    let mut plans: Vec<PlanRow> = Vec::with_capacity(WRITE_BATCH);
+    let mut plan_answers = Vec::with_capacity(WRITE_BATCH);
     let mut closing = None;
     while closing.is_none() && queue.recv_many(&mut batch, WRITE_BATCH).await > 0 {
         for msg in batch.drain(..) {
             match msg {
                 WriteMsg::Op(op) if closing.is_none() => ops.push(op),
+                WriteMsg::Plan(row, done) if closing.is_none() => {
+                    plans.push(row);
+                    plan_answers.push(done);
+                }
                 // after the request to stop: dropped, so its caller hears "closed"
-                WriteMsg::Op(_) => {}
+                WriteMsg::Op(_) | WriteMsg::Plan(..) => {}
                 WriteMsg::Close(ack) => closing = Some(ack),
             }
         }
         let mut pending = ops.drain(..);
         let mut answers: Vec<Answer> = Vec::with_capacity(WRITE_BATCH);
+        let mut inserted = Vec::new();
         let committed = async {
             let mut tx = writer.begin().await?;
+            inserted = insert_plans(&mut tx, &plans).await?;
             for op in pending.by_ref() {
                 answers.push(op(Ok(&mut *tx)).await?);
             }
@@ -472,6 +495,16 @@ async fn commit_writes(mut writer: WriterConn, mut queue: tokio::sync::mpsc::Rec
         for answer in answers {
             answer(committed.clone());
         }
+        // a plan's own failure (a duplicate id) is its answer; otherwise the group's
+        let mut own = inserted.into_iter();
+        for done in plan_answers.drain(..) {
+            let result = match own.next() {
+                Some(Err(e)) => Err(e),
+                _ => committed.clone(),
+            };
+            let _ = done.send(result);
+        }
+        plans.clear();
     }
     // later writes find the queue closed
     drop(queue);
@@ -479,6 +512,73 @@ async fn commit_writes(mut writer: WriterConn, mut queue: tokio::sync::mpsc::Rec
     if let Some(ack) = closing {
         let _ = ack.send(());
     }
+}
+
+/// Insert a group's plans in one statement, and say how each fared. Every statement is
+/// a hand-off to the connection's thread and back; one per plan cost about 70 µs of
+/// the writer's time each, most of it those two wake-ups, and the writer is the
+/// service's serial part. Should the statement fail (a duplicate id, which SQLite undoes
+/// by itself), the plans go in one at a time so each gets its own answer. A failure of
+/// the database itself fails the group, as for any write.
+async fn insert_plans(
+    conn: &mut SqliteConnection,
+    rows: &[PlanRow],
+) -> Result<Vec<Result<(), StoreError>>, StoreError> {
+    if rows.is_empty() {
+        return Ok(Vec::new());
+    }
+    // built from the row count alone: placeholders, never values
+    let mut query = sqlx::query(sqlx::AssertSqlSafe(plan_insert_sql(rows.len())));
+    for r in rows {
+        query = query
+            .bind(r.id.as_str())
+            .bind(r.created_at.as_str())
+            .bind(r.request.as_str())
+            .bind(r.plan.as_str());
+    }
+    match query.execute(&mut *conn).await.map_err(map_err) {
+        Ok(_) => return Ok(rows.iter().map(|_| Ok(())).collect()),
+        Err(e) if e.is_unavailable() => return Err(e),
+        Err(_) => {}
+    }
+    let mut out = Vec::with_capacity(rows.len());
+    for r in rows {
+        let ran = sqlx::query(PLAN_INSERT)
+            .bind(r.id.as_str())
+            .bind(r.created_at.as_str())
+            .bind(r.request.as_str())
+            .bind(r.plan.as_str())
+            .execute(&mut *conn)
+            .await;
+        match ran {
+            Ok(_) => out.push(Ok(())),
+            Err(e) => {
+                let e = map_insert_err(e, "plan", &r.id);
+                if e.is_unavailable() {
+                    return Err(e);
+                }
+                out.push(Err(e));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// One plan's insert; [`plan_insert_sql`] writes the same for several.
+const PLAN_INSERT: &str =
+    "INSERT INTO plans (id, created_at, request, plan) VALUES ($1, $2, $3, $4)";
+
+/// [`PLAN_INSERT`] for `n` plans: `VALUES ($1, $2, $3, $4), ($5, ...)`.
+fn plan_insert_sql(n: usize) -> String {
+    use std::fmt::Write as _;
+    let mut sql = String::with_capacity(64 + n * 24);
+    sql.push_str("INSERT INTO plans (id, created_at, request, plan) VALUES ");
+    for i in 0..n {
+        let k = 4 * i;
+        let sep = if i == 0 { "" } else { ", " };
+        let _ = write!(sql, "{sep}(${}, ${}, ${}, ${})", k + 1, k + 2, k + 3, k + 4);
+    }
+    sql
 }
 
 /// Start [`commit_writes`] on a thread of its own, driven by a runtime of its own.
@@ -681,25 +781,19 @@ impl RunStore for SqliteStore {
     }
 
     async fn insert_plan(&self, plan: &PlanRecord) -> Result<(), StoreError> {
-        let id = plan.id.clone();
-        let created_at = format_ts(plan.created_at)?;
-        let (request, body) = (plan.request.clone(), plan.plan.clone());
-        self.write_single(move |c| {
-            Box::pin(async move {
-                sqlx::query(
-                    "INSERT INTO plans (id, created_at, request, plan) VALUES ($1, $2, $3, $4)",
-                )
-                .bind(id.as_str())
-                .bind(created_at)
-                .bind(request)
-                .bind(body)
-                .execute(c)
-                .await
-                .map_err(|e| map_insert_err(e, "plan", &id))?;
-                Ok(())
-            })
-        })
-        .await
+        let row = PlanRow {
+            id: plan.id.clone(),
+            created_at: format_ts(plan.created_at)?,
+            request: plan.request.clone(),
+            plan: plan.plan.clone(),
+        };
+        let (done, answer) = tokio::sync::oneshot::channel();
+        let closed = || StoreError::Unavailable("the store is closed".to_string());
+        self.writes
+            .send(WriteMsg::Plan(row, done))
+            .await
+            .map_err(|_| closed())?;
+        answer.await.map_err(|_| closed())?
     }
 
     async fn get_plan(&self, id: &str) -> Result<Option<PlanRecord>, StoreError> {
@@ -986,6 +1080,16 @@ impl RunStore for SqliteStore {
 #[cfg(test)]
 mod unit_tests {
     use super::*;
+
+    #[test]
+    fn the_plan_insert_for_several_numbers_every_value() {
+        assert_eq!(plan_insert_sql(1), PLAN_INSERT);
+        let three = plan_insert_sql(3);
+        assert!(
+            three.ends_with("VALUES ($1, $2, $3, $4), ($5, $6, $7, $8), ($9, $10, $11, $12)"),
+            "{three}"
+        );
+    }
 
     #[test]
     fn url_forms() {

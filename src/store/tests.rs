@@ -616,7 +616,11 @@ async fn concurrent_plans(store: Store) {
         .await
         .expect("first");
     let mut tasks = tokio::task::JoinSet::new();
-    for id in ids_with_duplicates("p", 300, 50, 7) {
+    // and a new id twice, most likely in the same group: one of the two goes in
+    let mut ids = ids_with_duplicates("p", 300, 50, 7);
+    ids.insert(100, "p-twin".to_string());
+    ids.insert(101, "p-twin".to_string());
+    for id in ids {
         let store = store.clone();
         tasks.spawn(async move { (id.clone(), store.insert_plan(&plan_record(&id)).await) });
     }
@@ -624,13 +628,15 @@ async fn concurrent_plans(store: Store) {
     while let Some(res) = tasks.join_next().await {
         match res.expect("task") {
             (id, Ok(())) => assert!(ok.insert(id)),
-            (id, Err(StoreError::Other(m))) if id == "p-dup" && m.contains("already exists") => {
+            (id, Err(StoreError::Other(m)))
+                if (id == "p-dup" || id == "p-twin") && m.contains("already exists") =>
+            {
                 dup += 1
             }
             (id, other) => panic!("{id}: {other:?}"),
         }
     }
-    assert_eq!((ok.len(), dup), (294, 6));
+    assert_eq!((ok.len(), dup), (295, 7));
     for id in &ok {
         let got = store.get_plan(id).await.expect("read").expect("stored");
         let plan: serde_json::Value = serde_json::from_str(&got.plan).expect("JSON");
