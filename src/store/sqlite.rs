@@ -38,7 +38,14 @@ use super::{
 /// `SQLITE_BUSY` (reported as [`StoreError::Unavailable`]).
 const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
 /// Page size of new database files (bytes).
-const PAGE_SIZE: u32 = 16_384;
+pub(crate) const PAGE_SIZE: u32 = 16_384;
+/// WAL pages after which a commit copies the log into the database (SQLite's
+/// `wal_autocheckpoint`; its default is 1 000). The committing connection checkpoints
+/// inside its commit and every waiting write waits with it, so the size of a checkpoint
+/// is the size of the commit path's worst stall. At 1 000 pages of 16 KiB, a checkpoint
+/// copied 16 MB and `POST /v1/plans` under 64 connections had a p99 of 36–110 ms; at
+/// 200 (3.2 MB) 21–32 ms, with the same plans and flights per second.
+pub(crate) const WAL_AUTOCHECKPOINT_PAGES: u32 = 200;
 /// How long a call waits for a free pooled connection.
 const ACQUIRE_TIMEOUT: Duration = Duration::from_secs(10);
 /// Pool size for file databases. SQLite has a single writer; a few
@@ -184,6 +191,7 @@ impl SqliteStore {
             let options = options
                 .page_size(PAGE_SIZE)
                 .pragma("temp_store", "memory")
+                .pragma("wal_autocheckpoint", WAL_AUTOCHECKPOINT_PAGES.to_string())
                 .journal_mode(SqliteJournalMode::Wal)
                 .synchronous(SqliteSynchronous::Full);
             let pool_options = SqlitePoolOptions::new()

@@ -1328,6 +1328,42 @@ async fn sqlite_close_answers_every_queued_write() {
     }
 }
 
+/// Checkpoints come every few megabytes of log rather than SQLite's default 16 MB (at
+/// these pages), which bounds the stall a commit can take: the WAL file, which SQLite
+/// reuses from its start after each checkpoint, stays near that size while far more
+/// than it is written.
+#[tokio::test]
+async fn sqlite_checkpoints_keep_the_wal_small() {
+    let db = TempDb::new().await;
+    let store: Store = Arc::new(db.store.clone());
+    let page = u64::from(super::sqlite::PAGE_SIZE);
+    let limit = u64::from(super::sqlite::WAL_AUTOCHECKPOINT_PAGES) * page;
+    // about 24 MB of plans, in groups as the service writes them
+    let body = "x".repeat(20_000);
+    let mut written = 0u64;
+    for round in 0..20 {
+        let mut tasks = tokio::task::JoinSet::new();
+        for i in 0..60 {
+            let store = store.clone();
+            let mut plan = plan_record(&format!("w-{round}-{i}"));
+            plan.plan = body.clone();
+            tasks.spawn(async move { store.insert_plan(&plan).await });
+        }
+        while let Some(res) = tasks.join_next().await {
+            res.expect("task").expect("insert");
+            written += body.len() as u64;
+        }
+    }
+    let wal = db.dir.path().join("runs.db-wal");
+    let wal_len = std::fs::metadata(&wal).map_or(0, |m| m.len());
+    assert!(written > 4 * limit, "{written} bytes written");
+    // one group may run past the mark before its commit checkpoints
+    assert!(
+        wal_len < limit + 60 * 2 * page,
+        "WAL {wal_len} bytes after {written} written (mark {limit})"
+    );
+}
+
 #[tokio::test]
 async fn sqlite_unrepresentable_timestamp_is_rejected() {
     let db = TempDb::new().await;
