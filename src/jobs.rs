@@ -374,10 +374,9 @@ pub struct JobPool {
     shutdown: watch::Sender<bool>,
     abort: Arc<AtomicBool>,
     threads: Mutex<Vec<std::thread::JoinHandle<()>>>,
-    /// Finished flights whose result is being stored (see `Worker::run_job`).
+    /// Finished flights whose result is being stored (see `Worker::run_job`), at most
+    /// [`storing_permits`] of the workers.
     storing: Arc<Semaphore>,
-    /// How many may be (see [`storing_permits`]).
-    storing_permits: usize,
 }
 
 /// Finished flights per worker that may wait for the store. Each holds its frames and
@@ -418,7 +417,6 @@ impl JobPool {
             abort: Arc::new(AtomicBool::new(false)),
             threads: Mutex::new(Vec::new()),
             storing: Arc::new(Semaphore::new(storing_permits(workers))),
-            storing_permits: storing_permits(workers),
         });
         let rt = tokio::runtime::Handle::current();
         let mut threads = Vec::new();
@@ -535,7 +533,7 @@ impl JobPool {
             tokio::time::sleep(Duration::from_millis(10)).await;
         }
         // results still on their way to the store
-        let all = u32::try_from(self.storing_permits).unwrap_or(u32::MAX);
+        let all = u32::try_from(storing_permits(self.workers)).unwrap_or(u32::MAX);
         let _ = tokio::time::timeout(Duration::from_secs(2), self.storing.acquire_many(all)).await;
     }
 }

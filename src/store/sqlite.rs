@@ -314,11 +314,18 @@ impl SqliteStore {
                 }
             })
         });
+        self.queue(WriteMsg::Op(op), answer).await
+    }
+
+    /// Put `msg` in the writer's queue and wait for its `answer`; a queue or an answer
+    /// that is gone means the store was closed.
+    async fn queue<T>(
+        &self,
+        msg: WriteMsg,
+        answer: tokio::sync::oneshot::Receiver<Result<T, StoreError>>,
+    ) -> Result<T, StoreError> {
         let closed = || StoreError::Unavailable("the store is closed".to_string());
-        self.writes
-            .send(WriteMsg::Op(op))
-            .await
-            .map_err(|_| closed())?;
+        self.writes.send(msg).await.map_err(|_| closed())?;
         answer.await.map_err(|_| closed())?
     }
 
@@ -796,12 +803,7 @@ impl RunStore for SqliteStore {
             plan: plan.plan.clone(),
         };
         let (done, answer) = tokio::sync::oneshot::channel();
-        let closed = || StoreError::Unavailable("the store is closed".to_string());
-        self.writes
-            .send(WriteMsg::Plan(row, done))
-            .await
-            .map_err(|_| closed())?;
-        answer.await.map_err(|_| closed())?
+        self.queue(WriteMsg::Plan(row, done), answer).await
     }
 
     async fn get_plan(&self, id: &str) -> Result<Option<PlanRecord>, StoreError> {
