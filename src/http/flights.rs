@@ -104,9 +104,7 @@ pub async fn create_flight(
     State(state): State<AppState>,
     ApiJson(doc): ApiJson<FlightDocument>,
 ) -> ApiResult<Response> {
-    // time-ordered (UUID v7): a new row's key goes at the end of the primary-key index
-    // rather than on a random page of it, one page a group commit instead of one a row
-    let id = uuid::Uuid::now_v7().to_string();
+    let id = super::new_id();
     let job = prepare_job(&state, id.clone(), &doc).await?;
     let reservation = state.pool.try_reserve().map_err(|_| {
         ApiError::unavailable(

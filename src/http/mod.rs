@@ -112,6 +112,13 @@ positions and velocities are in the world frame with z up, angular velocity in t
 )]
 struct ApiDoc;
 
+/// A new plan or flight id: a UUID v7, time-ordered, so a new row's key goes at the end
+/// of the store's primary-key index rather than on a random page of it (one page a
+/// group commit instead of one a row).
+pub(crate) fn new_id() -> String {
+    uuid::Uuid::now_v7().to_string()
+}
+
 /// The documented routes.
 pub fn api_router() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())

@@ -115,9 +115,7 @@ pub async fn create_plan(
     ApiJson(doc): ApiJson<PlanDocument>,
 ) -> ApiResult<impl IntoResponse> {
     let caps = state.caps;
-    // time-ordered (UUID v7): a new row's key goes at the end of the primary-key index
-    // rather than on a random page of it, one page a group commit instead of one a row
-    let id = uuid::Uuid::now_v7().to_string();
+    let id = super::new_id();
     let created_at = OffsetDateTime::now_utc();
     // plan, then write the request, the plan and the response body once each; on one
     // trip to a blocking thread unless the plan is small (a plan of thousands of
