@@ -42,6 +42,7 @@
 
 pub mod app;
 pub mod bench;
+pub mod config;
 pub mod control;
 pub mod flight;
 pub mod http;
@@ -49,5 +50,6 @@ pub mod jobs;
 pub mod math;
 pub mod model;
 pub mod planner;
+pub mod service;
 pub mod sim;
 pub mod store;

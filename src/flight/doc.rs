@@ -104,14 +104,19 @@ pub struct Caps {
     pub max_sim_time_s: f64,
 }
 
+impl Caps {
+    /// The ceilings the service runs with unless configured otherwise.
+    pub const DEFAULT: Caps = Caps {
+        max_waypoints: 10_000,
+        max_coordinate_m: 10_000.0,
+        max_duration_s: 3_600.0,
+        max_sim_time_s: 600.0,
+    };
+}
+
 impl Default for Caps {
     fn default() -> Self {
-        Caps {
-            max_waypoints: 10_000,
-            max_coordinate_m: 10_000.0,
-            max_duration_s: 3_600.0,
-            max_sim_time_s: 600.0,
-        }
+        Caps::DEFAULT
     }
 }
 

@@ -1,10 +1,12 @@
 //! The one JSON error shape of the API: `{"error": {"code", "message", "field"}}`.
 
 use crate::flight::{SpecError, SpecErrorKind};
+use crate::service::ServiceError;
 use crate::store::StoreError;
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 use utoipa::ToSchema;
 
 /// The body of every error response.
@@ -41,6 +43,18 @@ pub struct ApiError {
     pub field: Option<String>,
     /// Seconds for a `Retry-After` header.
     pub retry_after: Option<u64>,
+    /// The cause of an internal error, for the log (never sent to the client).
+    pub detail: Option<Arc<str>>,
+}
+
+/// The cause of a 500, carried in the response's extensions to the middleware that
+/// logs it (`http::json_errors`), so that errors are logged in one place.
+#[derive(Clone, Debug)]
+pub struct InternalDetail {
+    /// What the service was doing.
+    pub context: String,
+    /// The cause chain.
+    pub detail: Arc<str>,
 }
 
 impl ApiError {
@@ -52,6 +66,7 @@ impl ApiError {
             message: message.into(),
             field: None,
             retry_after: None,
+            detail: None,
         }
     }
 
@@ -92,12 +107,42 @@ impl ApiError {
 
     /// 500; the details go to the log, not the client.
     pub fn internal(context: &str, detail: impl std::fmt::Display) -> Self {
-        tracing::error!(error = %detail, "{context}");
-        Self::new(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            "internal",
-            format!("internal error: {context}"),
-        )
+        ApiError {
+            detail: Some(Arc::from(detail.to_string())),
+            ..Self::new(
+                StatusCode::INTERNAL_SERVER_ERROR,
+                "internal",
+                format!("internal error: {context}"),
+            )
+        }
+    }
+}
+
+/// An error and its sources, `: `-separated.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut out = e.to_string();
+    let mut cur = e.source();
+    while let Some(s) = cur {
+        out.push_str(": ");
+        out.push_str(&s.to_string());
+        cur = s.source();
+    }
+    out
+}
+
+impl From<ServiceError> for ApiError {
+    fn from(e: ServiceError) -> Self {
+        match e {
+            ServiceError::Invalid(spec) => spec.into(),
+            ServiceError::Store(store) => store.into(),
+            ServiceError::QueueFull { .. } => ApiError::unavailable("queue_full", e.to_string(), 1),
+            ServiceError::NotFound { what, id } => ApiError::not_found(what, &id),
+            ServiceError::Conflict(message) => ApiError::conflict(message),
+            ServiceError::Internal {
+                context,
+                ref source,
+            } => ApiError::internal(context, chain(source.as_ref())),
+        }
     }
 }
 
@@ -134,6 +179,10 @@ impl From<StoreError> for ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
+        let internal = self.detail.map(|detail| InternalDetail {
+            context: self.message.clone(),
+            detail,
+        });
         let body = ErrorBody {
             error: ErrorDetail {
                 code: self.code.to_string(),
@@ -142,6 +191,9 @@ impl IntoResponse for ApiError {
             },
         };
         let mut resp = (self.status, axum::Json(body)).into_response();
+        if let Some(internal) = internal {
+            resp.extensions_mut().insert(internal);
+        }
         if let Some(s) = self.retry_after {
             resp.headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from(s));

@@ -3,85 +3,15 @@
 use super::AppState;
 use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{ApiJson, ApiQuery};
-use super::plans::plan_blocking;
 use super::resources::{
     FlightPageResource, FlightResource, ListQuery, Status, Telemetry, TelemetryFormat,
     TelemetryQuery,
 };
-use crate::flight::{FlightDocument, PlanDocument, SpecError, frames_to_csv};
-use crate::jobs::{Job, decode_telemetry};
-use crate::store::{DeleteOutcome, FlightStatus, NewFlight};
+use crate::flight::{FlightDocument, frames_to_csv};
+use crate::service::Cancelled;
 use axum::extract::{Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use time::OffsetDateTime;
-
-/// Resolve `plan_id` into the stored plan's waypoints and planner options.
-pub async fn resolve_document(state: &AppState, doc: &FlightDocument) -> ApiResult<FlightDocument> {
-    let Some(plan_id) = &doc.plan_id else {
-        return Ok(doc.clone());
-    };
-    if doc.waypoints.is_some() {
-        return Err(SpecError::combination(
-            "plan_id",
-            "give either waypoints or plan_id, not both",
-        )
-        .into());
-    }
-    if doc.planner.is_some() {
-        return Err(SpecError::combination(
-            "planner",
-            "a flight of a stored plan uses that plan's planner options; leave planner out",
-        )
-        .into());
-    }
-    let rec = state.store.get_plan(plan_id).await?.ok_or_else(|| {
-        ApiError::from(SpecError::not_found(
-            "plan_id",
-            format!("no plan with id {plan_id:?}"),
-        ))
-    })?;
-    let pd: PlanDocument = serde_json::from_str(&rec.request)
-        .map_err(|e| ApiError::internal("stored plan request unreadable", e))?;
-    Ok(FlightDocument {
-        waypoints: Some(pd.waypoints),
-        plan_id: None,
-        planner: pd.planner,
-        vehicle: doc.vehicle.clone().or(pd.vehicle),
-        controller: doc.controller.clone(),
-        sim: doc.sim.clone(),
-    })
-}
-
-/// Validate and plan a flight document into a job (on a blocking thread).
-pub async fn prepare_job(state: &AppState, id: String, doc: &FlightDocument) -> ApiResult<Job> {
-    let resolved = resolve_document(state, doc).await?;
-    let spec = resolved.to_spec(&state.caps)?;
-    let wanted = spec.sim.settle_time_s;
-    let pd = PlanDocument {
-        waypoints: resolved.waypoints.clone().unwrap_or_default(),
-        planner: resolved.planner.clone(),
-        vehicle: resolved.vehicle.clone(),
-    };
-    let (plan, _) = plan_blocking(state, pd).await?;
-    let total = plan.trajectory.duration() + wanted;
-    let budget = spec.sim.max_time_s.unwrap_or(f64::INFINITY);
-    if total.min(budget) > state.caps.max_sim_time_s {
-        return Err(SpecError::combination(
-            "sim",
-            format!(
-                "the flight would simulate {total:.1} s, more than the {} s allowed; set sim.max_time_s or shorten the path",
-                state.caps.max_sim_time_s
-            ),
-        )
-        .into());
-    }
-    Ok(Job {
-        id,
-        spec,
-        plan: std::sync::Arc::new(plan),
-    })
-}
 
 /// Submit a flight. It is stored as `queued` before this returns.
 #[utoipa::path(
@@ -104,28 +34,8 @@ pub async fn create_flight(
     State(state): State<AppState>,
     ApiJson(doc): ApiJson<FlightDocument>,
 ) -> ApiResult<Response> {
-    let id = super::new_id();
-    let job = prepare_job(&state, id.clone(), &doc).await?;
-    let reservation = state.pool.try_reserve().map_err(|_| {
-        ApiError::unavailable(
-            "queue_full",
-            format!(
-                "all {} queue places are taken; try again shortly",
-                state.pool.queue_capacity()
-            ),
-            1,
-        )
-    })?;
-    let request = serde_json::to_value(&doc).map_err(|e| ApiError::internal("encoding", e))?;
-    let rec = state
-        .store
-        .insert_flight(&NewFlight {
-            id: id.clone(),
-            created_at: OffsetDateTime::now_utc(),
-            request,
-        })
-        .await?;
-    reservation.send(job);
+    let rec = state.service.submit_flight(&doc).await?.record;
+    let id = &rec.id;
     let mut headers = HeaderMap::new();
     if let Ok(v) = HeaderValue::from_str(&format!("/v1/flights/{id}")) {
         headers.insert(header::LOCATION, v);
@@ -163,7 +73,7 @@ pub async fn list_flights(
         .field("limit"));
     }
     let page = state
-        .store
+        .service
         .list_flights(q.status.map(Into::into), limit, q.cursor.as_deref())
         .await?;
     Ok(axum::Json(FlightPageResource {
@@ -177,11 +87,7 @@ pub async fn list_flights(
 }
 
 async fn load(state: &AppState, id: &str) -> ApiResult<crate::store::FlightRecord> {
-    state
-        .store
-        .get_flight(id)
-        .await?
-        .ok_or_else(|| ApiError::not_found("flight", id))
+    Ok(state.service.flight(id).await?)
 }
 
 /// Read a flight: status, timestamps, the request and, when finished, the report.
@@ -225,27 +131,14 @@ pub async fn cancel_flight(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> ApiResult<Response> {
-    let rec = load(&state, &id).await?;
-    if rec.status.is_finished() {
-        return Err(ApiError::conflict(format!(
-            "flight {id} is already {}",
-            rec.status.as_str()
-        )));
-    }
-    let now = OffsetDateTime::now_utc();
-    if rec.status == FlightStatus::Queued && state.store.cancel_queued(&id, now).await? {
-        let rec = load(&state, &id).await?;
-        return Ok(axum::Json(FlightResource::from_record(&rec, true)).into_response());
-    }
-    // running (or started in the meantime)
-    state.pool.cancel_running(&id);
-    let rec = load(&state, &id).await?;
-    let code = if rec.status.is_finished() {
-        StatusCode::OK
-    } else {
-        StatusCode::ACCEPTED
-    };
-    Ok((code, axum::Json(FlightResource::from_record(&rec, true))).into_response())
+    Ok(match state.service.cancel_flight(&id).await? {
+        Cancelled::Done(rec) => axum::Json(FlightResource::from_record(&rec, true)).into_response(),
+        Cancelled::Stopping(rec) => (
+            StatusCode::ACCEPTED,
+            axum::Json(FlightResource::from_record(&rec, true)),
+        )
+            .into_response(),
+    })
 }
 
 /// Delete a finished flight and its telemetry.
@@ -265,56 +158,8 @@ pub async fn delete_flight(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> ApiResult<StatusCode> {
-    match state.store.delete_flight(&id).await? {
-        DeleteOutcome::Deleted => Ok(StatusCode::NO_CONTENT),
-        DeleteOutcome::NotFound => Err(ApiError::not_found("flight", &id)),
-        DeleteOutcome::NotFinished => Err(ApiError::conflict(format!(
-            "flight {id} is still queued or running; cancel it first"
-        ))),
-    }
-}
-
-/// The frames of a flight: stored ones when finished, the ones so far while running.
-pub async fn frames_of(
-    state: &AppState,
-    rec: &crate::store::FlightRecord,
-) -> ApiResult<Vec<crate::flight::Frame>> {
-    if !rec.status.is_finished() {
-        return Ok(state
-            .pool
-            .hub()
-            .get(&rec.id)
-            .map(|l| l.frames())
-            .unwrap_or_default());
-    }
-    match state.store.get_telemetry(&rec.id).await? {
-        Some(blob) => tokio::task::spawn_blocking(move || decode_telemetry(&blob))
-            .await
-            .map_err(|e| ApiError::internal("telemetry decoding failed", e))?
-            .map_err(|e| ApiError::internal("stored telemetry unreadable", e)),
-        None => Ok(Vec::new()),
-    }
-}
-
-/// The plan a flight flies: the live one while it is queued or running, otherwise
-/// planned again from its stored request (planning is deterministic).
-pub async fn plan_of(
-    state: &AppState,
-    rec: &crate::store::FlightRecord,
-) -> ApiResult<std::sync::Arc<crate::planner::Plan>> {
-    if let Some(live) = state.pool.hub().get(&rec.id) {
-        return Ok(live.plan().clone());
-    }
-    let doc: FlightDocument = serde_json::from_value(rec.request.clone())
-        .map_err(|e| ApiError::internal("stored flight request unreadable", e))?;
-    let resolved = resolve_document(state, &doc).await?;
-    let pd = PlanDocument {
-        waypoints: resolved.waypoints.unwrap_or_default(),
-        planner: resolved.planner,
-        vehicle: resolved.vehicle,
-    };
-    let (plan, _) = plan_blocking(state, pd).await?;
-    Ok(std::sync::Arc::new(plan))
+    state.service.delete_flight(&id).await?;
+    Ok(StatusCode::NO_CONTENT)
 }
 
 async fn mcap_response(
@@ -322,7 +167,7 @@ async fn mcap_response(
     rec: &crate::store::FlightRecord,
     frames: Vec<crate::flight::Frame>,
 ) -> ApiResult<Response> {
-    let plan = plan_of(state, rec).await?;
+    let plan = state.service.plan_of(rec).await?;
     let start_ns = rec
         .started_at
         .and_then(|t| u64::try_from(t.unix_timestamp_nanos()).ok())
@@ -384,7 +229,7 @@ pub async fn telemetry(
     headers: HeaderMap,
 ) -> ApiResult<Response> {
     let rec = load(&state, &id).await?;
-    let frames = frames_of(&state, &rec).await?;
+    let frames = state.service.frames_of(&rec).await?;
     if q.format == Some(TelemetryFormat::Mcap) {
         return mcap_response(&state, &rec, frames).await;
     }

@@ -172,7 +172,7 @@ impl Connection {
     }
 
     async fn run(&mut self) -> Result<(), String> {
-        let mut hub_rx = self.state.pool.hub().subscribe();
+        let mut hub_rx = self.state.service.pool().hub().subscribe();
         self.send_json(json!({
             "op": "serverInfo",
             "name": "quadflight",
@@ -184,7 +184,7 @@ impl Connection {
             "sessionId": self.state.session_id.to_string(),
         }))
         .await?;
-        let running = self.state.pool.hub().running();
+        let running = self.state.service.pool().hub().running();
         let mut channels = Vec::new();
         for (id, live) in running {
             channels.extend(self.add_flight(id, live));
@@ -263,7 +263,7 @@ impl Connection {
     }
 
     async fn flight_started(&mut self, id: String) -> Result<(), String> {
-        let Some(live) = self.state.pool.hub().get(&id) else {
+        let Some(live) = self.state.service.pool().hub().get(&id) else {
             return Ok(());
         };
         let channels = self.add_flight(id, live);
@@ -290,7 +290,7 @@ impl Connection {
 
     /// After missing hub events: advertise what runs and unadvertise what stopped.
     async fn resync(&mut self) -> Result<(), String> {
-        let running = self.state.pool.hub().running();
+        let running = self.state.service.pool().hub().running();
         let gone: Vec<u64> = self
             .flights
             .iter()

@@ -9,7 +9,6 @@
 use super::AppState;
 use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::ApiQuery;
-use super::flights::frames_of;
 use super::resources::{FlightResource, RateQuery, Status};
 use crate::flight::Frame;
 use crate::jobs::{LiveEvent, frame_message};
@@ -69,11 +68,7 @@ pub async fn live(
         )
     })?;
     // 404 before upgrading
-    state
-        .store
-        .get_flight(&id)
-        .await?
-        .ok_or_else(|| ApiError::not_found("flight", &id))?;
+    state.service.flight(&id).await?;
     let permit = state.ws_limit.clone().try_acquire_owned().map_err(|_| {
         ApiError::unavailable("too_many_connections", "too many live connections", 1)
     })?;
@@ -149,7 +144,7 @@ fn status_message(id: &str, s: FlightStatus) -> String {
 }
 
 async fn done(state: &AppState, socket: &mut WebSocket, id: &str) -> Result<(), String> {
-    let flight = match state.store.get_flight(id).await {
+    let flight = match state.service.store().get_flight(id).await {
         Ok(Some(r)) => {
             serde_json::to_value(FlightResource::from_record(&r, false)).unwrap_or_default()
         }
@@ -171,7 +166,7 @@ async fn replay(
     id: &str,
     gate: &mut Gate,
 ) -> Result<(), String> {
-    let rec = match state.store.get_flight(id).await {
+    let rec = match state.service.store().get_flight(id).await {
         Ok(Some(r)) => r,
         Ok(None) => return done(state, socket, id).await,
         Err(e) => return Err(e.to_string()),
@@ -181,7 +176,13 @@ async fn replay(
     let frames = match state.replays.get(id) {
         Some(f) => f,
         None => {
-            let f = Arc::new(frames_of(state, &rec).await.map_err(|e| e.message)?);
+            let f = Arc::new(
+                state
+                    .service
+                    .frames_of(&rec)
+                    .await
+                    .map_err(|e| e.to_string())?,
+            );
             state.replays.put(id, &f);
             f
         }
@@ -204,10 +205,10 @@ async fn stream(
     };
     // A flight recovered at start may not be in the hub for a moment: wait for it.
     let live = loop {
-        if let Some(l) = state.pool.hub().get(&id) {
+        if let Some(l) = state.service.pool().hub().get(&id) {
             break l;
         }
-        match state.store.get_flight(&id).await {
+        match state.service.store().get_flight(&id).await {
             Ok(Some(r)) if r.status.is_finished() => {
                 return replay(&state, &mut socket, &id, &mut gate).await;
             }

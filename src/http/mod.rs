@@ -16,9 +16,7 @@ pub mod ops;
 pub mod plans;
 pub mod resources;
 
-use crate::flight::Caps;
-use crate::jobs::JobPool;
-use crate::store::RunStore;
+use crate::service::Service;
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{HeaderValue, Method, StatusCode};
@@ -36,12 +34,8 @@ use utoipa_axum::routes;
 /// Shared state of the handlers.
 #[derive(Clone)]
 pub struct AppState {
-    /// Run store.
-    pub store: Arc<dyn RunStore>,
-    /// Worker pool.
-    pub pool: Arc<JobPool>,
-    /// Request ceilings.
-    pub caps: Caps,
+    /// The application logic, with the store, the worker pool and the limits.
+    pub service: Service,
     /// HTTP latency metrics.
     pub http_metrics: Arc<metrics::HttpMetrics>,
     /// Places for WebSocket connections.
@@ -72,15 +66,28 @@ pub struct HttpConfig {
     pub max_concurrent_requests: usize,
 }
 
+/// The defaults of [`HttpConfig`], which the `serve` flags refer to.
+pub mod defaults {
+    use std::time::Duration;
+    /// Largest request body (bytes).
+    pub const BODY_LIMIT: usize = 2 * 1024 * 1024;
+    /// Time to produce a response.
+    pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(30);
+    /// Most concurrent WebSocket connections.
+    pub const MAX_WS_CONNECTIONS: usize = 10_000;
+    /// Most requests being answered at once.
+    pub const MAX_CONCURRENT_REQUESTS: usize = 1024;
+}
+
 impl Default for HttpConfig {
     fn default() -> Self {
         HttpConfig {
-            body_limit: 2 * 1024 * 1024,
-            request_timeout: Duration::from_secs(30),
+            body_limit: defaults::BODY_LIMIT,
+            request_timeout: defaults::REQUEST_TIMEOUT,
             cors_origins: Vec::new(),
-            max_ws_connections: 10_000,
+            max_ws_connections: defaults::MAX_WS_CONNECTIONS,
             auth: auth::TokenAuth::default(),
-            max_concurrent_requests: 1024,
+            max_concurrent_requests: defaults::MAX_CONCURRENT_REQUESTS,
         }
     }
 }
@@ -111,13 +118,6 @@ positions and velocities are in the world frame with z up, angular velocity in t
     ))
 )]
 struct ApiDoc;
-
-/// A new plan or flight id: a UUID v7, time-ordered, so a new row's key goes at the end
-/// of the store's primary-key index rather than on a random page of it (one page a
-/// group commit instead of one a row).
-pub(crate) fn new_id() -> String {
-    uuid::Uuid::now_v7().to_string()
-}
 
 /// The documented routes.
 pub fn api_router() -> OpenApiRouter<AppState> {
@@ -165,14 +165,18 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     api
 }
 
-/// Turn any error response that is not already JSON (a timeout's empty 408, a
-/// framework rejection) into the API's JSON error shape.
+/// Log the cause of every internal error (the one place errors are logged), and turn
+/// any error response that is not already JSON (a timeout's empty 408, a framework
+/// rejection) into the API's JSON error shape.
 async fn json_errors(
     req: axum::extract::Request,
     next: axum::middleware::Next,
 ) -> axum::response::Response {
     use axum::response::IntoResponse;
     let resp = next.run(req).await;
+    if let Some(e) = resp.extensions().get::<error::InternalDetail>() {
+        tracing::error!(error = %e.detail, "{}", e.context);
+    }
     let status = resp.status();
     let is_json = resp
         .headers()

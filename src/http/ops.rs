@@ -36,14 +36,14 @@ pub async fn healthz() -> axum::Json<Health> {
     )
 )]
 pub async fn readyz(State(state): State<AppState>) -> ApiResult<axum::Json<Health>> {
-    state.store.ping().await.map_err(|e| {
+    state.service.store().ping().await.map_err(|e| {
         ApiError::unavailable(
             "store_unavailable",
             format!("the run store is not usable: {e}"),
             5,
         )
     })?;
-    if !state.pool.healthy() {
+    if !state.service.pool().healthy() {
         return Err(ApiError::unavailable(
             "workers_unavailable",
             "the worker pool is stopping or a worker has stopped",
@@ -53,8 +53,8 @@ pub async fn readyz(State(state): State<AppState>) -> ApiResult<axum::Json<Healt
     Ok(axum::Json(Health {
         status: "ready".into(),
         version: env!("CARGO_PKG_VERSION").into(),
-        workers: Some(state.pool.workers()),
-        queue_depth: Some(state.pool.queue_depth()),
+        workers: Some(state.service.pool().workers()),
+        queue_depth: Some(state.service.pool().queue_depth()),
     }))
 }
 
@@ -70,7 +70,7 @@ pub async fn metrics(State(state): State<AppState>) -> impl IntoResponse {
     out.push_str(
         "# HELP quadflight_flights Stored flights by status.\n# TYPE quadflight_flights gauge\n",
     );
-    match state.store.count_by_status().await {
+    match state.service.store().count_by_status().await {
         Ok(counts) => {
             for (s, n) in counts {
                 let _ = writeln!(out, "quadflight_flights{{status=\"{}\"}} {n}", s.as_str());
@@ -81,7 +81,7 @@ pub async fn metrics(State(state): State<AppState>) -> impl IntoResponse {
             out.push_str("# HELP quadflight_store_up 1 when the store answered.\n# TYPE quadflight_store_up gauge\nquadflight_store_up 0\n");
         }
     }
-    let p = &state.pool;
+    let p = state.service.pool();
     let st = p.stats();
     let _ = write!(
         out,

@@ -4,95 +4,11 @@ use super::AppState;
 use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{ApiJson, ApiQuery};
 use super::resources::{PlanResource, PlanSamples, RateQuery, rfc3339};
-use crate::flight::{Caps, PlanDocument, PlanView, SpecError, plan_waypoints};
-use crate::planner::Plan;
-use crate::store::PlanRecord;
+use crate::flight::PlanDocument;
+use crate::service::MAX_SAMPLES;
 use axum::extract::{Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::IntoResponse;
-use time::OffsetDateTime;
-
-/// Documents of at most this many waypoints are planned (and a plan's response encoded)
-/// on the async thread: that takes tens of microseconds at most (degree 15 included),
-/// less than the hand-off to a blocking thread and back. Larger plans take
-/// milliseconds and go to a blocking thread.
-const INLINE_WAYPOINTS: usize = 16;
-
-/// Whether a document is small enough to plan on the async thread.
-fn plan_inline(doc: &PlanDocument) -> bool {
-    doc.waypoints.len() <= INLINE_WAYPOINTS
-}
-
-/// Plan on a blocking thread, unless the document is small.
-pub async fn plan_blocking(
-    state: &AppState,
-    doc: PlanDocument,
-) -> ApiResult<(Plan, crate::planner::Continuity)> {
-    let caps = state.caps;
-    if plan_inline(&doc) {
-        return plan_document(&doc, &caps).map_err(ApiError::from);
-    }
-    tokio::task::spawn_blocking(move || plan_document(&doc, &caps))
-        .await
-        .map_err(|e| ApiError::internal("planning failed", e))?
-        .map_err(ApiError::from)
-}
-
-/// Plan a document within the service's limits.
-fn plan_document(
-    doc: &PlanDocument,
-    caps: &Caps,
-) -> Result<(Plan, crate::planner::Continuity), SpecError> {
-    let (wps, opts, vehicle) = doc.to_parts(caps)?;
-    let plan = plan_waypoints(&wps, &opts, &vehicle)?;
-    check_figures(&plan)?;
-    if plan.trajectory.duration() > caps.max_duration_s {
-        return Err(SpecError::combination(
-            "planner",
-            format!(
-                "the planned trajectory lasts {:.1} s, more than the {} s allowed",
-                plan.trajectory.duration(),
-                caps.max_duration_s
-            ),
-        ));
-    }
-    Ok((plan, opts.continuity))
-}
-
-/// A plan's figures must be numbers: JSON has no infinity (serde writes `null`), and the
-/// document promises numbers. Each input is within its range, but together they can still
-/// overflow: a thrust coefficient and a top rotor speed whose thrust limit k_f·ω_max² is
-/// subnormal make the peak-to-limit ratio infinite.
-fn check_figures(plan: &Plan) -> Result<(), SpecError> {
-    let f = &plan.feasibility;
-    let trajectory = [
-        f.peak_thrust_n,
-        f.peak_thrust_time_s,
-        f.time_scale_applied,
-        f.peak_speed_mps,
-        f.peak_acceleration_mps2,
-        plan.planned_distance_m,
-        plan.envelope.excess_m,
-    ];
-    if trajectory.iter().any(|x| !x.is_finite()) {
-        return Err(SpecError::combination(
-            "planner",
-            "the planned trajectory's speed, acceleration or thrust is not a finite number; \
-             lengthen the segment times",
-        ));
-    }
-    if !(f.max_thrust_n.is_finite() && f.thrust_ratio.is_finite()) {
-        return Err(SpecError::combination(
-            "vehicle",
-            format!(
-                "the vehicle's thrust limit ({} N, from k_f and rotor_speed_max) is too small \
-                 or too large to compare the plan's peak thrust ({} N) with",
-                f.max_thrust_n, f.peak_thrust_n
-            ),
-        ));
-    }
-    Ok(())
-}
 
 /// Plan a trajectory through waypoints and store it.
 #[utoipa::path(
@@ -114,36 +30,12 @@ pub async fn create_plan(
     State(state): State<AppState>,
     ApiJson(doc): ApiJson<PlanDocument>,
 ) -> ApiResult<impl IntoResponse> {
-    let caps = state.caps;
-    let id = super::new_id();
-    let created_at = OffsetDateTime::now_utc();
-    // plan, then write the request, the plan and the response body once each; on one
-    // trip to a blocking thread unless the plan is small (a plan of thousands of
-    // segments is megabytes of JSON)
-    let small = plan_inline(&doc);
-    let work = move || -> ApiResult<_> {
-        let (plan, continuity) = plan_document(&doc, &caps)?;
-        let encoding = |e| ApiError::internal("encoding the plan failed", e);
-        let request = serde_json::to_string(&doc).map_err(encoding)?;
-        let view = PlanView::new(&plan, continuity, true);
-        let plan = serde_json::to_string(&view).map_err(encoding)?;
-        let body = resource_body(&id, &rfc3339(created_at), &plan).map_err(encoding)?;
-        let record = PlanRecord {
-            id,
-            created_at,
-            request,
-            plan,
-        };
-        Ok((record, body))
-    };
-    let (record, body) = if small {
-        work()?
-    } else {
-        tokio::task::spawn_blocking(work)
-            .await
-            .map_err(|e| ApiError::internal("planning failed", e))??
-    };
-    state.store.insert_plan(&record).await?;
+    let (record, body) = state
+        .service
+        .create_plan(doc, |id, created_at, plan| {
+            resource_body(id, &rfc3339(created_at), plan)
+        })
+        .await?;
     let mut headers = HeaderMap::new();
     if let Ok(v) = HeaderValue::from_str(&format!("/v1/plans/{}", record.id)) {
         headers.insert(header::LOCATION, v);
@@ -190,22 +82,13 @@ pub async fn get_plan(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> ApiResult<axum::Json<PlanResource>> {
-    let rec = state
-        .store
-        .get_plan(&id)
-        .await?
-        .ok_or_else(|| ApiError::not_found("plan", &id))?;
-    let plan: PlanView = serde_json::from_str(&rec.plan)
-        .map_err(|e| ApiError::internal("stored plan unreadable", e))?;
+    let (rec, plan) = state.service.plan_view(&id).await?;
     Ok(axum::Json(PlanResource {
         id: rec.id,
         created_at: rfc3339(rec.created_at),
         plan,
     }))
 }
-
-/// Most samples one request may return.
-pub const MAX_SAMPLES: f64 = 200_000.0;
 
 /// Sample a stored plan's position, velocity, acceleration, jerk and yaw over time.
 #[utoipa::path(
@@ -233,14 +116,7 @@ pub async fn plan_samples(
         )
         .field("rate_hz"));
     }
-    let rec = state
-        .store
-        .get_plan(&id)
-        .await?
-        .ok_or_else(|| ApiError::not_found("plan", &id))?;
-    let doc: PlanDocument = serde_json::from_str(&rec.request)
-        .map_err(|e| ApiError::internal("stored plan request unreadable", e))?;
-    let (plan, _) = plan_blocking(&state, doc).await?;
+    let plan = state.service.stored_plan(&id).await?;
     let duration = plan.trajectory.duration();
     let n = (duration * rate).floor() + 1.0;
     if n > MAX_SAMPLES {
@@ -288,6 +164,8 @@ pub async fn plan_samples(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::flight::{Caps, PlanView};
+    use crate::service::plan_document;
     use serde_json::json;
 
     /// The body written around the plan's own JSON is byte for byte what serialising the

@@ -1,0 +1,222 @@
+//! Flights: resolve and validate a document into a job, reserve a queue place, store it
+//! as `queued`, hand it to the pool; read, list, cancel and delete; the frames and the
+//! plan of a flight, live or stored.
+
+use super::error::{ServiceError, ServiceResult};
+use super::{Service, new_id};
+use crate::flight::{FlightDocument, Frame, PlanDocument, SpecError};
+use crate::jobs::{Job, decode_telemetry};
+use crate::planner::Plan;
+use crate::store::{DeleteOutcome, FlightPage, FlightRecord, FlightStatus, NewFlight};
+use std::sync::Arc;
+use time::OffsetDateTime;
+
+/// What cancelling a flight did.
+#[derive(Debug)]
+pub enum Cancelled {
+    /// The flight is cancelled (it was queued, or stopped before this answered).
+    Done(FlightRecord),
+    /// The running flight was asked to stop and will end `cancelled` shortly.
+    Stopping(FlightRecord),
+}
+
+/// A flight accepted and queued.
+#[derive(Debug)]
+pub struct SubmittedFlight {
+    /// Its stored record (status `queued`).
+    pub record: FlightRecord,
+}
+
+impl Service {
+    /// Resolve `plan_id` into the stored plan's waypoints and planner options.
+    pub async fn resolve_document(&self, doc: &FlightDocument) -> ServiceResult<FlightDocument> {
+        let Some(plan_id) = &doc.plan_id else {
+            return Ok(doc.clone());
+        };
+        if doc.waypoints.is_some() {
+            return Err(SpecError::combination(
+                "plan_id",
+                "give either waypoints or plan_id, not both",
+            )
+            .into());
+        }
+        if doc.planner.is_some() {
+            return Err(SpecError::combination(
+                "planner",
+                "a flight of a stored plan uses that plan's planner options; leave planner out",
+            )
+            .into());
+        }
+        let rec = self.store.get_plan(plan_id).await?.ok_or_else(|| {
+            ServiceError::from(SpecError::not_found(
+                "plan_id",
+                format!("no plan with id {plan_id:?}"),
+            ))
+        })?;
+        let pd: PlanDocument = serde_json::from_str(&rec.request)
+            .map_err(|e| ServiceError::internal("stored plan request unreadable", e))?;
+        Ok(FlightDocument {
+            waypoints: Some(pd.waypoints),
+            plan_id: None,
+            planner: pd.planner,
+            vehicle: doc.vehicle.clone().or(pd.vehicle),
+            controller: doc.controller.clone(),
+            sim: doc.sim.clone(),
+        })
+    }
+
+    /// Validate and plan a flight document into a job for flight `id`.
+    pub async fn prepare_job(&self, id: String, doc: &FlightDocument) -> ServiceResult<Job> {
+        let resolved = self.resolve_document(doc).await?;
+        let spec = resolved.to_spec(&self.caps)?;
+        let wanted = spec.sim.settle_time_s;
+        let pd = PlanDocument {
+            waypoints: resolved.waypoints.clone().unwrap_or_default(),
+            planner: resolved.planner.clone(),
+            vehicle: resolved.vehicle.clone(),
+        };
+        let (plan, _) = self.plan(pd).await?;
+        let total = plan.trajectory.duration() + wanted;
+        let budget = spec.sim.max_time_s.unwrap_or(f64::INFINITY);
+        if total.min(budget) > self.caps.max_sim_time_s {
+            return Err(SpecError::combination(
+                "sim",
+                format!(
+                    "the flight would simulate {total:.1} s, more than the {} s allowed; set sim.max_time_s or shorten the path",
+                    self.caps.max_sim_time_s
+                ),
+            )
+            .into());
+        }
+        Ok(Job {
+            id,
+            spec,
+            plan: Arc::new(plan),
+        })
+    }
+
+    /// Submit a flight: validate and plan it, take a queue place, store it as `queued`
+    /// and hand it to the pool. Nothing is stored when any step before fails, and the
+    /// flight is stored before this returns.
+    pub async fn submit_flight(&self, doc: &FlightDocument) -> ServiceResult<SubmittedFlight> {
+        let id = new_id();
+        let job = self.prepare_job(id.clone(), doc).await?;
+        let reservation = self
+            .pool
+            .try_reserve()
+            .map_err(|_| ServiceError::QueueFull {
+                capacity: self.pool.queue_capacity(),
+            })?;
+        let request =
+            serde_json::to_value(doc).map_err(|e| ServiceError::internal("encoding", e))?;
+        let record = self
+            .store
+            .insert_flight(&NewFlight {
+                id,
+                created_at: OffsetDateTime::now_utc(),
+                request,
+            })
+            .await?;
+        reservation.send(job);
+        Ok(SubmittedFlight { record })
+    }
+
+    /// A flight's record.
+    pub async fn flight(&self, id: &str) -> ServiceResult<FlightRecord> {
+        self.store
+            .get_flight(id)
+            .await?
+            .ok_or_else(|| ServiceError::NotFound {
+                what: "flight",
+                id: id.to_string(),
+            })
+    }
+
+    /// A page of flights, newest first.
+    pub async fn list_flights(
+        &self,
+        status: Option<FlightStatus>,
+        limit: u32,
+        cursor: Option<&str>,
+    ) -> ServiceResult<FlightPage> {
+        Ok(self.store.list_flights(status, limit, cursor).await?)
+    }
+
+    /// Cancel a queued flight at once, or ask a running one to stop.
+    pub async fn cancel_flight(&self, id: &str) -> ServiceResult<Cancelled> {
+        let rec = self.flight(id).await?;
+        if rec.status.is_finished() {
+            return Err(ServiceError::Conflict(format!(
+                "flight {id} is already {}",
+                rec.status.as_str()
+            )));
+        }
+        let now = OffsetDateTime::now_utc();
+        if rec.status == FlightStatus::Queued && self.store.cancel_queued(id, now).await? {
+            return Ok(Cancelled::Done(self.flight(id).await?));
+        }
+        // running (or started in the meantime)
+        self.pool.cancel_running(id);
+        let rec = self.flight(id).await?;
+        Ok(if rec.status.is_finished() {
+            Cancelled::Done(rec)
+        } else {
+            Cancelled::Stopping(rec)
+        })
+    }
+
+    /// Delete a finished flight and its telemetry.
+    pub async fn delete_flight(&self, id: &str) -> ServiceResult<()> {
+        match self.store.delete_flight(id).await? {
+            DeleteOutcome::Deleted => Ok(()),
+            DeleteOutcome::NotFound => Err(ServiceError::NotFound {
+                what: "flight",
+                id: id.to_string(),
+            }),
+            DeleteOutcome::NotFinished => Err(ServiceError::Conflict(format!(
+                "flight {id} is still queued or running; cancel it first"
+            ))),
+        }
+    }
+
+    /// The frames of a flight: the stored ones when it is finished, the ones so far
+    /// while it runs.
+    pub async fn frames_of(&self, rec: &FlightRecord) -> ServiceResult<Vec<Frame>> {
+        if !rec.status.is_finished() {
+            return Ok(self
+                .pool
+                .hub()
+                .get(&rec.id)
+                .map(|l| l.frames())
+                .unwrap_or_default());
+        }
+        match self.store.get_telemetry(&rec.id).await? {
+            Some(blob) => {
+                self.compute(false, move || {
+                    decode_telemetry(&blob)
+                        .map_err(|e| ServiceError::internal("stored telemetry unreadable", e))
+                })
+                .await
+            }
+            None => Ok(Vec::new()),
+        }
+    }
+
+    /// The plan a flight flies: the live one while it is queued or running, otherwise
+    /// planned again from its stored request (planning is deterministic).
+    pub async fn plan_of(&self, rec: &FlightRecord) -> ServiceResult<Arc<Plan>> {
+        if let Some(live) = self.pool.hub().get(&rec.id) {
+            return Ok(live.plan().clone());
+        }
+        let doc: FlightDocument = serde_json::from_value(rec.request.clone())
+            .map_err(|e| ServiceError::internal("stored flight request unreadable", e))?;
+        let resolved = self.resolve_document(&doc).await?;
+        let pd = PlanDocument {
+            waypoints: resolved.waypoints.unwrap_or_default(),
+            planner: resolved.planner,
+            vehicle: resolved.vehicle,
+        };
+        let (plan, _) = self.plan(pd).await?;
+        Ok(Arc::new(plan))
+    }
+}
