@@ -77,6 +77,8 @@ enum Format {
 enum Failure {
     Input(SpecError),
     Other(String),
+    /// Standard output was closed by its reader: nothing more to say.
+    ClosedPipe,
 }
 
 impl From<SpecError> for Failure {
@@ -96,6 +98,34 @@ fn read_input(path: &Path) -> Result<String, Failure> {
             .map_err(|e| Failure::Other(format!("cannot read {}: {e}", path.display())))?;
     }
     Ok(text)
+}
+
+/// Write to standard output. A reader that went away (`quadflight openapi | head`) ends
+/// the command quietly, as other command-line tools do, instead of a panic.
+fn out(text: &str) -> Result<(), Failure> {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    match stdout
+        .write_all(text.as_bytes())
+        .and_then(|()| stdout.flush())
+    {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Err(Failure::ClosedPipe),
+        Err(e) => Err(Failure::Other(format!("cannot write standard output: {e}"))),
+    }
+}
+
+/// A flight document from a file or standard input; a key given twice is an input error
+/// naming it, as the HTTP API answers.
+fn read_document(path: &Path) -> Result<flight::FlightDocument, Failure> {
+    let text = read_input(path)?;
+    if let Some(key) = flight::duplicate_key(text.as_bytes()) {
+        return Err(Failure::Input(SpecError::new(
+            key.clone(),
+            format!("the key {key:?} is given more than once"),
+        )));
+    }
+    Ok(flight_document_from_text(&text)?)
 }
 
 fn to_json<T: serde::Serialize>(v: &T) -> Result<String, Failure> {
@@ -180,11 +210,11 @@ fn run(cli: Cli) -> Result<(), Failure> {
             file,
             no_coefficients,
         } => {
-            let doc = flight_document_from_text(&read_input(&file)?)?;
+            let doc = read_document(&file)?;
             let spec = doc.to_spec(&Caps::default())?;
             let plan = flight::plan_flight(&spec)?;
             let view = PlanView::new(&plan, spec.planner.continuity, !no_coefficients);
-            println!("{}", to_json(&view)?);
+            out(&format!("{}\n", to_json(&view)?))?;
             Ok(())
         }
         Command::Fly {
@@ -192,7 +222,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             telemetry,
             format,
         } => {
-            let doc = flight_document_from_text(&read_input(&file)?)?;
+            let doc = read_document(&file)?;
             let spec = doc.to_spec(&Caps::default())?;
             if let Some(path) = &telemetry {
                 // a wrong extension is an input error before any work is done
@@ -205,24 +235,21 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 write_telemetry(&path, &frames, &plan)?;
             }
             match format {
-                Format::Json => println!("{}", to_json(&report)?),
-                Format::Table => print!("{}", table(&report)),
+                Format::Json => out(&format!("{}\n", to_json(&report)?))?,
+                Format::Table => out(&table(&report))?,
             }
             Ok(())
         }
         Command::Bench { json, quick } => {
             let r = quadflight::bench::run(quick);
             if json {
-                println!("{}", to_json(&r)?);
+                out(&format!("{}\n", to_json(&r)?))?;
             } else {
-                print!("{}", quadflight::bench::render(&r));
+                out(&quadflight::bench::render(&r))?;
             }
             Ok(())
         }
-        Command::Openapi => {
-            println!("{}", quadflight::http::openapi_json());
-            Ok(())
-        }
+        Command::Openapi => out(&format!("{}\n", quadflight::http::openapi_json())),
         Command::Healthcheck { url } => quadflight::app::healthcheck(&url)
             .map_err(|e| Failure::Other(format!("unhealthy: {e:#}"))),
     }
@@ -239,6 +266,7 @@ fn main() -> ExitCode {
             }
             ExitCode::from(2)
         }
+        Err(Failure::ClosedPipe) => ExitCode::SUCCESS,
         Err(Failure::Other(msg)) => {
             eprintln!("error: {msg}");
             ExitCode::from(1)

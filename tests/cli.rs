@@ -167,3 +167,45 @@ fn openapi_subcommand_prints_the_committed_spec() {
         committed.trim_end()
     );
 }
+
+/// A reader that closes the pipe early (`quadflight openapi | head -c 10`) ends the
+/// command quietly: no panic, no backtrace, success.
+#[test]
+fn a_closed_pipe_ends_the_command_quietly() {
+    for args in [&["openapi"][..], &["plan", "-"][..]] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_quadflight"))
+            .args(args)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("binary runs");
+        let mut stdin = child.stdin.take().expect("stdin");
+        stdin
+            .write_all(b"0 0 0\n1 0 0\n1 1 0\n1 1 1\n")
+            .expect("write stdin");
+        drop(stdin);
+        // read ten bytes, then close the reading end, as `head -c 10` does
+        let mut stdout = child.stdout.take().expect("stdout");
+        let mut first = [0u8; 10];
+        std::io::Read::read_exact(&mut stdout, &mut first).expect("ten bytes");
+        drop(stdout);
+        let out = child.wait_with_output().expect("exits");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {stderr}");
+    }
+}
+
+/// A key given twice is rejected naming it, as the HTTP API does.
+#[test]
+fn a_key_given_twice_is_rejected_naming_it() {
+    let out = quadflight(
+        &["plan", "-"],
+        r#"{"waypoints": [[0,0,0],[1,0,0]], "planner": {"degree": 5, "degree": 7}}"#,
+    );
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("planner.degree"), "{stderr}");
+    assert!(stderr.contains("more than once"), "{stderr}");
+}

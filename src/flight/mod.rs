@@ -8,6 +8,7 @@
 
 mod doc;
 pub mod foxglove;
+mod json;
 mod report;
 mod runner;
 mod telemetry;
@@ -18,6 +19,7 @@ pub use doc::{
     TimeAllocationDoc, VehicleDoc, WaypointRow, flight_document_from_text, from_json,
     parse_waypoint_text, waypoints_from_rows,
 };
+pub use json::duplicate_key;
 pub use report::{
     COEFFICIENT_CONVENTION, EnvelopeView, FeasibilityView, FlightReport, PlanView, RemovedWaypoint,
 };

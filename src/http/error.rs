@@ -177,6 +177,21 @@ impl From<StoreError> for ApiError {
     }
 }
 
+/// Longest message an error answers with: messages quote the input they reject, and the
+/// input can be megabytes.
+pub const MAX_MESSAGE_CHARS: usize = 300;
+
+/// `message` cut to [`MAX_MESSAGE_CHARS`], saying how much was left out.
+pub fn truncate_message(message: String) -> String {
+    match message.char_indices().nth(MAX_MESSAGE_CHARS) {
+        None => message,
+        Some((cut, _)) => {
+            let rest = message[cut..].chars().count();
+            format!("{}… ({rest} more characters)", &message[..cut])
+        }
+    }
+}
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let internal = self.detail.map(|detail| InternalDetail {
@@ -186,7 +201,7 @@ impl IntoResponse for ApiError {
         let body = ErrorBody {
             error: ErrorDetail {
                 code: self.code.to_string(),
-                message: self.message,
+                message: truncate_message(self.message),
                 field: self.field,
             },
         };
@@ -199,6 +214,29 @@ impl IntoResponse for ApiError {
                 .insert(header::RETRY_AFTER, HeaderValue::from(s));
         }
         resp
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn long_messages_are_cut_and_say_how_much() {
+        let short = "x".repeat(MAX_MESSAGE_CHARS);
+        assert_eq!(truncate_message(short.clone()), short);
+        let long = format!(
+            "{}é{}",
+            "a".repeat(MAX_MESSAGE_CHARS),
+            "b".repeat(1_000_000)
+        );
+        let cut = truncate_message(long);
+        assert!(cut.starts_with(&"a".repeat(MAX_MESSAGE_CHARS)));
+        assert!(
+            cut.ends_with("… (1000001 more characters)"),
+            "{}",
+            &cut[cut.len() - 40..]
+        );
     }
 }
 

@@ -6,6 +6,11 @@ use axum::extract::{FromRequest, FromRequestParts, Request};
 use axum::http::{StatusCode, header, request::Parts};
 use serde::de::DeserializeOwned;
 
+/// The largest request body the service takes (bytes), put in each request's extensions
+/// so that a 413 can say it.
+#[derive(Clone, Copy, Debug)]
+pub struct BodyLimit(pub usize);
+
 /// A JSON body: `application/json` required (415 otherwise), over the body limit 413,
 /// malformed JSON 400, a wrong type or unknown field 422 naming the field.
 pub struct ApiJson<T>(pub T);
@@ -18,8 +23,8 @@ pub struct ApiJson<T>(pub T);
 /// that fails is it parsed again the slower way, which keeps the two kinds apart: first
 /// into a `Value` (400 if that fails), then into `T` from the `Value` (serde reports some
 /// shape errors, such as a too-long fixed array, as syntax errors when reading text). So
-/// every answer, error or not, is the one the slower way alone gives; a body that only
-/// the slower way accepts (a key given twice: the `Value` keeps the last) is accepted.
+/// every answer, error or not, is the one the slower way alone gives. A key given twice in
+/// one object is rejected naming it, as the CLI does (a tree would keep the last one).
 pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     let mut de = serde_json::Deserializer::from_slice(bytes);
     if let Ok(value) = T::deserialize(&mut de)
@@ -35,6 +40,14 @@ fn parse_json_via_value<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError
     let value: serde_json::Value = serde_json::from_slice(bytes).map_err(|e| {
         ApiError::bad_request("malformed_json", format!("the body is not valid JSON: {e}"))
     })?;
+    if let Some(path) = crate::flight::duplicate_key(bytes) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_field",
+            format!("the key {path:?} is given more than once"),
+        )
+        .field(path));
+    }
     serde_path_to_error::deserialize(value).map_err(|e| {
         let path = e.path().to_string();
         ApiError::new(
@@ -69,12 +82,19 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
             )
             .field("Content-Type"));
         }
+        let limit = req.extensions().get::<BodyLimit>().map(|l| l.0);
         let bytes = Bytes::from_request(req, state).await.map_err(|e| {
             if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
                 ApiError::new(
                     StatusCode::PAYLOAD_TOO_LARGE,
                     "payload_too_large",
-                    "the request body is larger than the service accepts",
+                    match limit {
+                        Some(n) => format!(
+                            "the request body is larger than the {n} bytes the service accepts \
+                             (QUADFLIGHT_BODY_LIMIT_BYTES)"
+                        ),
+                        None => "the request body is larger than the service accepts".into(),
+                    },
                 )
             } else {
                 ApiError::bad_request("unreadable_body", e.body_text())

@@ -169,6 +169,7 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
 /// any error response that is not already JSON (a timeout's empty 408, a framework
 /// rejection) into the API's JSON error shape.
 async fn json_errors(
+    axum::extract::State(limit): axum::extract::State<extract::BodyLimit>,
     req: axum::extract::Request,
     next: axum::middleware::Next,
 ) -> axum::response::Response {
@@ -192,7 +193,13 @@ async fn json_errors(
             s if s.is_server_error() => "internal",
             _ => "bad_request",
         };
-        let reason = status.canonical_reason().unwrap_or("error").to_lowercase();
+        let reason = match status {
+            StatusCode::PAYLOAD_TOO_LARGE => format!(
+                "the request body is larger than the {} bytes the service accepts",
+                limit.0
+            ),
+            _ => status.canonical_reason().unwrap_or("error").to_lowercase(),
+        };
         let mut out = error::ApiError::new(status, code, reason).into_response();
         if let Some(ra) = resp.headers().get(axum::http::header::RETRY_AFTER) {
             out.headers_mut()
@@ -252,12 +259,16 @@ pub fn router(state: AppState, cfg: &HttpConfig) -> Router {
             metrics::track,
         ))
         .layer(DefaultBodyLimit::max(cfg.body_limit))
+        .layer(axum::Extension(extract::BodyLimit(cfg.body_limit)))
         .layer(CompressionLayer::new())
         .layer(TimeoutLayer::with_status_code(
             StatusCode::REQUEST_TIMEOUT,
             cfg.request_timeout,
         ))
-        .layer(axum::middleware::from_fn(json_errors))
+        .layer(axum::middleware::from_fn_with_state(
+            extract::BodyLimit(cfg.body_limit),
+            json_errors,
+        ))
         .layer(
             tower::ServiceBuilder::new()
                 .layer(axum::error_handling::HandleErrorLayer::new(overloaded))

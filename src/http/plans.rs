@@ -97,7 +97,7 @@ pub async fn get_plan(
     tag = "plans",
     params(("id" = String, Path, description = "Plan id"), RateQuery),
     responses(
-        (status = 200, description = "Samples from 0 to the plan's duration", body = PlanSamples),
+        (status = 200, description = "Samples every 1/rate_hz from 0, and at the plan's final instant", body = PlanSamples),
         (status = 400, description = "Bad rate", body = ErrorBody),
         (status = 404, description = "Unknown id", body = ErrorBody),
         (status = 503, description = "Store unavailable", body = ErrorBody),
@@ -143,8 +143,12 @@ pub async fn plan_samples(
             yaw: Vec::with_capacity(n),
         };
         let mut cursor = 0;
-        for i in 0..n {
-            let t = i as f64 / rate;
+        // every 1/rate_hz from 0, and the final instant whenever the grid misses it
+        let last = (n - 1) as f64 / rate;
+        let times = (0..n)
+            .map(|i| i as f64 / rate)
+            .chain((last < duration).then_some(duration));
+        for t in times {
             let f = plan.trajectory.eval_from(t, &mut cursor);
             let a = |v: nalgebra::Vector3<f64>| [v.x, v.y, v.z];
             s.t.push(t);

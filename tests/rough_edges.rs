@@ -1,0 +1,127 @@
+//! Regression tests of rough edges a new user hit: duplicate keys, error messages that
+//! echo huge input, the 413 message, and plan samples that end at the plan's end.
+
+mod common;
+
+use common::*;
+use serde_json::{Value, json};
+
+async fn fresh() -> (tempfile::TempDir, TestServer) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let s = serve(args(&dir.path().join("runs.db"))).await;
+    (dir, s)
+}
+
+async fn post_text(s: &TestServer, path: &str, body: String) -> (u16, Value) {
+    let r = s
+        .client
+        .post(s.url(path))
+        .header("content-type", "application/json")
+        .body(body)
+        .send()
+        .await
+        .expect("request");
+    let code = r.status().as_u16();
+    (code, r.json().await.unwrap_or(Value::Null))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_key_given_twice_is_422_naming_it() {
+    let (_d, s) = fresh().await;
+    for path in ["/v1/plans", "/v1/flights"] {
+        let (code, body) = post_text(
+            &s,
+            path,
+            r#"{"waypoints": [[0,0,0],[1,0,0]], "planner": {"degree": 5, "degree": 7}}"#.into(),
+        )
+        .await;
+        assert_eq!(code, 422, "{path}: {body}");
+        assert_eq!(body["error"]["code"], "invalid_field", "{body}");
+        assert_eq!(body["error"]["field"], "planner.degree", "{body}");
+    }
+    // the same key in two objects is fine
+    let (code, body) = post_text(
+        &s,
+        "/v1/plans",
+        r#"{"waypoints": [[0,0,0],[1,0,0]], "planner": {"degree": 5}, "vehicle": {"preset": "crazyflie"}}"#.into(),
+    )
+    .await;
+    assert_eq!(code, 201, "{body}");
+    s.server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn errors_do_not_echo_huge_input() {
+    let (_d, s) = fresh().await;
+    let huge = "x".repeat(1_500_000);
+    let doc = json!({"waypoints": [[0,0,0],[1,0,0]], "vehicle": {"preset": huge}});
+    let (code, body) = post_text(&s, "/v1/flights", doc.to_string()).await;
+    assert_eq!(code, 422, "{}", body.to_string().len());
+    let message = body["error"]["message"].as_str().expect("message");
+    assert!(
+        message.chars().count() < 400,
+        "{} characters",
+        message.len()
+    );
+    assert!(message.contains("more characters"), "{message}");
+    s.server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_body_over_the_limit_is_413_stating_the_limit() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let mut a = args(&dir.path().join("runs.db"));
+    a.body_limit_bytes = 4096;
+    let s = serve(a).await;
+    let body = format!(
+        r#"{{"waypoints": [[0,0,0],[1,0,0]], "pad": "{}"}}"#,
+        "x".repeat(8192)
+    );
+    let (code, err) = post_text(&s, "/v1/plans", body).await;
+    assert_eq!(code, 413, "{err}");
+    assert_eq!(err["error"]["code"], "payload_too_large");
+    let message = err["error"]["message"].as_str().expect("message");
+    assert!(message.contains("4096 bytes"), "{message}");
+    s.server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn samples_include_the_final_instant() {
+    let (_d, s) = fresh().await;
+    let (code, plan) = s
+        .post(
+            "/v1/plans",
+            &json!({"waypoints": [[0,0,0],[1,0,0],[1,1,0]]}),
+        )
+        .await;
+    assert_eq!(code, 201, "{plan}");
+    let id = plan["id"].as_str().expect("id");
+    let duration: f64 = plan["segment_times"]
+        .as_array()
+        .expect("segment times")
+        .iter()
+        .map(|t| t.as_f64().expect("number"))
+        .sum();
+    for rate in [2.0, 7.0, 50.0] {
+        let (code, samples) = s
+            .get(&format!("/v1/plans/{id}/samples?rate_hz={rate}"))
+            .await;
+        assert_eq!(code, 200, "{samples}");
+        let t: Vec<f64> = samples["t"]
+            .as_array()
+            .expect("t")
+            .iter()
+            .map(|v| v.as_f64().expect("number"))
+            .collect();
+        let last = *t.last().expect("samples");
+        assert!(
+            (last - duration).abs() < 1e-9,
+            "rate {rate}: last {last} of {duration}"
+        );
+        assert!(t.windows(2).all(|w| w[1] > w[0]), "strictly increasing");
+        assert_eq!(t[0], 0.0);
+        let n = samples["position"].as_array().expect("positions").len();
+        assert_eq!(n, t.len());
+    }
+    s.server.shutdown().await;
+}
