@@ -46,6 +46,180 @@ pub struct RotorDrag {
     pub k_z: f64,
 }
 
+/// Body drag of the airframe, acting at the centre of mass against the air-relative
+/// velocity in the body frame, per body axis:
+/// `F = −linear ∘ v_air − quadratic ∘ |v_air| ∘ v_air`.
+///
+/// Not in the seed's model (every preset has `body_drag: None`). For scale: a quadratic
+/// coefficient is ½ ρ C_d A, and a Crazyflie-sized frame (A ≈ 1e-3 m² seen from the side,
+/// C_d ≈ 1, ρ = 1.225 kg/m³) gives about 6e-4 N·s²/m²; linear terms model the lumped
+/// rotor-induced drag when [`RotorDrag`] is off.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BodyDrag {
+    /// Linear coefficients along b₁, b₂, b₃ (N·s/m). Default 0.
+    pub linear: Vec3,
+    /// Quadratic coefficients along b₁, b₂, b₃ (N·s²/m²). Default 0.
+    pub quadratic: Vec3,
+}
+
+impl Default for BodyDrag {
+    fn default() -> Self {
+        BodyDrag {
+            linear: Vec3::zeros(),
+            quadratic: Vec3::zeros(),
+        }
+    }
+}
+
+/// A one-cell lithium-polymer pack and the motors' electrical side.
+///
+/// The model (implemented in `sim::battery`):
+/// - open-circuit voltage `ocv(soc)`: the piecewise-linear table [`LIPO_OCV_TABLE`];
+/// - loaded voltage `V = OCV − I·R` with `I = I_e + P_m / V`, `P_m = Σ k_m ω_i³ / η`;
+/// - state of charge falls by `I·dt / capacity`;
+/// - the motors are driven at a duty cycle of the loaded voltage, and the thrust a rotor
+///   gives at motor voltage `V_m` follows the Crazyflie firmware's published
+///   thrust-stand fit (see [`MotorVoltageFit`]), so the highest rotor speed falls with
+///   the loaded voltage.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BatteryParams {
+    /// Capacity (mAh). Default 250, the Crazyflie 2.x pack.
+    pub capacity_mah: f64,
+    /// State of charge at the start of the flight, 0 (empty) to 1 (full). Default 1.
+    pub initial_soc: f64,
+    /// Internal resistance of cell, protection circuit and wiring (Ω). Default 0.12: the
+    /// firmware's thrust-stand table shows the supply sagging from 4.01 V unloaded to
+    /// 3.30 V at full thrust, about 5.8 A with this model's power draw.
+    pub internal_resistance_ohm: f64,
+    /// Effective efficiency η from rotor shaft power Σ k_m ω³ to battery power. Default
+    /// 0.25. It lumps the brushed coreless motors, the PWM driver and the difference
+    /// between the `crazyflie` preset's k_m (7.8e-11, 1.8 W of shaft power in hover) and a
+    /// Crazyflie 2.x's measured draw (about 7 W in hover: a 250 mAh pack lasts about
+    /// 7 minutes, Bitcraze's stated flight time). Presets with another k_m (crazyflie-x
+    /// has ten times more) need η scaled by the same factor for the same draw.
+    pub efficiency: f64,
+    /// Constant draw of the electronics (MCU, radio, sensors, LEDs) (A). Default 0.1.
+    pub electronics_current_a: f64,
+    /// Loaded voltage below which the pack counts as depleted (V). Default 3.0, the
+    /// firmware's "critically low" level and the empty end of the OCV table.
+    pub cutoff_voltage_v: f64,
+    /// Firmware battery compensation: scale the motor duty by the supply voltage so a
+    /// commanded rotor speed is reached at any voltage until the available maximum falls
+    /// below it. Default true (the firmware's default). Off, the duty is computed for
+    /// [`reference_voltage_v`](Self::reference_voltage_v) and thrust falls with the
+    /// voltage.
+    pub compensation: bool,
+    /// Supply voltage the uncompensated duty is computed for (V). Default 4.2 (full).
+    pub reference_voltage_v: f64,
+}
+
+/// Thrust against motor voltage for the Crazyflie 2.x's motors and propellers, as
+/// (volts across the motor, grams of thrust of four such rotors): Bitcraze's thrust-stand
+/// measurements, as published in the Crazyflie firmware's battery-compensation notes
+/// (thrust at PWM steps of 6.25 %, motor voltage = PWM × measured supply). `sim::battery`
+/// interpolates it linearly and continues the last segment beyond 3.09 V; the crazyflie
+/// preset's own `rotor_speed_max` (58.6 g) binds just above it.
+pub const CRAZYFLIE_MOTOR_TABLE: [(f64, f64); 16] = [
+    (0.0, 0.0),
+    (0.24875, 1.6),
+    (0.49375, 4.8),
+    (0.735, 7.9),
+    (0.97, 10.9),
+    (1.2, 13.9),
+    (1.425, 17.3),
+    (1.6262, 21.0),
+    (1.855, 24.4),
+    (2.064375, 28.6),
+    (2.28125, 32.8),
+    (2.48875, 37.3),
+    (2.67, 41.7),
+    (2.8275, 46.0),
+    (2.975, 51.9),
+    (3.09375, 57.9),
+];
+
+/// Open-circuit voltage of a 1S LiPo over state of charge, (soc, volts), interpolated
+/// linearly. Written for this model after the general shape of published LiPo discharge
+/// curves at low rates (a steep knee below 10 %, a plateau near 3.7–3.8 V, a rise to
+/// 4.2 V when full), anchored at the firmware's "4.2 V charged, 3.7 V mid-charge, 3 V
+/// discharged".
+pub const LIPO_OCV_TABLE: [(f64, f64); 12] = [
+    (0.00, 3.00),
+    (0.05, 3.30),
+    (0.10, 3.50),
+    (0.20, 3.62),
+    (0.30, 3.68),
+    (0.40, 3.72),
+    (0.50, 3.76),
+    (0.60, 3.81),
+    (0.70, 3.87),
+    (0.80, 3.95),
+    (0.90, 4.05),
+    (1.00, 4.20),
+];
+
+impl Default for BatteryParams {
+    fn default() -> Self {
+        BatteryParams {
+            capacity_mah: 250.0,
+            initial_soc: 1.0,
+            internal_resistance_ohm: 0.12,
+            efficiency: 0.25,
+            electronics_current_a: 0.1,
+            cutoff_voltage_v: 3.0,
+            compensation: true,
+            reference_voltage_v: 4.2,
+        }
+    }
+}
+
+impl BatteryParams {
+    /// Check the parameters are physically meaningful. Returns the offending field name.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let positive = [
+            ("vehicle.battery.capacity_mah", self.capacity_mah),
+            (
+                "vehicle.battery.reference_voltage_v",
+                self.reference_voltage_v,
+            ),
+        ];
+        for (field, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err((field, format!("must be a finite number > 0, got {v}")));
+            }
+        }
+        let non_negative = [
+            (
+                "vehicle.battery.internal_resistance_ohm",
+                self.internal_resistance_ohm,
+            ),
+            (
+                "vehicle.battery.electronics_current_a",
+                self.electronics_current_a,
+            ),
+            ("vehicle.battery.cutoff_voltage_v", self.cutoff_voltage_v),
+        ];
+        for (field, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err((field, format!("must be a finite number >= 0, got {v}")));
+            }
+        }
+        if !(self.initial_soc.is_finite() && (0.0..=1.0).contains(&self.initial_soc)) {
+            return Err((
+                "vehicle.battery.soc",
+                format!("must be in [0, 1], got {}", self.initial_soc),
+            ));
+        }
+        if !(self.efficiency.is_finite() && self.efficiency > 0.0 && self.efficiency <= 1.0) {
+            return Err((
+                "vehicle.battery.efficiency",
+                format!("must be in (0, 1], got {}", self.efficiency),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Physical parameters of a quadrotor.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VehicleParams {
@@ -77,6 +251,10 @@ pub struct VehicleParams {
     pub motor_time_constant_s: Option<f64>,
     /// Rotor drag; `None` in the seed's model.
     pub rotor_drag: Option<RotorDrag>,
+    /// Airframe drag against the air-relative velocity; `None` in the seed's model.
+    pub body_drag: Option<BodyDrag>,
+    /// The battery; `None` in the seed's model (an ideal supply that never drains).
+    pub battery: Option<BatteryParams>,
 }
 
 /// Rotor list of a "+" layout as in eq. (4): rotor 1 on +x, 2 on +y, 3 on −x, 4 on −y;
@@ -130,6 +308,8 @@ impl VehicleParams {
             rotors: plus_layout(arm),
             motor_time_constant_s: None,
             rotor_drag: None,
+            body_drag: None,
+            battery: None,
         }
     }
 
@@ -242,6 +422,17 @@ impl VehicleParams {
                 "k_d and k_z must be finite numbers >= 0".to_string(),
             ));
         }
+        if let Some(d) = self.body_drag
+            && !(d.linear.iter().chain(d.quadratic.iter())).all(|c| c.is_finite() && *c >= 0.0)
+        {
+            return Err((
+                "vehicle.body_drag",
+                "linear and quadratic coefficients must be finite numbers >= 0".to_string(),
+            ));
+        }
+        if let Some(b) = &self.battery {
+            b.validate()?;
+        }
         if self.allocation_matrix().try_inverse().is_none() {
             return Err((
                 "vehicle.rotors",
@@ -345,6 +536,37 @@ mod tests {
             s.position.x = bad;
             s.velocity.x = -bad;
             assert!(!s.is_finite());
+        }
+    }
+
+    #[test]
+    fn battery_and_drag_defaults_are_valid_and_checked() {
+        let mut p = VehicleParams::crazyflie();
+        assert_eq!((p.battery, p.body_drag), (None, None));
+        p.battery = Some(BatteryParams::default());
+        p.body_drag = Some(BodyDrag::default());
+        assert!(p.validate().is_ok());
+        p.battery = Some(BatteryParams {
+            efficiency: 1.5,
+            ..BatteryParams::default()
+        });
+        assert_eq!(p.validate().unwrap_err().0, "vehicle.battery.efficiency");
+        p.battery = Some(BatteryParams {
+            initial_soc: -0.1,
+            ..BatteryParams::default()
+        });
+        assert_eq!(p.validate().unwrap_err().0, "vehicle.battery.soc");
+        p.battery = None;
+        p.body_drag = Some(BodyDrag {
+            linear: Vec3::new(0.0, -1.0, 0.0),
+            ..BodyDrag::default()
+        });
+        assert_eq!(p.validate().unwrap_err().0, "vehicle.body_drag");
+        // the tables rise monotonically from their stated ends
+        assert_eq!(LIPO_OCV_TABLE[0], (0.0, 3.0));
+        assert_eq!(LIPO_OCV_TABLE[LIPO_OCV_TABLE.len() - 1], (1.0, 4.2));
+        for t in [&LIPO_OCV_TABLE[..], &CRAZYFLIE_MOTOR_TABLE[..]] {
+            assert!(t.windows(2).all(|w| w[1].0 > w[0].0 && w[1].1 > w[0].1));
         }
     }
 

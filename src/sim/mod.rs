@@ -1,11 +1,23 @@
 //! Rigid-body and rotor dynamics (eqs. 2–8), the fixed-step RK4 integrator, sensor noise
-//! and the checks that end a flight.
+//! and the checks that end a flight; the battery ([`battery`]) and the wind ([`wind`]).
+//!
+//! Aerodynamic forces (rotor drag, body drag) act through the velocity relative to the
+//! air, `v − w` with `w` the wind: the `*_in_wind` variants of the step take it, and
+//! the plain ones are the same with still air.
 //!
 //! Pure: time enters as `dt`, randomness from a seed.
 
+pub mod battery;
+#[cfg(test)]
+mod tests;
+pub mod wind;
+
+pub use battery::{Battery, BatteryStep};
+pub use wind::{Gust, Turbulence, Wind, WindSpec};
+
 use crate::math::lanes::{Lanes, Scalar};
 use crate::math::{Quat, Vec3, Vec4};
-use crate::model::{State, VehicleParams};
+use crate::model::{BodyDrag, State, VehicleParams};
 use nalgebra::{Quaternion, Vector4};
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
@@ -19,6 +31,8 @@ pub struct Dynamics {
     inv_mass: f64,
     yaw_coeff: Vec4,
     lag_rate: Option<f64>,
+    /// Rotor or body drag: the wrench depends on the air-relative velocity.
+    aero: bool,
     /// The seed model's drive per rotor i, multiplied by ω_i² and summed:
     /// `[k_f r_y / I_x, −k_f r_x / I_y, ±k_m / I_z, k_f / m]`, i.e. the angular
     /// acceleration of the moment u2 and the thrust acceleration u1/m.
@@ -93,6 +107,7 @@ impl Dynamics {
             inv_mass: 1.0 / params.mass_kg,
             yaw_coeff,
             lag_rate: params.motor_time_constant_s.map(|tau| 1.0 / tau),
+            aero: params.rotor_drag.is_some() || params.body_drag.is_some(),
             drive_columns: std::array::from_fn(|i| {
                 let r = &params.rotors[i];
                 let kf = params.k_f;
@@ -132,8 +147,9 @@ impl Dynamics {
         (out, clamped)
     }
 
-    /// Body-frame force (thrust plus rotor drag) and moment from the rotor speeds.
-    /// Thrust per rotor is k_f ω², so the moment is exactly u2 of eq. (6).
+    /// Body-frame force (thrust, rotor drag and body drag) and moment from the rotor
+    /// speeds, the air-relative velocity `v_body` and the body rates, all in the body
+    /// frame. Thrust per rotor is k_f ω², so the moment is exactly u2 of eq. (6).
     pub fn body_wrench(&self, rotor_speeds: &Vec4, v_body: &Vec3, w_body: &Vec3) -> (Vec3, Vec3) {
         let p = &self.params;
         let mut force = Vec3::zeros();
@@ -159,12 +175,14 @@ impl Dynamics {
         moment.z += self
             .yaw_coeff
             .dot(&rotor_speeds.component_mul(rotor_speeds));
+        if let Some(d) = &p.body_drag {
+            force += body_drag(d, v_body);
+        }
         (force, moment)
     }
 
-    /// State derivative. `wrench` is the body force and moment when they do not depend on
-    /// the stage (no motor lag, no rotor drag); otherwise they are computed here.
-    fn rates(&self, x: &Raw, cmd: &Vec4, wrench: Option<&(Vec3, Vec3)>) -> Rates {
+    /// State derivative in wind `wind` (world frame, m/s).
+    fn rates(&self, x: &Raw, cmd: &Vec4, wind: &Vec3) -> Rates {
         // unit quaternion of this stage (RK4 stages drift off the unit sphere)
         let q = x.q / x.q.norm();
         let u = Vec3::new(q[0], q[1], q[2]);
@@ -175,13 +193,9 @@ impl Dynamics {
             let t = us.cross(v) * 2.0;
             v + t * w + us.cross(&t)
         };
-        let (f_body, m_body) = match wrench {
-            Some(fm) => *fm,
-            None => {
-                let v_body = rotate(&x.v, -1.0);
-                self.body_wrench(&x.rot, &v_body, &x.w)
-            }
-        };
+        // air-relative velocity; in still air `v − 0` is `v`, bit for bit
+        let v_body = rotate(&(x.v - wind), -1.0);
+        let (f_body, m_body) = self.body_wrench(&x.rot, &v_body, &x.w);
         // eq. (7): m r̈ = −m g a₃ + R (0, 0, u1)ᵀ (+ rotor drag, rotated likewise)
         let mut dv = rotate(&f_body, 1.0) * self.inv_mass;
         dv.z -= self.params.gravity;
@@ -207,8 +221,14 @@ impl Dynamics {
     /// World-frame acceleration of the centre of mass in `state` (eq. 7).
     #[inline(always)]
     pub fn acceleration(&self, state: &State) -> Vec3 {
+        self.acceleration_in_wind(state, &Vec3::zeros())
+    }
+
+    /// [`acceleration`](Self::acceleration) in wind `wind` (world frame, m/s).
+    #[inline(always)]
+    pub fn acceleration_in_wind(&self, state: &State, wind: &Vec3) -> Vec3 {
         let cmd = state.rotor_speeds;
-        if self.lag_rate.is_none() && self.params.rotor_drag.is_none() {
+        if self.lag_rate.is_none() && !self.aero {
             // the seed's model: thrust along b3 only, R e3 from the unit quaternion
             let fz = self.drive_of_squares::<Scalar>(&squares(&cmd))[3];
             let q = state.attitude.coords;
@@ -219,7 +239,7 @@ impl Dynamics {
                 (qw * qw - qx * qx - qy * qy + qz * qz) * fz - self.params.gravity,
             );
         }
-        self.rates(&Raw::from_state(state), &cmd, None).dv
+        self.rates(&Raw::from_state(state), &cmd, wind).dv
     }
 
     /// Advance `state` by `dt` seconds with one classical Runge–Kutta step, holding the
@@ -251,17 +271,39 @@ impl Dynamics {
         drive: &[f64; 4],
         dt: f64,
     ) -> Vec3 {
+        self.step_with_drive_in_wind::<L>(state, cmd, drive, &Vec3::zeros(), dt)
+    }
+
+    /// [`step`](Self::step) in wind `wind` (world frame, m/s), held over the step.
+    #[inline(always)]
+    pub fn step_in_wind(&self, state: &mut State, cmd: &Vec4, wind: &Vec3, dt: f64) -> Vec3 {
+        let drive = self.drive_of_squares::<Scalar>(&squares(cmd));
+        self.step_with_drive_in_wind::<Scalar>(state, cmd, &drive, wind, dt)
+    }
+
+    /// [`step_with_drive`](Self::step_with_drive) in wind `wind` (world frame, m/s), held
+    /// over the step. Without rotor or body drag the air does not act on the vehicle and
+    /// the wind changes nothing.
+    #[inline(always)]
+    pub fn step_with_drive_in_wind<L: Lanes>(
+        &self,
+        state: &mut State,
+        cmd: &Vec4,
+        drive: &[f64; 4],
+        wind: &Vec3,
+        dt: f64,
+    ) -> Vec3 {
         if self.lag_rate.is_none() {
             state.rotor_speeds = *cmd;
-            if self.params.rotor_drag.is_none() {
+            if !self.aero {
                 return self.step_fixed_wrench::<L>(state, drive, dt);
             }
         }
         let x0 = Raw::from_state(state);
-        let k1 = self.rates(&x0, cmd, None);
-        let k2 = self.rates(&x0.add(&k1, dt * 0.5), cmd, None);
-        let k3 = self.rates(&x0.add(&k2, dt * 0.5), cmd, None);
-        let k4 = self.rates(&x0.add(&k3, dt), cmd, None);
+        let k1 = self.rates(&x0, cmd, wind);
+        let k2 = self.rates(&x0.add(&k1, dt * 0.5), cmd, wind);
+        let k3 = self.rates(&x0.add(&k2, dt * 0.5), cmd, wind);
+        let k4 = self.rates(&x0.add(&k3, dt), cmd, wind);
         let h6 = dt / 6.0;
         let comb = |a: Vec3, b: Vec3, c: Vec3, d: Vec3| (a + (b + c) * 2.0 + d) * h6;
         state.position += comb(k1.dp, k2.dp, k3.dp, k4.dp);
@@ -385,6 +427,13 @@ impl Dynamics {
         let a1 = a1.to_array();
         Vec3::new(a1[0], a1[1], a1[2] - g)
     }
+}
+
+/// Body drag (body frame, N) at air-relative velocity `v_air` (body frame, m/s):
+/// `−linear ∘ v − quadratic ∘ |v| ∘ v`, per axis.
+#[inline]
+pub fn body_drag(d: &BodyDrag, v_air: &Vec3) -> Vec3 {
+    -(d.linear.component_mul(v_air) + d.quadratic.component_mul(&v_air.map(|v| v.abs() * v)))
 }
 
 /// The constants of one seed-model RK4 step on lanes.
@@ -540,22 +589,22 @@ pub struct NoiseSpec {
     pub seed: u64,
 }
 
-/// A seeded source of measurement noise (ChaCha8 stream, Box–Muller normals).
+/// Seeded standard normal samples: a ChaCha8 stream, Box–Muller pairs.
 #[derive(Clone, Debug)]
-pub struct Sensor {
-    spec: NoiseSpec,
+pub struct Normals {
     rng: ChaCha8Rng,
     spare: Option<f64>,
 }
 
-impl Sensor {
-    /// A sensor with the given noise; the stream depends only on `spec.seed`.
-    pub fn new(spec: NoiseSpec) -> Self {
-        Sensor {
-            spec,
-            rng: ChaCha8Rng::seed_from_u64(spec.seed),
-            spare: None,
+impl Normals {
+    /// The samples of `seed` on ChaCha stream `stream`: users of randomness take streams
+    /// of their own, so the same seed given to two of them does not correlate them.
+    pub fn new(seed: u64, stream: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        if stream != 0 {
+            rng.set_stream(stream);
         }
+        Normals { rng, spare: None }
     }
 
     fn uniform(&mut self) -> f64 {
@@ -573,6 +622,28 @@ impl Sensor {
         let a = std::f64::consts::TAU * u2;
         self.spare = Some(r * a.sin());
         r * a.cos()
+    }
+}
+
+/// A seeded source of measurement noise (stream 0 of [`Normals`]).
+#[derive(Clone, Debug)]
+pub struct Sensor {
+    spec: NoiseSpec,
+    normals: Normals,
+}
+
+impl Sensor {
+    /// A sensor with the given noise; the stream depends only on `spec.seed`.
+    pub fn new(spec: NoiseSpec) -> Self {
+        Sensor {
+            spec,
+            normals: Normals::new(spec.seed, 0),
+        }
+    }
+
+    /// One standard normal sample.
+    pub fn normal(&mut self) -> f64 {
+        self.normals.normal()
     }
 
     fn vec(&mut self, std: f64) -> Vec3 {
@@ -594,218 +665,5 @@ impl Sensor {
         }
         m.angular_velocity += self.vec(s.rate_std_radps);
         m
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn level(p: &VehicleParams, speed: f64) -> State {
-        State::at_rest(Vec3::zeros(), 0.0, speed.max(p.rotor_speed_min))
-    }
-
-    #[test]
-    fn free_fall_matches_closed_form() {
-        let p = VehicleParams::crazyflie();
-        let d = Dynamics::new(&p);
-        let mut s = level(&p, 0.0);
-        s.velocity = Vec3::new(0.5, -0.2, 1.0);
-        let dt = 1e-3;
-        for _ in 0..1000 {
-            d.step(&mut s, &Vec4::zeros(), dt);
-        }
-        let t = 1.0;
-        let expect = Vec3::new(0.5 * t, -0.2 * t, t - 0.5 * p.gravity * t * t);
-        assert!((s.position - expect).norm() < 1e-12, "{:?}", s.position);
-        assert!((s.velocity - Vec3::new(0.5, -0.2, 1.0 - p.gravity)).norm() < 1e-12);
-    }
-
-    #[test]
-    fn hover_thrust_balances_gravity() {
-        let p = VehicleParams::crazyflie();
-        let d = Dynamics::new(&p);
-        let w = p.hover_rotor_speed();
-        let s = level(&p, w);
-        assert!(d.acceleration(&s).norm() < 1e-12);
-    }
-
-    #[test]
-    fn moment_is_u2_of_eq6() {
-        let p = VehicleParams::crazyflie();
-        let d = Dynamics::new(&p);
-        let w = Vec4::new(1500.0, 1700.0, 1600.0, 1800.0);
-        let (f, m) = d.body_wrench(&w, &Vec3::zeros(), &Vec3::zeros());
-        let fi = w.map(|x| p.k_f * x * x);
-        let mi = w.map(|x| p.k_m * x * x);
-        let l = p.arm_length_m;
-        assert!((f.z - fi.sum()).abs() < 1e-15);
-        assert!((m.x - l * (fi[1] - fi[3])).abs() < 1e-15);
-        assert!((m.y - l * (fi[2] - fi[0])).abs() < 1e-15);
-        assert!((m.z - (mi[0] - mi[1] + mi[2] - mi[3])).abs() < 1e-18);
-    }
-
-    fn torque_free(dt: f64, t_end: f64) -> State {
-        // zero gravity, no rotors: pure Euler equations for an asymmetric body
-        let mut p = VehicleParams::crazyflie();
-        p.inertia = Vec3::new(1.43e-5, 2.1e-5, 2.89e-5);
-        p.gravity = 1e-300; // validate() wants > 0; negligible
-        let d = Dynamics::new(&p);
-        let mut s = level(&p, 0.0);
-        s.angular_velocity = Vec3::new(3.0, 0.2, 1.0);
-        let n = (t_end / dt).round() as usize;
-        for _ in 0..n {
-            d.step(&mut s, &Vec4::zeros(), dt);
-        }
-        s
-    }
-
-    #[test]
-    fn torque_free_rotation_conserves_momentum_and_energy() {
-        let i = Vec3::new(1.43e-5, 2.1e-5, 2.89e-5);
-        let w0 = Vec3::new(3.0, 0.2, 1.0);
-        let s0 = State::at_rest(Vec3::zeros(), 0.0, 0.0);
-        let l0 = s0.attitude * i.component_mul(&w0);
-        let e0 = 0.5 * w0.dot(&i.component_mul(&w0));
-        let s = torque_free(1e-3, 5.0);
-        let w = s.angular_velocity;
-        let l = s.attitude * i.component_mul(&w);
-        let e = 0.5 * w.dot(&i.component_mul(&w));
-        assert!((l - l0).norm() / l0.norm() < 1e-8, "momentum drift");
-        assert!((e - e0).abs() / e0 < 1e-8, "energy drift");
-        // the intermediate-axis-free motion is not trivial: ω really changed
-        assert!((w - w0).norm() > 0.1);
-    }
-
-    #[test]
-    fn rk4_error_falls_about_sixteenfold() {
-        // reference with a tiny step
-        let reference = torque_free(1e-4, 1.0);
-        let coarse = torque_free(0.02, 1.0);
-        let fine = torque_free(0.01, 1.0);
-        let err = |s: &State| {
-            (s.angular_velocity - reference.angular_velocity).norm()
-                + s.attitude.angle_to(&reference.attitude)
-        };
-        let ratio = err(&coarse) / err(&fine);
-        assert!((11.0..22.0).contains(&ratio), "error ratio {ratio}");
-    }
-
-    #[test]
-    fn fast_path_matches_the_general_equations() {
-        // the seed's model takes the flat fast path; a negligible rotor drag forces the
-        // general one with the same physics
-        let p = VehicleParams::crazyflie();
-        let mut q = p.clone();
-        q.rotor_drag = Some(crate::model::RotorDrag { k_d: 0.0, k_z: 0.0 });
-        let (fast, general) = (Dynamics::new(&p), Dynamics::new(&q));
-        let mut a = State::at_rest(Vec3::new(0.1, 0.2, 0.3), 0.4, 0.0);
-        a.velocity = Vec3::new(0.5, -0.3, 0.2);
-        a.angular_velocity = Vec3::new(1.0, -2.0, 0.7);
-        a.attitude = Quat::from_euler_angles(0.2, -0.1, 0.4);
-        let mut b = a;
-        let cmd = Vec4::new(1700.0, 1800.0, 1750.0, 1820.0);
-        for _ in 0..500 {
-            let da = fast.step(&mut a, &cmd, 1e-3);
-            let db = general.step(&mut b, &cmd, 1e-3);
-            assert!((da - db).norm() < 1e-12, "{da:?} {db:?}");
-        }
-        assert!(
-            (a.position - b.position).norm() < 1e-12,
-            "{:?} {:?}",
-            a.position,
-            b.position
-        );
-        assert!((a.velocity - b.velocity).norm() < 1e-12);
-        assert!((a.angular_velocity - b.angular_velocity).norm() < 1e-10);
-        assert!(a.attitude.angle_to(&b.attitude) < 1e-12);
-    }
-
-    #[test]
-    fn motor_lag_is_first_order() {
-        let p = VehicleParams::crazyflie_x();
-        let d = Dynamics::new(&p);
-        let mut s = level(&p, 1000.0);
-        let cmd = Vec4::repeat(2000.0);
-        let tau = p.motor_time_constant_s.unwrap_or(0.0);
-        let n = (tau / 1e-3).round() as usize;
-        for _ in 0..n {
-            d.step(&mut s, &cmd, 1e-3);
-        }
-        // after one time constant: 1 − e⁻¹ of the way
-        let expect = 2000.0 - 1000.0 * (-1.0f64).exp();
-        assert!((s.rotor_speeds[0] - expect).abs() < 1e-3 * expect);
-    }
-
-    #[test]
-    fn rotor_drag_opposes_motion() {
-        let p = VehicleParams::crazyflie_x();
-        let d = Dynamics::new(&p);
-        let w = Vec4::repeat(p.hover_rotor_speed());
-        let (f, _) = d.body_wrench(&w, &Vec3::new(1.0, 0.0, 0.0), &Vec3::zeros());
-        assert!(f.x < 0.0);
-        let expect = -4.0 * w[0] * 1.02506e-6;
-        assert!((f.x - expect).abs() < 1e-12);
-    }
-
-    #[test]
-    fn clamp_counts_rotors() {
-        let p = VehicleParams::crazyflie();
-        let d = Dynamics::new(&p);
-        let (c, n) = d.clamp_command(&Vec4::new(-5.0, 100.0, 3000.0, f64::NAN));
-        assert_eq!(n, 3);
-        assert_eq!(c, Vec4::new(0.0, 100.0, 2500.0, 0.0));
-    }
-
-    #[test]
-    fn checks_end_flights() {
-        let lim = Limits::default();
-        let mut s = State::at_rest(Vec3::zeros(), 0.0, 0.0);
-        assert_eq!(check(&s, &lim, None), None);
-        s.velocity.x = 25.0;
-        assert_eq!(
-            check(&s, &lim, None),
-            Some(Outcome::Diverged(Divergence::Speed))
-        );
-        s.velocity.x = 0.0;
-        s.angular_velocity.z = 150.0;
-        assert_eq!(
-            check(&s, &lim, None),
-            Some(Outcome::Diverged(Divergence::BodyRate))
-        );
-        s.angular_velocity.z = f64::NAN;
-        assert_eq!(
-            check(&s, &lim, None),
-            Some(Outcome::Diverged(Divergence::NonFinite))
-        );
-        let s = State::at_rest(Vec3::new(0.0, 0.0, -0.1), 0.0, 0.0);
-        let floor = Bounds {
-            min: Vec3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, 0.0),
-            max: Vec3::repeat(f64::INFINITY),
-        };
-        assert_eq!(check(&s, &lim, Some(&floor)), Some(Outcome::LeftBounds));
-    }
-
-    #[test]
-    fn noise_is_seeded_and_has_the_right_spread() {
-        let spec = NoiseSpec {
-            position_std_m: 0.01,
-            seed: 7,
-            ..NoiseSpec::default()
-        };
-        let truth = State::at_rest(Vec3::zeros(), 0.0, 0.0);
-        let mut a = Sensor::new(spec);
-        let mut b = Sensor::new(spec);
-        let mut sum2 = 0.0;
-        let n = 20000;
-        for _ in 0..n {
-            let ma = a.measure(&truth);
-            let mb = b.measure(&truth);
-            assert_eq!(ma.position, mb.position);
-            assert_eq!(ma.velocity, truth.velocity);
-            sum2 += ma.position.norm_squared();
-        }
-        let std = (sum2 / (3.0 * n as f64)).sqrt();
-        assert!((std - 0.01).abs() < 0.0005, "std {std}");
     }
 }
