@@ -4,6 +4,8 @@
 //! Position law eq. (10), thrust eq. (12) with the gravity factor of eq. (27), desired
 //! attitude eqs. (14)–(17), attitude error eqs. (18)–(21), moment eq. (22).
 
+pub mod time_scaling;
+
 use crate::math::{E3, Mat3, Vec3, Vec4, hat};
 use crate::model::{State, VehicleParams};
 use nalgebra::Matrix4;
@@ -100,6 +102,12 @@ impl Mixer {
         })
     }
 
+    /// Rotor forces `F = A⁻¹ [u1, u2]` before any clamping (N): what the wrench demands.
+    #[inline]
+    pub fn demand(&self, u1: f64, u2: &Vec3) -> Vec4 {
+        self.inverse * Vec4::new(u1, u2.x, u2.y, u2.z)
+    }
+
     /// Rotor forces `F = A⁻¹ [u1, u2]`, clamped to the rotors' range, then ω = √(F/k_f).
     #[inline(always)]
     pub fn mix(&self, u1: f64, u2: &Vec3) -> Mix {
@@ -171,6 +179,11 @@ impl Controller {
     /// The gains in use.
     pub fn gains(&self) -> &Gains {
         &self.gains
+    }
+
+    /// The rotor mixer.
+    pub fn mixer(&self) -> &Mixer {
+        &self.mixer
     }
 
     /// F_des of eqs. (10), (13) and (27).
