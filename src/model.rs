@@ -95,9 +95,14 @@ pub struct BatteryParams {
     /// 0.25. It lumps the brushed coreless motors, the PWM driver and the difference
     /// between the `crazyflie` preset's k_m (7.8e-11, 1.8 W of shaft power in hover) and a
     /// Crazyflie 2.x's measured draw (about 7 W in hover: a 250 mAh pack lasts about
-    /// 7 minutes, Bitcraze's stated flight time). Presets with another k_m (crazyflie-x
-    /// has ten times more) need η scaled by the same factor for the same draw.
+    /// 7 minutes, Bitcraze's stated flight time). For a vehicle with another k_m, set
+    /// [`torque_coefficient`](Self::torque_coefficient) instead of changing η.
     pub efficiency: f64,
+    /// Rotor drag-torque coefficient the power draw uses (N·m/(rad/s)²); `None`: the
+    /// vehicle's k_m. Default `None`. The crazyflie-x preset's k_m (7.8e-10, RotorPy's
+    /// yaw-moment value) is ten times the crazyflie's; 7.8e-11 here keeps its draw at
+    /// the Crazyflie's with the default η.
+    pub torque_coefficient: Option<f64>,
     /// Constant draw of the electronics (MCU, radio, sensors, LEDs) (A). Default 0.1.
     pub electronics_current_a: f64,
     /// Loaded voltage below which the pack counts as depleted (V). Default 3.0, the
@@ -165,6 +170,7 @@ impl Default for BatteryParams {
             initial_soc: 1.0,
             internal_resistance_ohm: 0.12,
             efficiency: 0.25,
+            torque_coefficient: None,
             electronics_current_a: 0.1,
             cutoff_voltage_v: 3.0,
             compensation: true,
@@ -203,6 +209,14 @@ impl BatteryParams {
             if !(v.is_finite() && v >= 0.0) {
                 return Err((field, format!("must be a finite number >= 0, got {v}")));
             }
+        }
+        if let Some(k) = self.torque_coefficient
+            && !(k.is_finite() && k > 0.0)
+        {
+            return Err((
+                "vehicle.battery.torque_coefficient",
+                format!("must be a finite number > 0, got {k}"),
+            ));
         }
         if !(self.initial_soc.is_finite() && (0.0..=1.0).contains(&self.initial_soc)) {
             return Err((

@@ -106,7 +106,7 @@ impl Battery {
         let mut b = Battery {
             params: *params,
             k_f: vehicle.k_f,
-            k_m: vehicle.k_m,
+            k_m: params.torque_coefficient.unwrap_or(vehicle.k_m),
             speed_max: vehicle.rotor_speed_max,
             capacity_c: params.capacity_mah * 3.6,
             grams_per_newton: 4.0 / (G0 * 1e-3),
@@ -501,6 +501,20 @@ mod tests {
         let (full, low) = (at(1.0, false), at(0.1, false));
         assert!(low < full && full < hover[0], "{low} {full}");
         assert_eq!(at(0.1, true), hover[0]);
+    }
+
+    #[test]
+    fn torque_coefficient_overrides_the_vehicle_k_m() {
+        let x = VehicleParams::crazyflie_x();
+        let hover = Vec4::repeat(x.hover_rotor_speed());
+        let draw = |b: BatteryParams| Battery::new(&x, &b).step(&hover, 1e-3).current_a;
+        let own = draw(BatteryParams::default());
+        let cf = draw(BatteryParams {
+            torque_coefficient: Some(7.8e-11),
+            ..BatteryParams::default()
+        });
+        // ten times the torque is ten times the motor power: far more than ten amps
+        assert!(own > 10.0 && (1.8..2.4).contains(&cf), "{own} {cf}");
     }
 
     #[test]
