@@ -495,16 +495,10 @@ pub fn plan_payload(
     Some(v.to_string().into_bytes())
 }
 
-/// Errors of MCAP export.
+/// Errors of MCAP export: the MCAP writer refused a record (the cause).
 #[derive(Debug, thiserror::Error)]
 #[error("MCAP export failed: {0}")]
-pub struct McapExportError(String);
-
-impl From<mcap::McapError> for McapExportError {
-    fn from(e: mcap::McapError) -> Self {
-        McapExportError(e.to_string())
-    }
-}
+pub struct McapExportError(#[from] mcap::McapError);
 
 /// Write a flight as an MCAP file (zstd-compressed chunks, indexed): the five channels
 /// with their schemas, the planned path and scene once at the start, pose, transform and
@@ -675,6 +669,15 @@ mod tests {
             scene["entities"][0]["spheres"].as_array().unwrap().len(),
             p.waypoints.len()
         );
+    }
+
+    #[test]
+    fn an_mcap_export_error_keeps_the_writer_error_as_its_cause() {
+        use std::error::Error as _;
+        let e = McapExportError::from(mcap::McapError::BadMagic);
+        let cause = e.source().expect("a cause");
+        assert!(cause.downcast_ref::<mcap::McapError>().is_some(), "{cause}");
+        assert!(e.to_string().starts_with("MCAP export failed: "), "{e}");
     }
 
     #[test]

@@ -23,8 +23,8 @@ pub use report::{
 };
 pub use runner::{fly, plan_flight, plan_waypoints, thrust_limit};
 pub use telemetry::{
-    CSV_HEADER, Desired, Discard, FRAME_VALUES, Frame, TelemetrySink, decode_frames, encode_frames,
-    frames_to_csv,
+    CSV_HEADER, Desired, Discard, FRAME_VALUES, Frame, TelemetryDecodeError, TelemetrySink,
+    decode_frames, encode_frames, frames_to_csv,
 };
 
 #[cfg(test)]

@@ -126,6 +126,51 @@ impl Frame {
     }
 }
 
+/// Why a stored telemetry blob could not be decoded.
+#[derive(Debug, thiserror::Error)]
+pub enum TelemetryDecodeError {
+    /// Shorter than a header, or a header of no known format.
+    #[error("not a telemetry blob")]
+    NotABlob,
+    /// The header counts more frames than this machine can address.
+    #[error("frame count too large")]
+    CountTooLarge,
+    /// Too short for the per-value lengths of the frames the header counts.
+    #[error("telemetry blob is too short for {frames} frames")]
+    TooShort {
+        /// Frames the header counts.
+        frames: usize,
+    },
+    /// A column's predictor order beyond what the format allows.
+    #[error("telemetry blob is damaged: predictor order {order}")]
+    BadOrder {
+        /// The order found.
+        order: u8,
+    },
+    /// The residuals end before the last frame.
+    #[error("telemetry blob is damaged: it ends early")]
+    EndsEarly,
+    /// Bytes left over after the last frame.
+    #[error("telemetry blob is damaged: {extra} bytes after the last frame")]
+    TrailingBytes {
+        /// How many.
+        extra: usize,
+    },
+    /// A blob of the previous format whose LZ4 body does not decompress.
+    #[error("telemetry blob is damaged: {0}")]
+    Lz4(#[source] lz4_flex::block::DecompressError),
+    /// A blob of the previous format whose body is not the size its frame count needs.
+    #[error("telemetry blob holds {found} bytes, expected {expected} for {frames} frames")]
+    WrongSize {
+        /// Bytes decompressed.
+        found: usize,
+        /// Bytes `frames` frames take.
+        expected: usize,
+        /// Frames the header counts.
+        frames: usize,
+    },
+}
+
 const BLOB_MAGIC_V1: &[u8; 4] = b"QFT1";
 const BLOB_MAGIC: &[u8; 4] = b"QFT2";
 /// Magic, then the frame count (u64 LE).
@@ -345,7 +390,7 @@ fn encode_wide(frames: &[Frame]) -> Vec<u8> {
 /// [`decode_with`] compiled for AVX2 and LZCNT.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,lzcnt")]
-fn decode_wide(body: &[u8], n: usize) -> Result<Vec<Frame>, String> {
+fn decode_wide(body: &[u8], n: usize) -> Result<Vec<Frame>, TelemetryDecodeError> {
     decode_with(body, n)
 }
 
@@ -405,13 +450,14 @@ fn encode_with<const W: usize>(frames: &[Frame]) -> Vec<u8> {
 }
 
 /// Decode what [`encode_frames`] wrote, or a blob of the previous format.
-pub fn decode_frames(blob: &[u8]) -> Result<Vec<Frame>, String> {
+pub fn decode_frames(blob: &[u8]) -> Result<Vec<Frame>, TelemetryDecodeError> {
     if blob.len() < BLOB_HEAD {
-        return Err("not a telemetry blob".into());
+        return Err(TelemetryDecodeError::NotABlob);
     }
     let mut count = [0u8; 8];
     count.copy_from_slice(&blob[4..12]);
-    let n = usize::try_from(u64::from_le_bytes(count)).map_err(|_| "frame count too large")?;
+    let n = usize::try_from(u64::from_le_bytes(count))
+        .map_err(|_| TelemetryDecodeError::CountTooLarge)?;
     match &blob[..4] {
         m if m == BLOB_MAGIC => {
             #[cfg(target_arch = "x86_64")]
@@ -422,13 +468,13 @@ pub fn decode_frames(blob: &[u8]) -> Result<Vec<Frame>, String> {
             decode_with(&blob[BLOB_HEAD..], n)
         }
         m if m == BLOB_MAGIC_V1 => decode_v1(&blob[BLOB_HEAD..], n),
-        _ => Err("not a telemetry blob".into()),
+        _ => Err(TelemetryDecodeError::NotABlob),
     }
 }
 
 #[inline(always)]
-fn decode_with(body: &[u8], n: usize) -> Result<Vec<Frame>, String> {
-    let short = || format!("telemetry blob is too short for {n} frames");
+fn decode_with(body: &[u8], n: usize) -> Result<Vec<Frame>, TelemetryDecodeError> {
+    let short = || TelemetryDecodeError::TooShort { frames: n };
     let values = n.checked_mul(FRAME_VALUES).ok_or_else(short)?;
     let head = FRAME_VALUES + values.div_ceil(2);
     if body.len() < head {
@@ -439,7 +485,7 @@ fn decode_with(body: &[u8], n: usize) -> Result<Vec<Frame>, String> {
     let mut orders = [0u8; FRAME_VALUES];
     for (o, &b) in orders.iter_mut().zip(order_bytes) {
         if usize::from(b) > MAX_ORDER {
-            return Err(format!("telemetry blob is damaged: predictor order {b}"));
+            return Err(TelemetryDecodeError::BadOrder { order: b });
         }
         *o = b;
     }
@@ -455,7 +501,7 @@ fn decode_with(body: &[u8], n: usize) -> Result<Vec<Frame>, String> {
             let bytes = data
                 .get(pos..pos + len)
                 .filter(|_| len <= 8)
-                .ok_or("telemetry blob is damaged: it ends early")?;
+                .ok_or(TelemetryDecodeError::EndsEarly)?;
             let mut r = [0u8; 8];
             r[..len].copy_from_slice(bytes);
             pos += len;
@@ -465,25 +511,23 @@ fn decode_with(body: &[u8], n: usize) -> Result<Vec<Frame>, String> {
         frames.push(Frame::from_values(&x));
     }
     if pos != data.len() {
-        return Err(format!(
-            "telemetry blob is damaged: {} bytes after the last frame",
-            data.len() - pos
-        ));
+        return Err(TelemetryDecodeError::TrailingBytes {
+            extra: data.len() - pos,
+        });
     }
     Ok(frames)
 }
 
 /// The previous format: each column XORed with its previous value, split into byte
 /// planes, then LZ4 (`u32` LE size first).
-fn decode_v1(body: &[u8], n: usize) -> Result<Vec<Frame>, String> {
-    let raw = lz4_flex::decompress_size_prepended(body)
-        .map_err(|e| format!("telemetry blob is damaged: {e}"))?;
+fn decode_v1(body: &[u8], n: usize) -> Result<Vec<Frame>, TelemetryDecodeError> {
+    let raw = lz4_flex::decompress_size_prepended(body).map_err(TelemetryDecodeError::Lz4)?;
     if Some(raw.len()) != n.checked_mul(FRAME_VALUES * 8) {
-        return Err(format!(
-            "telemetry blob holds {} bytes, expected {} for {n} frames",
-            raw.len(),
-            n.saturating_mul(FRAME_VALUES * 8)
-        ));
+        return Err(TelemetryDecodeError::WrongSize {
+            found: raw.len(),
+            expected: n.saturating_mul(FRAME_VALUES * 8),
+            frames: n,
+        });
     }
     let mut values = vec![[0.0f64; FRAME_VALUES]; n];
     for col in 0..FRAME_VALUES {
@@ -689,28 +733,70 @@ mod tests {
 
     #[test]
     fn damaged_blobs_are_errors_not_panics() {
+        use TelemetryDecodeError as E;
         let frames = odd_frames(&[0.25, -3.0, 1e9, f64::NAN], 40, 5);
         let blob = encode_frames(&frames);
+        let err = |b: &[u8]| decode_frames(b).expect_err("damaged");
         assert!(
-            decode_frames(&blob[..blob.len() - 1]).is_err(),
+            matches!(err(&blob[..blob.len() - 1]), E::EndsEarly),
             "short data"
         );
-        assert!(decode_frames(&blob[..60]).is_err(), "short lengths");
+        assert!(
+            matches!(err(&blob[..60]), E::TooShort { frames: 40 }),
+            "short lengths"
+        );
+        assert!(matches!(err(&blob[..5]), E::NotABlob), "short header");
         let mut longer = blob.clone();
         longer.push(0);
-        assert!(decode_frames(&longer).is_err(), "trailing bytes");
+        assert!(
+            matches!(err(&longer), E::TrailingBytes { extra: 1 }),
+            "trailing bytes"
+        );
         let mut bad_len = blob.clone();
         bad_len[BLOB_HEAD + FRAME_VALUES] = 0xff;
-        assert!(decode_frames(&bad_len).is_err(), "a length above 8");
+        assert!(matches!(err(&bad_len), E::EndsEarly), "a length above 8");
         let mut bad_order = blob.clone();
         bad_order[BLOB_HEAD] = 16;
-        assert!(decode_frames(&bad_order).is_err(), "an order above 15");
+        assert!(
+            matches!(err(&bad_order), E::BadOrder { order: 16 }),
+            "an order above 15"
+        );
         let mut huge = blob.clone();
         huge[4..12].copy_from_slice(&u64::MAX.to_le_bytes());
-        assert!(decode_frames(&huge).is_err(), "absurd frame count");
+        assert!(
+            matches!(err(&huge), E::TooShort { .. } | E::CountTooLarge),
+            "absurd frame count"
+        );
         let mut magic = blob;
         magic[3] = b'9';
-        assert!(decode_frames(&magic).is_err(), "unknown format");
+        assert!(matches!(err(&magic), E::NotABlob), "unknown format");
+    }
+
+    #[test]
+    fn damaged_blobs_of_the_previous_format_keep_their_cause() {
+        use std::error::Error as _;
+        let frames = odd_frames(&[0.25, -3.0, 1e9], 10, 9);
+        let v1 = encode_v1(&frames);
+        // the LZ4 body claims more bytes than it holds
+        let cut = &v1[..v1.len() - 4];
+        let e = decode_frames(cut).expect_err("cut short");
+        assert!(matches!(e, TelemetryDecodeError::Lz4(_)), "{e}");
+        assert!(e.source().is_some(), "the LZ4 error is the cause");
+        // a body that decompresses to the wrong size for the count
+        let mut miscounted = v1.clone();
+        miscounted[4..12].copy_from_slice(&11u64.to_le_bytes());
+        let e = decode_frames(&miscounted).expect_err("miscounted");
+        assert!(
+            matches!(
+                e,
+                TelemetryDecodeError::WrongSize {
+                    found,
+                    expected,
+                    frames: 11
+                } if found == 10 * FRAME_VALUES * 8 && expected == 11 * FRAME_VALUES * 8
+            ),
+            "{e}"
+        );
     }
 
     #[test]

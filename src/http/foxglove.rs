@@ -98,6 +98,20 @@ pub async fn foxglove(
     }))
 }
 
+/// Why a Foxglove connection ended before the client closed it.
+#[derive(Debug, thiserror::Error)]
+enum ConnectionError {
+    /// The socket refused a message (the client went away, say).
+    #[error("sending to the client failed: {0}")]
+    Send(#[source] axum::Error),
+    /// One message took longer than [`SEND_TIMEOUT`] to send.
+    #[error("send timed out")]
+    SendTimedOut,
+    /// The blocking task rendering a plan's payload panicked or was cancelled.
+    #[error("rendering a plan's payload failed: {0}")]
+    Payload(#[source] tokio::task::JoinError),
+}
+
 /// What a flight's forwarder passes to its connection.
 enum Forward {
     Frame(u64, Arc<LiveFrame>),
@@ -154,24 +168,24 @@ impl Connection {
         }
     }
 
-    async fn send(&mut self, msg: Message) -> Result<(), String> {
+    async fn send(&mut self, msg: Message) -> Result<(), ConnectionError> {
         match tokio::time::timeout(SEND_TIMEOUT, self.socket.send(msg)).await {
             Ok(Ok(())) => Ok(()),
-            Ok(Err(e)) => Err(e.to_string()),
-            Err(_) => Err("send timed out".to_string()),
+            Ok(Err(e)) => Err(ConnectionError::Send(e)),
+            Err(_) => Err(ConnectionError::SendTimedOut),
         }
     }
 
-    async fn send_json(&mut self, v: Value) -> Result<(), String> {
+    async fn send_json(&mut self, v: Value) -> Result<(), ConnectionError> {
         self.send(Message::Text(v.to_string().into())).await
     }
 
-    async fn status(&mut self, level: u8, message: String) -> Result<(), String> {
+    async fn status(&mut self, level: u8, message: String) -> Result<(), ConnectionError> {
         self.send_json(json!({"op": "status", "level": level, "message": message}))
             .await
     }
 
-    async fn run(&mut self) -> Result<(), String> {
+    async fn run(&mut self) -> Result<(), ConnectionError> {
         let mut hub_rx = self.state.pool.hub().subscribe();
         self.send_json(json!({
             "op": "serverInfo",
@@ -262,7 +276,7 @@ impl Connection {
         out
     }
 
-    async fn flight_started(&mut self, id: String) -> Result<(), String> {
+    async fn flight_started(&mut self, id: String) -> Result<(), ConnectionError> {
         let Some(live) = self.state.pool.hub().get(&id) else {
             return Ok(());
         };
@@ -274,7 +288,7 @@ impl Connection {
         Ok(())
     }
 
-    async fn remove_flight(&mut self, key: u64) -> Result<(), String> {
+    async fn remove_flight(&mut self, key: u64) -> Result<(), ConnectionError> {
         let Some(a) = self.flights.remove(&key) else {
             return Ok(());
         };
@@ -289,7 +303,7 @@ impl Connection {
     }
 
     /// After missing hub events: advertise what runs and unadvertise what stopped.
-    async fn resync(&mut self) -> Result<(), String> {
+    async fn resync(&mut self) -> Result<(), ConnectionError> {
         let running = self.state.pool.hub().running();
         let gone: Vec<u64> = self
             .flights
@@ -311,7 +325,7 @@ impl Connection {
         Ok(())
     }
 
-    async fn on_text(&mut self, text: &str) -> Result<(), String> {
+    async fn on_text(&mut self, text: &str) -> Result<(), ConnectionError> {
         let v: Value = match serde_json::from_str(text) {
             Ok(v) => v,
             Err(e) => return self.status(2, format!("not a JSON message: {e}")).await,
@@ -362,7 +376,7 @@ impl Connection {
         }
     }
 
-    async fn subscribe(&mut self, sub: u32, channel: u64) -> Result<(), String> {
+    async fn subscribe(&mut self, sub: u32, channel: u64) -> Result<(), ConnectionError> {
         let Some((key, kind)) = u32::try_from(channel)
             .ok()
             .and_then(|c| self.channels.get(&c).copied())
@@ -391,7 +405,7 @@ impl Connection {
             let payload =
                 tokio::task::spawn_blocking(move || plan_payload(kind, &id, &plan, start))
                     .await
-                    .map_err(|e| e.to_string())?;
+                    .map_err(ConnectionError::Payload)?;
             if let Some(p) = payload {
                 self.send(Message::Binary(message_data(sub, start, &p).into()))
                     .await?;
@@ -400,7 +414,7 @@ impl Connection {
         Ok(())
     }
 
-    async fn on_frame(&mut self, key: u64, lf: &LiveFrame) -> Result<(), String> {
+    async fn on_frame(&mut self, key: u64, lf: &LiveFrame) -> Result<(), ConnectionError> {
         let dropped = self.dropped.load(std::sync::atomic::Ordering::Relaxed);
         if dropped > self.reported_dropped {
             let n = dropped - self.reported_dropped;

@@ -13,7 +13,7 @@ use super::flights::frames_of;
 use super::resources::{FlightResource, RateQuery, Status};
 use crate::flight::Frame;
 use crate::jobs::{LiveEvent, frame_message};
-use crate::store::FlightStatus;
+use crate::store::{FlightStatus, StoreError};
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, State};
 use axum::response::Response;
@@ -116,6 +116,23 @@ impl ReplayCache {
     }
 }
 
+/// Why a live stream ended before its `done` message.
+#[derive(Debug, thiserror::Error)]
+enum StreamError {
+    /// The socket refused a message (the client went away, say).
+    #[error("sending to the client failed: {0}")]
+    Send(#[source] axum::Error),
+    /// One message took longer than [`SEND_TIMEOUT`] to send.
+    #[error("send timed out")]
+    SendTimedOut,
+    /// The store could not say what the flight is.
+    #[error("reading the flight failed: {0}")]
+    Store(#[source] StoreError),
+    /// The finished flight's frames could not be read back.
+    #[error("reading the flight's frames failed: {}", .0.message)]
+    Frames(ApiError),
+}
+
 /// Downsampling by simulated time.
 struct Gate {
     period: f64,
@@ -136,11 +153,11 @@ impl Gate {
     }
 }
 
-async fn send(socket: &mut WebSocket, text: String) -> Result<(), String> {
+async fn send(socket: &mut WebSocket, text: String) -> Result<(), StreamError> {
     match tokio::time::timeout(SEND_TIMEOUT, socket.send(Message::Text(text.into()))).await {
         Ok(Ok(())) => Ok(()),
-        Ok(Err(e)) => Err(e.to_string()),
-        Err(_) => Err("send timed out".to_string()),
+        Ok(Err(e)) => Err(StreamError::Send(e)),
+        Err(_) => Err(StreamError::SendTimedOut),
     }
 }
 
@@ -148,13 +165,13 @@ fn status_message(id: &str, s: FlightStatus) -> String {
     json!({"type": "status", "flight_id": id, "status": Status::from(s)}).to_string()
 }
 
-async fn done(state: &AppState, socket: &mut WebSocket, id: &str) -> Result<(), String> {
+async fn done(state: &AppState, socket: &mut WebSocket, id: &str) -> Result<(), StreamError> {
     let flight = match state.store.get_flight(id).await {
         Ok(Some(r)) => {
             serde_json::to_value(FlightResource::from_record(&r, false)).unwrap_or_default()
         }
         Ok(None) => serde_json::Value::Null,
-        Err(e) => return Err(e.to_string()),
+        Err(e) => return Err(StreamError::Store(e)),
     };
     send(
         socket,
@@ -170,18 +187,18 @@ async fn replay(
     socket: &mut WebSocket,
     id: &str,
     gate: &mut Gate,
-) -> Result<(), String> {
+) -> Result<(), StreamError> {
     let rec = match state.store.get_flight(id).await {
         Ok(Some(r)) => r,
         Ok(None) => return done(state, socket, id).await,
-        Err(e) => return Err(e.to_string()),
+        Err(e) => return Err(StreamError::Store(e)),
     };
     send(socket, status_message(id, rec.status)).await?;
     // clients replaying the same flight share one decoded copy of its telemetry
     let frames = match state.replays.get(id) {
         Some(f) => f,
         None => {
-            let f = Arc::new(frames_of(state, &rec).await.map_err(|e| e.message)?);
+            let f = Arc::new(frames_of(state, &rec).await.map_err(StreamError::Frames)?);
             state.replays.put(id, &f);
             f
         }
@@ -197,7 +214,7 @@ async fn stream(
     id: String,
     rate: Option<f64>,
     mut socket: WebSocket,
-) -> Result<(), String> {
+) -> Result<(), StreamError> {
     let mut gate = Gate {
         period: rate.map_or(0.0, |r| 1.0 / r),
         next: f64::NEG_INFINITY,
@@ -213,7 +230,7 @@ async fn stream(
             }
             Ok(Some(_)) => tokio::time::sleep(Duration::from_millis(100)).await,
             Ok(None) => return done(&state, &mut socket, &id).await,
-            Err(e) => return Err(e.to_string()),
+            Err(e) => return Err(StreamError::Store(e)),
         }
     };
     let mut att = live.attach();

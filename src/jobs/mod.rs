@@ -25,7 +25,7 @@ pub use hub::{
 };
 pub use worker::SIM_NICE_INCREMENT;
 
-use crate::flight::{FlightSpec, Frame};
+use crate::flight::{FlightSpec, Frame, TelemetryDecodeError};
 use crate::planner::Plan;
 use crate::store::RunStore;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
@@ -274,7 +274,7 @@ pub fn encode_telemetry(frames: &[Frame]) -> Vec<u8> {
 }
 
 /// Decode what [`encode_telemetry`] wrote.
-pub fn decode_telemetry(blob: &[u8]) -> Result<Vec<Frame>, String> {
+pub fn decode_telemetry(blob: &[u8]) -> Result<Vec<Frame>, TelemetryDecodeError> {
     crate::flight::decode_frames(blob)
 }
 
