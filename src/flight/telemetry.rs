@@ -177,8 +177,9 @@ const BLOB_MAGIC: &[u8; 4] = b"QFT2";
 const BLOB_HEAD: usize = 12;
 /// Highest predictor order the header allows (a table of 16 differences).
 const MAX_ORDER: usize = 15;
-/// Highest order the encoder tries: on 12-s flights the vehicle's columns chose 9 to 11,
-/// and allowing 12 or more saved under 0.3 % while each order costs a pass per row.
+/// Highest order the encoder tries: the vehicle's columns choose orders up to about this
+/// one, higher ones would save next to nothing, and each order tried costs a pass per
+/// row of the window.
 const MAX_CHOSEN_ORDER: usize = 11;
 /// Rows the encoder tries the orders on: a window a third of the way into the flight.
 const ORDER_WINDOW: usize = 64;
@@ -238,8 +239,8 @@ impl Differences {
     /// which knows the row before it is predicted: `W` columns at a time down all the
     /// depths, their sums and carries in registers. The AVX2 build takes twelve (three
     /// registers of sums, three of carries: a third of the loop iterations of four at a
-    /// time, and three independent chains in each, about 20 % less time per flight); the
-    /// portable build, with half as wide and as many registers, keeps four. Same
+    /// time, and three independent chains in each, so the additions' latencies overlap);
+    /// the portable build, with half as wide and as many registers, keeps four. Same
     /// arithmetic in the same order for every column, so the same bits either way.
     #[inline(always)]
     fn predict_push<const W: usize>(
@@ -359,11 +360,11 @@ fn choose_orders(frames: &[Frame]) -> ([u8; FRAME_VALUES], usize) {
 /// and stores only the value's bits XORed with the prediction's, without their leading
 /// zero bytes: a 4-bit length per value, the lengths first, then the remaining bytes.
 /// XORing with a prediction follows Burtscher and Ratanaworabhan's FPC and Facebook's
-/// Gorilla; the per-column polynomial predictor is this project's, chosen by measuring
-/// real flights. Telemetry sampled at 100 Hz is so smooth that orders around 11 win for
-/// the vehicle's state, and the plan's own degree for the desired columns. A 12-s
-/// flight stores in under 100 bytes a frame, against 288 raw. Blobs of the previous
-/// format (`QFT1`: XOR with the previous value, byte planes, LZ4) still decode.
+/// Gorilla; the per-column polynomial predictor is this project's. Telemetry sampled at
+/// 100 Hz is so smooth that high orders win for the vehicle's state, and the plan's own
+/// degree for the desired columns, so each column's order is chosen per flight rather
+/// than fixed. Blobs of the previous format (`QFT1`: XOR with the previous value, byte
+/// planes, LZ4) still decode.
 pub fn encode_frames(frames: &[Frame]) -> Vec<u8> {
     #[cfg(target_arch = "x86_64")]
     if wide_available() {
@@ -408,11 +409,11 @@ fn encode_with<const W: usize>(frames: &[Frame]) -> Vec<u8> {
     let lengths = values.div_ceil(2);
     let (orders, row_bytes) = choose_orders(frames);
     let head = BLOB_HEAD + FRAME_VALUES + lengths;
-    // Room for what the window predicts plus a quarter (on a 12-s flight the window, a
-    // third of the way in, saw 17 % fewer bytes a row than the whole flight took). The
-    // rows are appended, so a flight that needs more only grows the vector. Sizing for
-    // the worst case (eight bytes a value) instead meant zeroing three times the blob,
-    // on fresh pages, and holding that capacity until the store took the blob.
+    // Room for what the window predicts plus a quarter: the window is one stretch of the
+    // flight and can underestimate the rest. The rows are appended, so a flight that needs
+    // more only grows the vector. Not sized for the worst case (eight bytes a value):
+    // that would zero several times the blob, on fresh pages, and hold that capacity
+    // until the store takes the blob.
     let mut out = Vec::with_capacity(head + n * (row_bytes + row_bytes / 4) + 8);
     out.extend_from_slice(BLOB_MAGIC);
     out.extend_from_slice(&(n as u64).to_le_bytes());

@@ -110,12 +110,11 @@ pub struct JobPool {
 }
 
 /// Finished flights per worker that may wait for the store. Each holds its frames and
-/// blob (about 0.5 MB for a 12-s flight). The store's writer stalls now and then (a slow
-/// fsync, a WAL checkpoint inside a commit): the workers go on simulating through a
-/// stall as long as permits last, and sit idle once they run out. Measured on two cores
-/// with two workers, alternately, 3 000 unpaced flights each: with 8 per worker the
-/// cores were 8–28 % idle or waiting for the disk and the service did 337–474 flights/s;
-/// with 16, 4–7 % and 451–526; with 32, 1–3 % and 425–570.
+/// blob (a 12-s flight at 100 Hz: 1 200 frames of 288 bytes and their blob, about
+/// 0.5 MB). The store's writer stalls now and then (a slow fsync, a WAL checkpoint inside
+/// a commit): the workers go on simulating through a stall as long as permits last, and
+/// sit idle once they run out. Fewer permits leave the cores idle through ordinary
+/// stalls; this many rides them out, and more would only hold more memory.
 const STORING_PER_WORKER: usize = 32;
 /// At most this many in all, whatever the number of workers (about 64 MB): with many
 /// workers the writer, not the buffer, sets the pace.

@@ -14,10 +14,11 @@ use time::OffsetDateTime;
 use tokio::sync::{Semaphore, mpsc, watch};
 
 /// How much lower than the service's own threads the simulation threads are scheduled
-/// (a nice increment; Linux only). Measured on two cores with both workers busy: with
-/// equal priority the store's writer and the HTTP threads queued behind the simulations
-/// for their time slices, the writer became the limit and the workers sat idle 40 % of
-/// the time waiting for it; at +10 they simulate 99 % of the time.
+/// (a nice increment; Linux only). At equal priority the store's writer and the HTTP
+/// threads queue behind the simulations for their time slices; every result passes
+/// through the writer, so a starved writer becomes the limit and leaves the workers idle
+/// waiting for it. Lower down, those threads run the moment they are ready and the
+/// simulations still get every cycle they leave.
 pub const SIM_NICE_INCREMENT: i32 = 10;
 
 /// Lower the calling thread's scheduling priority by [`SIM_NICE_INCREMENT`]. On Linux the
@@ -124,8 +125,8 @@ impl Worker {
         let started = now();
         self.hub.set_running(&id, &live, started);
         self.stats.running.fetch_add(1, Ordering::SeqCst);
-        // The worker only simulates. Recording the start runs alongside (a worker that
-        // waited for the write sat idle for it), and a start the store refuses (cancelled
+        // The worker only simulates. Recording the start runs alongside (waiting for the
+        // write would leave the core idle), and a start the store refuses (cancelled
         // while queued) stops the simulation. Storing the result is a task of its own
         // that first waits for the start to be recorded, so the two land in order.
         let mark = {
