@@ -722,6 +722,16 @@ mod tests {
             f.position = [t.sin(), t.cos(), t * t];
             f.rotor_speeds = [1800.0 + t, 1800.0 - t, 1790.0 + t * t, 1795.0];
         }
+        #[cfg(target_arch = "x86_64")]
+        let wide_here = wide_available();
+        #[cfg(not(target_arch = "x86_64"))]
+        let wide_here = false;
+        if !wide_here {
+            eprintln!(
+                "SKIPPED: no AVX2 on this CPU (or no LZCNT), so the portable codec is \
+                 compared with itself, not with the AVX2 one"
+            );
+        }
         let wide = encode_frames(&frames);
         assert_eq!(
             encode_with::<PORTABLE_COLUMNS>(&frames),

@@ -6,6 +6,17 @@
 //! so a computation written once against [`Lanes`] gives the same bits with either
 //! implementation: a flight is identical on every CPU. The tests below check that on
 //! random inputs.
+//!
+//! The AVX type is crate-private: its safe operations execute AVX2 instructions, which
+//! is sound only because every value of it is made inside a function compiled for AVX2
+//! and entered after `avx_available` said yes. Outside the crate the lanes are reached
+//! only through code that chose its path that way (the flight loop, the planner), and
+//! the type cannot be named:
+//!
+//! ```compile_fail
+//! use quadflight::math::lanes::Lanes;
+//! let _ = quadflight::math::lanes::Avx::splat(1.0);
+//! ```
 
 /// Four `f64` lanes `[l0, l1, l2, l3]`.
 pub trait Lanes: Copy {
@@ -172,7 +183,22 @@ impl Lanes for Scalar {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub use avx::{Avx, avx_available};
+pub(crate) use avx::Avx;
+#[cfg(target_arch = "x86_64")]
+pub use avx::avx_available;
+
+/// For tests that compare the AVX2 and portable paths: true when this CPU can run the
+/// AVX2 one; otherwise says loudly that `test` was skipped (a silent pass would claim a
+/// comparison that never ran).
+#[cfg(test)]
+pub(crate) fn avx2_or_skip(test: &str) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if avx_available() {
+        return true;
+    }
+    eprintln!("SKIPPED: no AVX2 on this CPU, so {test} has no AVX2 path to compare");
+    false
+}
 
 #[cfg(target_arch = "x86_64")]
 mod avx {
@@ -181,19 +207,25 @@ mod avx {
 
     /// The AVX implementation: one 256-bit register.
     ///
-    /// Its operations are AVX instructions, so code using it must only run where
-    /// [`avx_available`] is true, inside a function compiled with
-    /// `#[target_feature(enable = "avx2")]` (the operations are inlined there).
+    /// Its operations are AVX2 instructions behind safe methods, so the type is
+    /// crate-private and the crate makes its values only where [`avx_available`] is
+    /// true, inside a function compiled with `#[target_feature(enable = "avx2")]` (the
+    /// operations are inlined there). A public type would let safe code elsewhere reach
+    /// an illegal instruction on a CPU without AVX2.
     #[derive(Clone, Copy, Debug)]
-    pub struct Avx(__m256d);
+    pub(crate) struct Avx(__m256d);
 
-    /// True when this CPU has AVX2.
+    /// True when this CPU has AVX2, so the flight loop and the planner take their AVX2
+    /// paths.
     pub fn avx_available() -> bool {
         std::arch::is_x86_feature_detected!("avx2")
     }
 
-    // SAFETY (every `unsafe` block below): an `Avx` value is only created and used in
-    // code that runs after `avx_available()` returned true (see the type's docs).
+    // SAFETY (every `unsafe` block below): the intrinsics need AVX2 and nothing else (the
+    // loads and stores are unaligned ones on valid references). `Avx` is crate-private,
+    // and the crate creates and uses its values only in functions compiled for AVX2 that
+    // are entered after `avx_available()` returned true (see the type's docs), so the CPU
+    // has AVX2 whenever one of these runs.
     macro_rules! avx_permute {
         ($name:ident, $i:expr) => {
             #[inline(always)]
@@ -290,7 +322,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn avx_and_scalar_give_the_same_bits() {
-        if !avx_available() {
+        if !avx2_or_skip("avx_and_scalar_give_the_same_bits") {
             return;
         }
         // SAFETY: AVX2 was detected above.

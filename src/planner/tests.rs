@@ -1566,7 +1566,7 @@ fn lane_evaluator_matches_the_polynomials() {
 #[cfg(target_arch = "x86_64")]
 #[test]
 fn lane_evaluator_gives_the_same_bits_on_avx() {
-    use crate::math::lanes::{Avx, Scalar, avx_available};
+    use crate::math::lanes::{Avx, Scalar};
     #[target_feature(enable = "avx2")]
     fn run() {
         lane_evaluator_agrees::<Avx>();
@@ -1585,7 +1585,7 @@ fn lane_evaluator_gives_the_same_bits_on_avx() {
             assert_eq!(a.eval(&p.trajectory, t), s.eval(&p.trajectory, t));
         }
     }
-    if avx_available() {
+    if crate::math::lanes::avx2_or_skip("lane_evaluator_gives_the_same_bits_on_avx") {
         // SAFETY: AVX2 was detected just above.
         unsafe { run() }
     }
@@ -1595,6 +1595,9 @@ fn lane_evaluator_gives_the_same_bits_on_avx() {
 fn avx_and_portable_kernels_give_the_same_plan() {
     // `plan` takes the AVX2 kernels where the CPU has them; the portable ones must give
     // the same bits (Debug prints every f64 exactly, signed zeros included)
+    if !crate::math::lanes::avx2_or_skip("avx_and_portable_kernels_give_the_same_plan") {
+        return;
+    }
     let mut rng = Rng(0x5EED_1A7E);
     let mut cases = 0;
     for degree in [3, 5, 7, 9, 15] {
