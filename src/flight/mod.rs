@@ -6,12 +6,14 @@
 //! a [`FlightReport`]. The serde types of the project live here and in `http`, not in the
 //! numerical modules.
 
+mod codec;
 mod doc;
 pub mod foxglove;
 mod report;
 mod runner;
 mod telemetry;
 
+pub use codec::{TelemetryDecodeError, decode_frames, encode_frames};
 pub use doc::{
     BoundsDoc, Caps, ContinuityDoc, ControllerDoc, FlightDocument, FlightSpec, InitialStateDoc,
     LayoutDoc, NoiseDoc, PlanDocument, PlannerDoc, SimDoc, SimSettings, SpecError, SpecErrorKind,
@@ -23,8 +25,7 @@ pub use report::{
 };
 pub use runner::{fly, plan_flight, plan_waypoints, thrust_limit};
 pub use telemetry::{
-    CSV_HEADER, Desired, Discard, FRAME_VALUES, Frame, TelemetryDecodeError, TelemetrySink,
-    decode_frames, encode_frames, frames_to_csv,
+    CSV_HEADER, Desired, Discard, FRAME_VALUES, Frame, TelemetrySink, frames_to_csv,
 };
 
 #[cfg(test)]
