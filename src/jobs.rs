@@ -701,7 +701,7 @@ impl Worker {
             };
             let marked = mark
                 .await
-                .unwrap_or_else(|e| Err(StoreError::Other(e.to_string())));
+                .unwrap_or_else(|e| Err(StoreError::interrupted(e)));
             let finish = match (marked, finish) {
                 (_, None) => return end(None),
                 (Ok(true), Some(f)) => f,

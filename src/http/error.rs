@@ -118,16 +118,16 @@ impl From<SpecError> for ApiError {
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> Self {
         match e {
-            StoreError::Unavailable(m) => ApiError::unavailable(
+            StoreError::Unavailable { reason, .. } => ApiError::unavailable(
                 "store_unavailable",
-                format!("the run store cannot be used right now: {m}"),
+                format!("the run store cannot be used right now: {reason}"),
                 1,
             ),
             StoreError::InvalidCursor => {
                 ApiError::bad_request("invalid_cursor", "the pagination cursor is not valid")
                     .field("cursor")
             }
-            other => ApiError::internal("run store error", other),
+            other => ApiError::internal("run store error", other.report()),
         }
     }
 }

@@ -8,7 +8,8 @@ use time::OffsetDateTime;
 
 use super::{
     DeleteOutcome, Finish, FlightPage, FlightRecord, FlightStatus, NewFlight, PlanRecord, RunStore,
-    StoreError, blob_len, clamp_limit, decode_cursor, encode_cursor, format_ts, to_utc,
+    StoreError, UnavailableReason, blob_len, clamp_limit, decode_cursor, encode_cursor, format_ts,
+    to_utc,
 };
 
 /// The data behind the lock.
@@ -65,9 +66,7 @@ impl MemoryStore {
     /// recovered: every mutation below completes before it can panic.
     fn lock(&self) -> Result<MutexGuard<'_, Inner>, StoreError> {
         if self.unavailable.load(Ordering::SeqCst) {
-            return Err(StoreError::Unavailable(
-                "memory store switched to unavailable".to_string(),
-            ));
+            return Err(StoreError::unavailable(UnavailableReason::SwitchedOff));
         }
         Ok(self
             .inner
@@ -86,10 +85,10 @@ impl RunStore for MemoryStore {
         format_ts(plan.created_at)?;
         let mut inner = self.lock()?;
         if inner.plans.contains_key(&plan.id) {
-            return Err(StoreError::Other(format!(
-                "plan {:?} already exists",
-                plan.id
-            )));
+            return Err(StoreError::Duplicate {
+                kind: "plan",
+                id: plan.id.clone(),
+            });
         }
         let mut stored = plan.clone();
         stored.created_at = to_utc(plan.created_at);
@@ -105,10 +104,10 @@ impl RunStore for MemoryStore {
         format_ts(flight.created_at)?;
         let mut inner = self.lock()?;
         if inner.by_id.contains_key(&flight.id) {
-            return Err(StoreError::Other(format!(
-                "flight {:?} already exists",
-                flight.id
-            )));
+            return Err(StoreError::Duplicate {
+                kind: "flight",
+                id: flight.id.clone(),
+            });
         }
         let seq = inner.last_seq + 1;
         inner.last_seq = seq;

@@ -13,16 +13,19 @@
 //! Timestamps are normalised to UTC when stored; values read back compare
 //! equal (same instant, nanosecond precision) to what was written.
 
+mod error;
 mod memory;
 mod sqlite;
 #[cfg(test)]
 mod tests;
 
 use std::fmt;
+use std::sync::Arc;
 
 use time::format_description::well_known::Rfc3339;
 use time::{OffsetDateTime, UtcOffset};
 
+pub use error::{CorruptCause, Report, StoreError, UnavailableReason, UrlProblem};
 pub use memory::MemoryStore;
 pub use sqlite::SqliteStore;
 
@@ -197,39 +200,6 @@ pub enum DeleteOutcome {
     NotFinished,
 }
 
-/// Errors of the run store.
-#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-pub enum StoreError {
-    /// The database cannot serve the request right now (disk full, read-only,
-    /// cannot open, I/O error, locked past the busy timeout, pool exhausted or
-    /// closed). Transient: the store recovers once the condition clears.
-    #[error("store unavailable: {0}")]
-    Unavailable(String),
-    /// A pagination cursor that this store did not produce.
-    #[error("invalid pagination cursor")]
-    InvalidCursor,
-    /// A stored row (or the database file) cannot be decoded.
-    #[error("corrupt store data: {0}")]
-    Corrupt(String),
-    /// The database URL cannot be understood.
-    #[error("invalid database url: {0}")]
-    InvalidUrl(String),
-    /// Applying the embedded schema migrations failed.
-    #[error("database migration failed: {0}")]
-    Migration(String),
-    /// Anything else, e.g. a duplicate id or an unrepresentable timestamp.
-    #[error("store error: {0}")]
-    Other(String),
-}
-
-impl StoreError {
-    /// Whether this is [`StoreError::Unavailable`], i.e. a transient condition
-    /// worth answering with 503 and retrying later.
-    pub fn is_unavailable(&self) -> bool {
-        matches!(self, StoreError::Unavailable(_))
-    }
-}
-
 /// Storage of plans and flights.
 ///
 /// All methods are cancellation safe in the sense that an operation either
@@ -331,6 +301,12 @@ fn clamp_limit(limit: u32) -> usize {
     limit.clamp(1, MAX_PAGE_LIMIT) as usize
 }
 
+/// Rows a backend fetches for a page of `limit` (clamped as by [`clamp_limit`]): one
+/// more than the page, to tell whether another page follows.
+fn fetch_for_page(limit: u32) -> i64 {
+    i64::from(limit.clamp(1, MAX_PAGE_LIMIT)) + 1
+}
+
 /// Normalises a timestamp to UTC, the form in which it is stored.
 fn to_utc(at: OffsetDateTime) -> OffsetDateTime {
     at.to_offset(UtcOffset::UTC)
@@ -340,16 +316,38 @@ fn to_utc(at: OffsetDateTime) -> OffsetDateTime {
 fn format_ts(at: OffsetDateTime) -> Result<String, StoreError> {
     to_utc(at)
         .format(&Rfc3339)
-        .map_err(|e| StoreError::Other(format!("timestamp {at} cannot be stored as RFC 3339: {e}")))
+        .map_err(|e| StoreError::Timestamp {
+            at,
+            source: Arc::new(e),
+        })
 }
 
 /// Parses a stored RFC 3339 timestamp; `what` names the field for errors.
 fn parse_ts(text: &str, what: &str) -> Result<OffsetDateTime, StoreError> {
     OffsetDateTime::parse(text, &Rfc3339)
-        .map_err(|e| StoreError::Corrupt(format!("{what}: bad timestamp {text:?}: {e}")))
+        .map_err(|e| StoreError::corrupt(format!("{what}: bad timestamp {text:?}"), e))
 }
 
 /// Length of a telemetry blob as stored in `telemetry_bytes`.
 fn blob_len(data: &[u8]) -> Result<i64, StoreError> {
-    i64::try_from(data.len()).map_err(|_| StoreError::Other("telemetry blob too large".to_string()))
+    i64::try_from(data.len()).map_err(|_| StoreError::TooLarge {
+        what: "telemetry blob",
+        len: data.len(),
+    })
+}
+
+/// Serialises a JSON document for storage.
+fn to_json(value: &serde_json::Value) -> Result<String, StoreError> {
+    serde_json::to_string(value).map_err(|e| StoreError::Encode(Arc::new(e)))
+}
+
+/// Parses stored JSON text; `what` names the column for errors.
+fn parse_json(text: &str, what: &str) -> Result<serde_json::Value, StoreError> {
+    serde_json::from_str(text).map_err(|e| StoreError::corrupt(format!("column {what}"), e))
+}
+
+/// Decodes a stored status.
+fn parse_status(text: &str) -> Result<FlightStatus, StoreError> {
+    FlightStatus::parse(text)
+        .ok_or_else(|| StoreError::corrupt_value(format!("unknown flight status {text:?}")))
 }

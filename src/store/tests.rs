@@ -9,7 +9,7 @@ use time::{Duration, OffsetDateTime, UtcOffset};
 
 use super::{
     DeleteOutcome, Finish, FlightRecord, FlightStatus, MemoryStore, NewFlight, PlanRecord,
-    RunStore, SqliteStore, StoreError, decode_cursor, encode_cursor,
+    RunStore, SqliteStore, StoreError, UnavailableReason, decode_cursor, encode_cursor,
 };
 
 type Store = Arc<dyn RunStore>;
@@ -101,7 +101,7 @@ async fn plan_round_trip(store: Store) {
     assert_eq!(store.get_plan("nope").await.expect("get missing"), None);
 
     let dup = store.insert_plan(&plan).await;
-    assert!(matches!(dup, Err(StoreError::Other(_))), "{dup:?}");
+    assert!(matches!(dup, Err(StoreError::Duplicate { .. })), "{dup:?}");
 }
 
 async fn flight_round_trip(store: Store) {
@@ -126,7 +126,7 @@ async fn flight_round_trip(store: Store) {
     assert_eq!(store.get_flight("f-2").await.expect("get missing"), None);
 
     let dup = store.insert_flight(&new_flight("f-1", 5)).await;
-    assert!(matches!(dup, Err(StoreError::Other(_))), "{dup:?}");
+    assert!(matches!(dup, Err(StoreError::Duplicate { .. })), "{dup:?}");
     assert_eq!(
         get(&store, "f-1").await,
         created,
@@ -628,11 +628,13 @@ async fn concurrent_plans(store: Store) {
     while let Some(res) = tasks.join_next().await {
         match res.expect("task") {
             (id, Ok(())) => assert!(ok.insert(id)),
-            (id, Err(StoreError::Other(m)))
-                if (id == "p-dup" || id == "p-twin") && m.contains("already exists") =>
-            {
-                dup += 1
-            }
+            (
+                id,
+                Err(StoreError::Duplicate {
+                    kind: "plan",
+                    id: taken,
+                }),
+            ) if (id == "p-dup" || id == "p-twin") && taken == id => dup += 1,
             (id, other) => panic!("{id}: {other:?}"),
         }
     }
@@ -771,15 +773,23 @@ fn status_names() {
 #[test]
 fn cursor_round_trip() {
     for seq in [1, 2, 15, 16, 255, 1 << 40, i64::MAX] {
-        assert_eq!(decode_cursor(&encode_cursor(seq)), Ok(seq));
+        assert_eq!(decode_cursor(&encode_cursor(seq)).ok(), Some(seq));
     }
 }
 
 #[test]
 fn unavailable_classification() {
-    assert!(StoreError::Unavailable("x".into()).is_unavailable());
+    let closed = StoreError::unavailable(UnavailableReason::Closed);
+    assert!(closed.is_unavailable());
+    assert_eq!(closed.unavailable_reason(), Some(UnavailableReason::Closed));
     assert!(!StoreError::InvalidCursor.is_unavailable());
-    assert!(!StoreError::Other("x".into()).is_unavailable());
+    let dup = StoreError::Duplicate {
+        kind: "flight",
+        id: "x".into(),
+    };
+    assert!(!dup.is_unavailable());
+    assert_eq!(dup.unavailable_reason(), None);
+    assert_eq!(dup.to_string(), "flight \"x\" already exists");
 }
 
 // ---------------------------------------------------------------------------
@@ -1040,7 +1050,7 @@ async fn sqlite_url_forms() {
     for bad in ["", "sqlite://", "sqlite://x.db?mode=bogus"] {
         let res = SqliteStore::connect(bad).await;
         assert!(
-            matches!(res, Err(StoreError::InvalidUrl(_))),
+            matches!(res, Err(StoreError::InvalidUrl { .. })),
             "{bad:?}: {res:?}"
         );
     }
@@ -1055,7 +1065,8 @@ async fn sqlite_cannot_open_is_unavailable() {
     );
     let res = SqliteStore::connect(&url).await;
     assert!(
-        matches!(&res, Err(StoreError::Unavailable(msg)) if msg.contains("open")),
+        res.as_ref().err().and_then(StoreError::unavailable_reason)
+            == Some(UnavailableReason::CannotOpen),
         "{res:?}"
     );
 }
@@ -1076,8 +1087,19 @@ async fn sqlite_read_only_then_recovers() {
 
     let ping = store.ping().await;
     assert!(
-        matches!(&ping, Err(StoreError::Unavailable(m)) if m.contains("read-only")),
+        ping.as_ref().err().and_then(StoreError::unavailable_reason)
+            == Some(UnavailableReason::ReadOnly),
         "{ping:?}"
+    );
+    // the driver's error stays attached as the source
+    let report = ping
+        .as_ref()
+        .map_err(StoreError::report)
+        .err()
+        .map(|r| r.to_string());
+    assert!(
+        report.as_deref().is_some_and(|r| r.contains("readonly")),
+        "{report:?}"
     );
     let res = store.insert_flight(&new_flight("b", 1)).await;
     assert!(
@@ -1170,7 +1192,8 @@ async fn sqlite_disk_full_then_recovers() {
     };
     let res = store.insert_flight(&big).await;
     assert!(
-        matches!(&res, Err(StoreError::Unavailable(m)) if m.contains("full")),
+        res.as_ref().err().and_then(StoreError::unavailable_reason)
+            == Some(UnavailableReason::Full),
         "{res:?}"
     );
     let finish = Finish::Completed {
@@ -1234,7 +1257,8 @@ async fn sqlite_busy_is_unavailable_then_recovers() {
     let started = std::time::Instant::now();
     let res = store.insert_flight(&new_flight("b", 1)).await;
     assert!(
-        matches!(&res, Err(StoreError::Unavailable(m)) if m.contains("locked")),
+        res.as_ref().err().and_then(StoreError::unavailable_reason)
+            == Some(UnavailableReason::Locked),
         "{res:?}"
     );
     assert!(started.elapsed() >= std::time::Duration::from_secs(4));
@@ -1264,10 +1288,19 @@ async fn sqlite_corrupt_rows_are_reported() {
 
     for id in ["a", "b"] {
         let res = store.get_flight(id).await;
-        assert!(matches!(res, Err(StoreError::Corrupt(_))), "{id}: {res:?}");
+        assert!(
+            matches!(
+                res,
+                Err(StoreError::Corrupt {
+                    source: Some(_),
+                    ..
+                })
+            ),
+            "{id}: {res:?}"
+        );
     }
     let res = store.list_flights(None, 10, None).await;
-    assert!(matches!(res, Err(StoreError::Corrupt(_))), "{res:?}");
+    assert!(matches!(res, Err(StoreError::Corrupt { .. })), "{res:?}");
 }
 
 #[tokio::test]
@@ -1371,10 +1404,10 @@ async fn sqlite_unrepresentable_timestamp_is_rejected() {
     let mut flight = new_flight("a", 0);
     flight.created_at = OffsetDateTime::UNIX_EPOCH - Duration::days(365 * 3000);
     let res = store.insert_flight(&flight).await;
-    assert!(matches!(res, Err(StoreError::Other(_))), "{res:?}");
+    assert!(matches!(res, Err(StoreError::Timestamp { .. })), "{res:?}");
     let mem: Store = Arc::new(MemoryStore::new());
     let res = mem.insert_flight(&flight).await;
-    assert!(matches!(res, Err(StoreError::Other(_))), "{res:?}");
+    assert!(matches!(res, Err(StoreError::Timestamp { .. })), "{res:?}");
 }
 
 /// Environment variable through which [`sqlite_accepted_flight_survives_kill_9`]
@@ -1475,7 +1508,7 @@ async fn sqlite_group_commit_undoes_a_failed_write_alone() {
     while let Some(res) = tasks.join_next().await {
         match res.expect("task") {
             Ok(rec) => assert!(seqs.insert(rec.seq)),
-            Err(StoreError::Other(m)) if m.contains("already exists") => dups += 1,
+            Err(StoreError::Duplicate { kind: "flight", .. }) => dups += 1,
             Err(e) => panic!("{e:?}"),
         }
     }

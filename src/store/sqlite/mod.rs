@@ -32,12 +32,10 @@ use time::OffsetDateTime;
 
 use super::{
     DeleteOutcome, Finish, FlightPage, FlightRecord, FlightStatus, NewFlight, PlanRecord, RunStore,
-    StoreError, blob_len, clamp_limit, decode_cursor, encode_cursor, format_ts, to_utc,
+    StoreError, UrlProblem, blob_len, clamp_limit, decode_cursor, encode_cursor, fetch_for_page,
+    format_ts, parse_status, to_json, to_utc,
 };
-use rows::{
-    col, flight_cols, flight_from_row, map_err, map_insert_err, map_migrate_err, parse_status,
-    to_json, ts_col,
-};
+use rows::{col, flight_cols, flight_from_row, map_err, map_insert_err, map_migrate_err, ts_col};
 use writer::{PlanRow, Writer, WriterConn};
 
 /// How long a statement waits for a competing writer before failing with
@@ -100,7 +98,7 @@ struct Target {
 /// Turns the accepted URL forms into connect options (without store settings).
 fn parse_target(url: &str) -> Result<Target, StoreError> {
     if url.trim().is_empty() {
-        return Err(StoreError::InvalidUrl("empty database url".to_string()));
+        return Err(StoreError::invalid_url(UrlProblem::Empty));
     }
     if let Some(rest) = url.strip_prefix("sqlite:") {
         let rest = rest.strip_prefix("//").unwrap_or(rest);
@@ -119,12 +117,13 @@ fn parse_target(url: &str) -> Result<Target, StoreError> {
         let mode = param("mode");
         let in_memory = database == ":memory:" || mode.as_deref() == Some("memory");
         if !in_memory && database.is_empty() {
-            return Err(StoreError::InvalidUrl(format!(
-                "{url:?} names no database file"
-            )));
+            return Err(StoreError::invalid_url(UrlProblem::NoDatabase));
         }
-        let mut options = SqliteConnectOptions::from_str(url)
-            .map_err(|e| StoreError::InvalidUrl(format!("{url:?}: {e}")))?;
+        let mut options =
+            SqliteConnectOptions::from_str(url).map_err(|e| StoreError::InvalidUrl {
+                problem: UrlProblem::Options,
+                source: Some(Arc::new(e)),
+            })?;
         // Create the file unless the caller chose an explicit open mode.
         if mode.is_none() {
             options = options.create_if_missing(true);
@@ -387,7 +386,7 @@ impl RunStore for SqliteStore {
                     .await
                     .map_err(|e| map_insert_err(e, "flight", &id))?;
                     let row = rows.first().ok_or_else(|| {
-                        StoreError::Corrupt("the flight_seq counter row is missing".to_string())
+                        StoreError::corrupt_value("the flight_seq counter row is missing")
                     })?;
                     col::<i64>(row, "seq")
                 })
@@ -432,10 +431,8 @@ impl RunStore for SqliteStore {
             Some(c) => decode_cursor(c)?,
             None => i64::MAX,
         };
+        let fetch = fetch_for_page(limit);
         let limit = clamp_limit(limit);
-        // One extra row tells whether another page follows.
-        let fetch = i64::try_from(limit + 1)
-            .map_err(|_| StoreError::Other("page limit out of range".to_string()))?;
         let rows = match status {
             Some(status) => {
                 sqlx::query(concat!(
@@ -656,14 +653,17 @@ mod unit_tests {
             t.options.get_filename(),
             std::path::Path::new("/tmp/some dir/x?.db")
         );
-        assert!(matches!(parse_target(""), Err(StoreError::InvalidUrl(_))));
+        assert!(matches!(
+            parse_target(""),
+            Err(StoreError::InvalidUrl { .. })
+        ));
         assert!(matches!(
             parse_target("sqlite://"),
-            Err(StoreError::InvalidUrl(_))
+            Err(StoreError::InvalidUrl { .. })
         ));
         assert!(matches!(
             parse_target("sqlite://x.db?bogus=1"),
-            Err(StoreError::InvalidUrl(_))
+            Err(StoreError::InvalidUrl { .. })
         ));
     }
 }

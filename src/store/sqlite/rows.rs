@@ -4,7 +4,11 @@ use sqlx::Row;
 use sqlx::sqlite::{Sqlite, SqliteRow};
 use time::OffsetDateTime;
 
-use crate::store::{FlightRecord, FlightStatus, StoreError, parse_ts};
+use std::sync::Arc;
+
+use crate::store::{
+    FlightRecord, StoreError, UnavailableReason, parse_json, parse_status, parse_ts,
+};
 
 /// The column list shared by every query that builds a [`FlightRecord`].
 macro_rules! flight_cols {
@@ -20,13 +24,12 @@ pub(super) use flight_cols;
 pub(super) fn map_migrate_err(e: sqlx::migrate::MigrateError) -> StoreError {
     use sqlx::migrate::MigrateError;
     match e {
-        MigrateError::Execute(inner) | MigrateError::ExecuteMigration(inner, _) => {
-            match map_err(inner) {
-                unavailable @ StoreError::Unavailable(_) => unavailable,
-                other => StoreError::Migration(other.to_string()),
-            }
+        MigrateError::Execute(inner) | MigrateError::ExecuteMigration(inner, _)
+            if classify(&inner).is_some() =>
+        {
+            map_err(inner)
         }
-        other => StoreError::Migration(other.to_string()),
+        other => StoreError::Migration(Arc::new(other)),
     }
 }
 
@@ -37,67 +40,57 @@ fn primary_code(e: &dyn sqlx::error::DatabaseError) -> Option<i32> {
         .map(|c| c & 0xff)
 }
 
-/// Whether `e` is a violation of a unique or primary-key constraint.
-fn is_unique_violation(e: &sqlx::Error) -> bool {
+/// The transient condition behind `e`, if it is one.
+fn classify(e: &sqlx::Error) -> Option<UnavailableReason> {
+    use UnavailableReason as R;
     match e {
-        sqlx::Error::Database(db) => db.is_unique_violation(),
-        _ => false,
+        sqlx::Error::Database(db) => match primary_code(db.as_ref())? {
+            5 => Some(R::Locked),
+            6 => Some(R::TableLocked),
+            7 => Some(R::OutOfMemory),
+            8 => Some(R::ReadOnly),
+            10 => Some(R::Io),
+            13 => Some(R::Full),
+            14 => Some(R::CannotOpen),
+            15 => Some(R::LockProtocol),
+            _ => None,
+        },
+        sqlx::Error::Io(_) => Some(R::Io),
+        sqlx::Error::PoolTimedOut => Some(R::PoolTimedOut),
+        sqlx::Error::PoolClosed => Some(R::PoolClosed),
+        sqlx::Error::WorkerCrashed => Some(R::WorkerCrashed),
+        _ => None,
     }
 }
 
 /// Maps a `sqlx` error to a [`StoreError`].
 pub(super) fn map_err(e: sqlx::Error) -> StoreError {
-    match e {
-        sqlx::Error::Database(db) => {
-            let msg = db.message().to_string();
-            match primary_code(db.as_ref()) {
-                Some(5) => StoreError::Unavailable(format!(
-                    "database is locked and the busy timeout expired: {msg}"
-                )),
-                Some(6) => StoreError::Unavailable(format!("database table is locked: {msg}")),
-                Some(7) => StoreError::Unavailable(format!("SQLite is out of memory: {msg}")),
-                Some(8) => StoreError::Unavailable(format!("database is read-only: {msg}")),
-                Some(10) => StoreError::Unavailable(format!("disk I/O error: {msg}")),
-                Some(13) => StoreError::Unavailable(format!("database or disk is full: {msg}")),
-                Some(14) => {
-                    StoreError::Unavailable(format!("unable to open the database file: {msg}"))
-                }
-                Some(15) => StoreError::Unavailable(format!("database lock protocol error: {msg}")),
-                Some(11) | Some(26) => {
-                    StoreError::Corrupt(format!("database file is damaged: {msg}"))
-                }
-                Some(19) => StoreError::Other(format!("constraint violation: {msg}")),
-                _ => StoreError::Other(format!("database error: {db}")),
-            }
+    if let Some(reason) = classify(&e) {
+        return StoreError::unavailable_from(reason, e);
+    }
+    match &e {
+        sqlx::Error::Database(db) if matches!(primary_code(db.as_ref()), Some(11 | 26)) => {
+            StoreError::corrupt("the database file", e)
         }
-        sqlx::Error::Io(io) => StoreError::Unavailable(format!("database I/O error: {io}")),
-        sqlx::Error::PoolTimedOut => StoreError::Unavailable(
-            "timed out waiting for a database connection (pool exhausted or database unreachable)"
-                .to_string(),
-        ),
-        sqlx::Error::PoolClosed => {
-            StoreError::Unavailable("the database connection pool is closed".to_string())
-        }
-        sqlx::Error::WorkerCrashed => {
-            StoreError::Unavailable("the SQLite worker thread stopped".to_string())
-        }
-        sqlx::Error::ColumnDecode { index, source } => {
-            StoreError::Corrupt(format!("column {index}: {source}"))
+        sqlx::Error::ColumnDecode { index, .. } => {
+            StoreError::corrupt(format!("column {index}"), e)
         }
         sqlx::Error::ColumnNotFound(column) => {
-            StoreError::Corrupt(format!("missing column {column}"))
+            StoreError::corrupt(format!("missing column {column}"), e)
         }
-        sqlx::Error::Decode(source) => StoreError::Corrupt(source.to_string()),
-        other => StoreError::Other(other.to_string()),
+        sqlx::Error::Decode(_) => StoreError::corrupt("a stored value", e),
+        _ => StoreError::Database(Arc::new(e)),
     }
 }
 
 /// Maps an insert error, naming the duplicate id on a key violation.
-pub(super) fn map_insert_err(e: sqlx::Error, what: &str, id: &str) -> StoreError {
-    if is_unique_violation(&e) {
-        StoreError::Other(format!("{what} {id:?} already exists"))
-    } else {
-        map_err(e)
+pub(super) fn map_insert_err(e: sqlx::Error, kind: &'static str, id: &str) -> StoreError {
+    match &e {
+        sqlx::Error::Database(db) if db.is_unique_violation() => StoreError::Duplicate {
+            kind,
+            id: id.to_string(),
+        },
+        _ => map_err(e),
     }
 }
 
@@ -107,7 +100,7 @@ where
     T: sqlx::Decode<'r, Sqlite> + sqlx::Type<Sqlite>,
 {
     row.try_get::<T, _>(name)
-        .map_err(|e| StoreError::Corrupt(format!("column {name}: {e}")))
+        .map_err(|e| StoreError::corrupt(format!("column {name}"), e))
 }
 
 /// Reads a JSON text column.
@@ -122,11 +115,6 @@ fn opt_json_col(row: &SqliteRow, name: &str) -> Result<Option<serde_json::Value>
     text.map(|t| parse_json(&t, name)).transpose()
 }
 
-/// Parses stored JSON text.
-fn parse_json(text: &str, name: &str) -> Result<serde_json::Value, StoreError> {
-    serde_json::from_str(text).map_err(|e| StoreError::Corrupt(format!("column {name}: {e}")))
-}
-
 /// Reads a timestamp column.
 pub(super) fn ts_col(row: &SqliteRow, name: &str) -> Result<OffsetDateTime, StoreError> {
     let text: String = col(row, name)?;
@@ -137,17 +125,6 @@ pub(super) fn ts_col(row: &SqliteRow, name: &str) -> Result<OffsetDateTime, Stor
 fn opt_ts_col(row: &SqliteRow, name: &str) -> Result<Option<OffsetDateTime>, StoreError> {
     let text: Option<String> = col(row, name)?;
     text.map(|t| parse_ts(&t, name)).transpose()
-}
-
-/// Decodes a stored status.
-pub(super) fn parse_status(text: &str) -> Result<FlightStatus, StoreError> {
-    FlightStatus::parse(text)
-        .ok_or_else(|| StoreError::Corrupt(format!("unknown flight status {text:?}")))
-}
-
-/// Serialises a JSON document for storage.
-pub(super) fn to_json(value: &serde_json::Value) -> Result<String, StoreError> {
-    serde_json::to_string(value).map_err(|e| StoreError::Other(format!("JSON encoding: {e}")))
 }
 
 /// Builds a [`FlightRecord`] from a row selected with `flight_cols!()`.

@@ -7,12 +7,13 @@
 
 use std::future::Future;
 use std::pin::Pin;
+use std::sync::Arc;
 
 use sqlx::Connection;
 use sqlx::sqlite::{Sqlite, SqliteConnection, SqlitePool};
 
 use super::rows::{map_err, map_insert_err};
-use crate::store::StoreError;
+use crate::store::{StoreError, UnavailableReason};
 
 /// Most writes committed in one transaction.
 pub(super) const WRITE_BATCH: usize = 64;
@@ -175,7 +176,7 @@ impl Writer {
         msg: WriteMsg,
         answer: tokio::sync::oneshot::Receiver<Result<T, StoreError>>,
     ) -> Result<T, StoreError> {
-        let closed = || StoreError::Unavailable("the store is closed".to_string());
+        let closed = || StoreError::unavailable(UnavailableReason::Closed);
         self.writes.send(msg).await.map_err(|_| closed())?;
         answer.await.map_err(|_| closed())?
     }
@@ -336,7 +337,7 @@ fn spawn_writer(
     writer: WriterConn,
     queue: tokio::sync::mpsc::Receiver<WriteMsg>,
 ) -> Result<(), StoreError> {
-    let failed = |e: std::io::Error| StoreError::Other(format!("starting the store's writer: {e}"));
+    let failed = |e: std::io::Error| StoreError::Writer(Arc::new(e));
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
