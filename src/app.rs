@@ -4,7 +4,7 @@
 use crate::flight::{Caps, FlightDocument};
 use crate::http::{self, AppState, HttpConfig};
 use crate::jobs::{FaultHook, JobPool, PoolConfig};
-use crate::store::{Finish, RunStore, SqliteStore};
+use crate::store::{Finish, RunStore};
 use anyhow::Context as _;
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -133,11 +133,9 @@ pub struct Extras {
 pub async fn start(args: &ServeArgs, extras: Extras) -> anyhow::Result<Server> {
     let store: Arc<dyn RunStore> = match extras.store {
         Some(s) => s,
-        None => Arc::new(
-            SqliteStore::connect(&args.database_url)
-                .await
-                .with_context(|| format!("opening the run store {}", args.database_url))?,
-        ),
+        None => crate::store::connect(&args.database_url)
+            .await
+            .with_context(|| format!("opening the run store {}", args.database_url))?,
     };
     let workers = args.workers.map_or_else(
         || std::thread::available_parallelism().map_or(1, |n| n.get()),

@@ -5,16 +5,21 @@
 //! request opaque JSON text, and telemetry an opaque, already compressed byte
 //! blob.
 //!
-//! Two implementations of [`RunStore`] are provided:
+//! Three implementations of [`RunStore`] are provided, passing one contract
+//! test suite:
 //!
-//! * [`SqliteStore`], the production store backed by SQLite through `sqlx`,
+//! * [`SqliteStore`], the embedded default, backed by SQLite through `sqlx`,
+//! * [`PostgresStore`], for several replicas sharing one PostgreSQL database,
 //! * [`MemoryStore`], an in-process store for tests, with a fault switch.
+//!
+//! [`connect`] picks the backend from the database URL's scheme.
 //!
 //! Timestamps are normalised to UTC when stored; values read back compare
 //! equal (same instant, nanosecond precision) to what was written.
 
 mod error;
 mod memory;
+mod postgres;
 mod sqlite;
 #[cfg(test)]
 mod tests;
@@ -27,6 +32,7 @@ use time::{OffsetDateTime, UtcOffset};
 
 pub use error::{CorruptCause, Report, StoreError, UnavailableReason, UrlProblem};
 pub use memory::MemoryStore;
+pub use postgres::PostgresStore;
 pub use sqlite::SqliteStore;
 
 /// Largest page size honoured by [`RunStore::list_flights`]; larger limits are
@@ -198,6 +204,52 @@ pub enum DeleteOutcome {
     NotFound,
     /// The flight is queued or running and was left alone.
     NotFinished,
+}
+
+/// The backend a database URL selects.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    /// `sqlite:...`, `:memory:`, or a plain file path.
+    Sqlite,
+    /// `postgres://...` or `postgresql://...`.
+    Postgres,
+}
+
+impl Backend {
+    /// The backend `url` selects. A URL of the form `scheme://...` with any other
+    /// scheme is refused; anything without `://` (and not `sqlite:`) is a SQLite file
+    /// path, taken literally.
+    pub fn of(url: &str) -> Result<Backend, StoreError> {
+        if url.trim().is_empty() {
+            return Err(StoreError::invalid_url(UrlProblem::Empty));
+        }
+        if url.starts_with("sqlite:") || url == ":memory:" {
+            return Ok(Backend::Sqlite);
+        }
+        match url.split_once("://") {
+            Some(("postgres" | "postgresql", _)) => Ok(Backend::Postgres),
+            Some((scheme, _))
+                if scheme.starts_with(|c: char| c.is_ascii_alphabetic())
+                    && scheme
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || matches!(c, '+' | '-' | '.')) =>
+            {
+                Err(StoreError::invalid_url(UrlProblem::UnsupportedScheme(
+                    scheme.to_string(),
+                )))
+            }
+            _ => Ok(Backend::Sqlite),
+        }
+    }
+}
+
+/// Opens the store at `url` with the backend its scheme selects (see [`Backend::of`])
+/// and applies that backend's embedded migrations.
+pub async fn connect(url: &str) -> Result<Arc<dyn RunStore>, StoreError> {
+    Ok(match Backend::of(url)? {
+        Backend::Sqlite => Arc::new(SqliteStore::connect(url).await?),
+        Backend::Postgres => Arc::new(PostgresStore::connect(url).await?),
+    })
 }
 
 /// Storage of plans and flights.

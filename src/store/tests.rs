@@ -899,7 +899,7 @@ async fn sqlite_restart_keeps_flights() {
 async fn sqlite_migrations_idempotent() {
     let db = TempDb::new().await;
     let url = db.url();
-    let applied = sqlx::migrate!().iter().count() as i64;
+    let applied = sqlx::migrate!("migrations/sqlite").iter().count() as i64;
     assert!(applied >= 1);
     add(&(Arc::new(db.store.clone()) as Store), "a", 0).await;
     db.store.close().await;

@@ -55,8 +55,8 @@ const ACQUIRE_TIMEOUT: Duration = Duration::from_secs(10);
 /// connections let readers proceed concurrently under WAL.
 const FILE_POOL_SIZE: u32 = 4;
 
-/// The embedded schema migrations (`migrations/` next to the crate manifest).
-static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!();
+/// The embedded schema migrations (`migrations/sqlite/` next to the crate manifest).
+static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("migrations/sqlite");
 
 /// Keeps one connection to a shared-cache in-memory database open for the
 /// lifetime of the store, so that the database survives even if the pool

@@ -1,0 +1,152 @@
+//! Mapping between PostgreSQL's rows and errors and the store's types.
+
+use std::sync::Arc;
+
+use sqlx::Row;
+use sqlx::postgres::{PgRow, Postgres};
+use time::OffsetDateTime;
+
+use crate::store::{
+    FlightRecord, StoreError, UnavailableReason, parse_json, parse_status, parse_ts,
+};
+
+/// The column list shared by every query that builds a [`FlightRecord`].
+macro_rules! flight_cols {
+    () => {
+        "id, seq, status, created_at, started_at, finished_at, request, report, error, \
+         attempts, telemetry_bytes"
+    };
+}
+pub(super) use flight_cols;
+
+/// Maps a migration failure; database conditions inside it keep their
+/// transient classification.
+pub(super) fn map_migrate_err(e: sqlx::migrate::MigrateError) -> StoreError {
+    use sqlx::migrate::MigrateError;
+    match e {
+        MigrateError::Execute(inner) | MigrateError::ExecuteMigration(inner, _)
+            if classify(&inner).is_some() =>
+        {
+            map_err(inner)
+        }
+        other => StoreError::Migration(Arc::new(other)),
+    }
+}
+
+/// The SQLSTATE of a database error, if it carries one.
+fn sqlstate(e: &sqlx::Error) -> Option<std::borrow::Cow<'_, str>> {
+    e.as_database_error().and_then(|db| db.code())
+}
+
+/// The transient condition behind `e`, if it is one (by SQLSTATE, see PostgreSQL's
+/// "Error Codes" appendix, or by the driver's own error).
+fn classify(e: &sqlx::Error) -> Option<UnavailableReason> {
+    use UnavailableReason as R;
+    if let Some(code) = sqlstate(e) {
+        return match code.as_ref() {
+            // class 08: connection exception
+            c if c.starts_with("08") => Some(R::Unreachable),
+            "53100" => Some(R::Full),
+            "53200" => Some(R::OutOfMemory),
+            "53300" | "53400" => Some(R::TooManyConnections),
+            // admin_shutdown, crash_shutdown, cannot_connect_now, database_dropped
+            "57P01" | "57P02" | "57P03" | "57P04" => Some(R::ServerNotReady),
+            // query_canceled (statement_timeout), serialization_failure, deadlock_detected
+            "57014" | "40001" | "40P01" => Some(R::Conflict),
+            "55P03" => Some(R::Locked),
+            "25006" => Some(R::ReadOnly),
+            "58030" => Some(R::Io),
+            _ => None,
+        };
+    }
+    match e {
+        sqlx::Error::Io(_) | sqlx::Error::Tls(_) => Some(R::Unreachable),
+        sqlx::Error::PoolTimedOut => Some(R::PoolTimedOut),
+        sqlx::Error::PoolClosed => Some(R::PoolClosed),
+        sqlx::Error::WorkerCrashed => Some(R::WorkerCrashed),
+        _ => None,
+    }
+}
+
+/// Maps a `sqlx` error to a [`StoreError`].
+pub(super) fn map_err(e: sqlx::Error) -> StoreError {
+    if let Some(reason) = classify(&e) {
+        return StoreError::unavailable_from(reason, e);
+    }
+    match &e {
+        // data_corrupted, index_corrupted
+        _ if matches!(sqlstate(&e).as_deref(), Some("XX001" | "XX002")) => {
+            StoreError::corrupt("the database's files", e)
+        }
+        sqlx::Error::ColumnDecode { index, .. } => {
+            StoreError::corrupt(format!("column {index}"), e)
+        }
+        sqlx::Error::ColumnNotFound(column) => {
+            StoreError::corrupt(format!("missing column {column}"), e)
+        }
+        sqlx::Error::Decode(_) => StoreError::corrupt("a stored value", e),
+        _ => StoreError::Database(Arc::new(e)),
+    }
+}
+
+/// Maps an insert error, naming the duplicate id on a key violation.
+pub(super) fn map_insert_err(e: sqlx::Error, kind: &'static str, id: &str) -> StoreError {
+    match &e {
+        sqlx::Error::Database(db) if db.is_unique_violation() => StoreError::Duplicate {
+            kind,
+            id: id.to_string(),
+        },
+        _ => map_err(e),
+    }
+}
+
+/// Reads one column, reporting failures as [`StoreError::Corrupt`].
+pub(super) fn col<'r, T>(row: &'r PgRow, name: &str) -> Result<T, StoreError>
+where
+    T: sqlx::Decode<'r, Postgres> + sqlx::Type<Postgres>,
+{
+    row.try_get::<T, _>(name)
+        .map_err(|e| StoreError::corrupt(format!("column {name}"), e))
+}
+
+/// Reads a JSON text column.
+fn json_col(row: &PgRow, name: &str) -> Result<serde_json::Value, StoreError> {
+    let text: String = col(row, name)?;
+    parse_json(&text, name)
+}
+
+/// Reads a nullable JSON text column.
+fn opt_json_col(row: &PgRow, name: &str) -> Result<Option<serde_json::Value>, StoreError> {
+    let text: Option<String> = col(row, name)?;
+    text.map(|t| parse_json(&t, name)).transpose()
+}
+
+/// Reads a timestamp column.
+pub(super) fn ts_col(row: &PgRow, name: &str) -> Result<OffsetDateTime, StoreError> {
+    let text: String = col(row, name)?;
+    parse_ts(&text, name)
+}
+
+/// Reads a nullable timestamp column.
+fn opt_ts_col(row: &PgRow, name: &str) -> Result<Option<OffsetDateTime>, StoreError> {
+    let text: Option<String> = col(row, name)?;
+    text.map(|t| parse_ts(&t, name)).transpose()
+}
+
+/// Builds a [`FlightRecord`] from a row selected with `flight_cols!()`.
+pub(super) fn flight_from_row(row: &PgRow) -> Result<FlightRecord, StoreError> {
+    let status: String = col(row, "status")?;
+    Ok(FlightRecord {
+        id: col(row, "id")?,
+        seq: col(row, "seq")?,
+        status: parse_status(&status)?,
+        created_at: ts_col(row, "created_at")?,
+        started_at: opt_ts_col(row, "started_at")?,
+        finished_at: opt_ts_col(row, "finished_at")?,
+        request: json_col(row, "request")?,
+        report: opt_json_col(row, "report")?,
+        error: col(row, "error")?,
+        attempts: col(row, "attempts")?,
+        telemetry_bytes: col(row, "telemetry_bytes")?,
+    })
+}
