@@ -70,6 +70,9 @@ fn embedded() -> Vec<PathBuf> {
         if text.contains("sqlx::migrate!()") {
             out.push(PathBuf::from("migrations"));
         }
+        for piece in text.split("sqlx::migrate!(\"").skip(1) {
+            out.push(PathBuf::from(piece.split('"').next().expect("a path")));
+        }
     }
     out
 }
