@@ -5,7 +5,7 @@ pub use crate::config::{LogFormat, ServeArgs};
 use crate::http::{self, AppState};
 use crate::jobs::{FaultHook, JobPool, PoolConfig};
 use crate::service::Service;
-use crate::store::{RunStore, SqliteStore};
+use crate::store::RunStore;
 use anyhow::Context as _;
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -46,11 +46,14 @@ pub async fn start(args: &ServeArgs, extras: Extras) -> anyhow::Result<Server> {
     let config = args.config();
     let store: Arc<dyn RunStore> = match extras.store {
         Some(s) => s,
-        None => Arc::new(
-            SqliteStore::connect(&config.database_url)
-                .await
-                .with_context(|| format!("opening the run store {}", config.database_url))?,
-        ),
+        None => crate::store::connect(&config.database_url)
+            .await
+            .with_context(|| {
+                format!(
+                    "opening the run store {}",
+                    crate::config::redacted_url(&config.database_url)
+                )
+            })?,
     };
     let pool = JobPool::start(
         PoolConfig {
@@ -143,7 +146,7 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     }
     tracing::info!(
         addr = %server.addr,
-        database = %args.database_url,
+        database = %crate::config::redacted_url(&args.database_url),
         workers = server.state.service.pool().workers(),
         queue_capacity = server.state.service.pool().queue_capacity(),
         "quadflight listening{}",

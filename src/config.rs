@@ -49,7 +49,8 @@ pub struct ServeArgs {
     /// Address to listen on.
     #[arg(long, env = "QUADFLIGHT_ADDR", default_value = defaults::ADDR)]
     pub addr: SocketAddr,
-    /// Run store: `sqlite://FILE` (created if missing) or `sqlite::memory:`.
+    /// Run store: `sqlite://FILE` (created if missing), `sqlite::memory:`, or
+    /// `postgres://USER@HOST/DB` (PostgreSQL, shared by several replicas).
     #[arg(long, env = "QUADFLIGHT_DATABASE_URL", default_value = defaults::DATABASE_URL)]
     pub database_url: String,
     /// Simulations that run at once (default: one per core).
@@ -193,10 +194,45 @@ impl ServeArgs {
     }
 }
 
+/// A database URL fit for a log line: a password in it is replaced by `***`.
+pub fn redacted_url(url: &str) -> String {
+    let Some((scheme, rest)) = url.split_once("://") else {
+        return url.to_string();
+    };
+    let (authority, path) = match rest.find('/') {
+        Some(i) => rest.split_at(i),
+        None => (rest, ""),
+    };
+    match authority.rsplit_once('@') {
+        Some((userinfo, host)) => match userinfo.split_once(':') {
+            Some((user, _password)) => format!("{scheme}://{user}:***@{host}{path}"),
+            None => url.to_string(),
+        },
+        None => url.to_string(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use clap::{Args, FromArgMatches};
+
+    #[test]
+    fn passwords_stay_out_of_logged_urls() {
+        assert_eq!(
+            redacted_url("postgres://app:s3cr:et@db.example:5432/runs?sslmode=require"),
+            "postgres://app:***@db.example:5432/runs?sslmode=require"
+        );
+        assert_eq!(
+            redacted_url("postgres://app@db/runs"),
+            "postgres://app@db/runs"
+        );
+        assert_eq!(
+            redacted_url("sqlite://quadflight.db"),
+            "sqlite://quadflight.db"
+        );
+        assert_eq!(redacted_url("sqlite::memory:"), "sqlite::memory:");
+    }
 
     /// The defaults the flags give are the ones `ServeArgs::default` and the layers'
     /// `Default`s give: one source, however it is reached.
