@@ -49,7 +49,10 @@ async fn plan_create_read_and_sample() {
     assert_eq!(code, 200, "{samples}");
     let duration = plan["duration_s"].as_f64().expect("duration");
     let n = samples["t"].as_array().map(Vec::len).expect("t");
-    assert_eq!(n, (duration * 10.0).floor() as usize + 1);
+    // every 0.1 s from 0, and the final instant when the grid misses it
+    let grid = (duration * 10.0).floor() as usize + 1;
+    let ends_on_grid = ((grid - 1) as f64 / 10.0) >= duration;
+    assert_eq!(n, grid + usize::from(!ends_on_grid));
     assert_eq!(samples["position"][0], json!([0.0, 0.0, 0.0]));
     for key in ["velocity", "acceleration", "jerk", "yaw"] {
         assert_eq!(samples[key].as_array().map(Vec::len), Some(n), "{key}");

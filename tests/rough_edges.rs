@@ -125,3 +125,85 @@ async fn samples_include_the_final_instant() {
     }
     s.server.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn flights_list_as_a_table_of_report_metrics() {
+    let (_d, s) = fresh().await;
+    let mut ids = Vec::new();
+    for k in [0.4, 0.6, 0.8] {
+        ids.push(
+            s.submit(&json!({"waypoints": [[0,0,0],[1,0,0],[1,1,0]], "planner": {"k_t": k}}))
+                .await,
+        );
+    }
+    for id in &ids {
+        s.wait_status(id, &["completed"], std::time::Duration::from_secs(60))
+            .await;
+    }
+    let r = s
+        .client
+        .get(s.url("/v1/flights?format=csv&limit=2"))
+        .send()
+        .await
+        .expect("request");
+    assert_eq!(r.status(), 200);
+    assert!(
+        r.headers()["content-type"]
+            .to_str()
+            .expect("type")
+            .starts_with("text/csv")
+    );
+    let next = r
+        .headers()
+        .get("x-next-cursor")
+        .map(|v| v.to_str().expect("ascii").to_string());
+    let text = r.text().await.expect("text");
+    let rows: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows[0][0], "id");
+    assert!(rows[0].contains(&"position_rms_error_m"));
+    assert_eq!(rows.len(), 3, "a header and a page of two:\n{text}");
+    let rms = rows[0]
+        .iter()
+        .position(|c| *c == "position_rms_error_m")
+        .expect("column");
+    for row in &rows[1..] {
+        assert_eq!(row.len(), rows[0].len());
+        let v: f64 = row[rms].parse().expect("a number");
+        assert!(v > 0.0 && v < 1.0, "{v}");
+    }
+    // newest first: the last submitted leads
+    assert_eq!(rows[1][0], ids[2]);
+    let next = next.expect("a next page");
+    let (code, page) = s.get(&format!("/v1/flights?cursor={next}")).await;
+    assert_eq!(code, 200);
+    assert_eq!(page["items"][0]["id"], ids[0].as_str());
+    s.server.shutdown().await;
+}
+
+/// The optional bearer token is in the document: its scheme, and on every /v1 operation
+/// both modes (no token, or the token) and the 401 a missing token gets.
+#[test]
+fn the_api_token_is_documented() {
+    let spec: Value = serde_json::from_str(&quadflight::http::openapi_json()).expect("json");
+    assert_eq!(
+        spec["components"]["securitySchemes"]["bearerAuth"]["scheme"],
+        "bearer"
+    );
+    let mut ops = 0;
+    for (path, item) in spec["paths"].as_object().expect("paths") {
+        for (method, op) in item.as_object().expect("item") {
+            if !path.starts_with("/v1/") {
+                assert!(op.get("security").is_none(), "{method} {path}");
+                continue;
+            }
+            ops += 1;
+            assert_eq!(
+                op["security"],
+                json!([{}, {"bearerAuth": []}]),
+                "{method} {path}"
+            );
+            assert!(op["responses"]["401"].is_object(), "{method} {path}");
+        }
+    }
+    assert!(ops >= 10, "{ops} operations");
+}

@@ -4,7 +4,7 @@ use super::AppState;
 use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{ApiJson, ApiQuery};
 use super::resources::{
-    FlightPageResource, FlightResource, ListQuery, Status, Telemetry, TelemetryFormat,
+    FlightPageResource, FlightResource, ListFormat, ListQuery, Status, Telemetry, TelemetryFormat,
     TelemetryQuery,
 };
 use crate::flight::{FlightDocument, frames_to_csv};
@@ -55,7 +55,10 @@ pub async fn create_flight(
     tag = "flights",
     params(ListQuery),
     responses(
-        (status = 200, description = "A page of flights", body = FlightPageResource),
+        (status = 200, description = "A page of flights, or with `format=csv` their report metrics as CSV", content(
+            (FlightPageResource = "application/json"),
+            (String = "text/csv"),
+        ), headers(("X-Next-Cursor" = String, description = "With format=csv: the cursor of the next page, when there is one"))),
         (status = 400, description = "Bad parameter", body = ErrorBody),
         (status = 503, description = "Store unavailable", body = ErrorBody),
     )
@@ -63,7 +66,7 @@ pub async fn create_flight(
 pub async fn list_flights(
     State(state): State<AppState>,
     ApiQuery(q): ApiQuery<ListQuery>,
-) -> ApiResult<axum::Json<FlightPageResource>> {
+) -> ApiResult<Response> {
     let limit = q.limit.unwrap_or(20);
     if !(1..=500).contains(&limit) {
         return Err(ApiError::bad_request(
@@ -76,6 +79,19 @@ pub async fn list_flights(
         .service
         .list_flights(q.status.map(Into::into), limit, q.cursor.as_deref())
         .await?;
+    if q.format == Some(ListFormat::Csv) {
+        let mut headers = HeaderMap::new();
+        headers.insert(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("text/csv; charset=utf-8"),
+        );
+        if let Some(c) = page.next_cursor.as_deref()
+            && let Ok(v) = HeaderValue::from_str(c)
+        {
+            headers.insert("x-next-cursor", v);
+        }
+        return Ok((headers, report_table(&page.items)).into_response());
+    }
     Ok(axum::Json(FlightPageResource {
         items: page
             .items
@@ -83,7 +99,53 @@ pub async fn list_flights(
             .map(|r| FlightResource::from_record(r, false))
             .collect(),
         next_cursor: page.next_cursor,
-    }))
+    })
+    .into_response())
+}
+
+/// The report's metrics of each flight, numbers as stored, in the columns of
+/// [`REPORT_TABLE_COLUMNS`]; a flight without a report (queued, running, failed) has
+/// empty metric cells.
+pub const REPORT_TABLE_COLUMNS: [&str; 16] = [
+    "id",
+    "status",
+    "created_at",
+    "outcome",
+    "tracked",
+    "distance_flown_m",
+    "planned_distance_m",
+    "flight_time_s",
+    "average_speed_mps",
+    "position_rms_error_m",
+    "position_max_error_m",
+    "waypoint_max_miss_m",
+    "final_position_error_m",
+    "saturated_fraction",
+    "envelope_excess_m",
+    "plan_feasible",
+];
+
+fn report_table(items: &[crate::store::FlightRecord]) -> String {
+    let mut out = REPORT_TABLE_COLUMNS.join(",");
+    out.push('\n');
+    for r in items {
+        let cells: Vec<String> = REPORT_TABLE_COLUMNS
+            .iter()
+            .map(|c| match *c {
+                "id" => r.id.clone(),
+                "status" => r.status.as_str().to_string(),
+                "created_at" => super::resources::rfc3339(r.created_at),
+                key => match r.report.as_ref().and_then(|rep| rep.get(key)) {
+                    Some(serde_json::Value::String(s)) => s.clone(),
+                    Some(serde_json::Value::Null) | None => String::new(),
+                    Some(v) => v.to_string(),
+                },
+            })
+            .collect();
+        out.push_str(&cells.join(","));
+        out.push('\n');
+    }
+    out
 }
 
 async fn load(state: &AppState, id: &str) -> ApiResult<crate::store::FlightRecord> {

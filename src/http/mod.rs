@@ -114,6 +114,7 @@ positions and velocities are in the world frame with z up, angular velocity in t
         error::ErrorDetail,
         crate::flight::Frame,
         resources::TelemetryFormat,
+        resources::ListFormat,
         resources::Status
     ))
 )]
@@ -162,7 +163,67 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
         .build();
     api.paths
         .add_path_operation("/docs", vec![HttpMethod::Get], op);
+    document_token(&mut api);
     api
+}
+
+/// The optional API token in the document: a bearer scheme, and on every `/v1` route a
+/// requirement that is met either by nothing (no token configured, the default) or by the
+/// token, with the 401 that a missing or wrong token gets.
+fn document_token(api: &mut utoipa::openapi::OpenApi) {
+    use utoipa::openapi::security::{HttpAuthScheme, SecurityRequirement, SecurityScheme};
+    use utoipa::openapi::{RefOr, ResponseBuilder};
+    let components = api.components.get_or_insert_with(Default::default);
+    components.add_security_scheme(
+        "bearerAuth",
+        SecurityScheme::Http(
+            utoipa::openapi::security::HttpBuilder::new()
+                .scheme(HttpAuthScheme::Bearer)
+                .description(Some(
+                    "The API token, when the service runs with QUADFLIGHT_API_TOKEN set: then \
+                     every /v1 route and /foxglove need `Authorization: Bearer TOKEN` (a \
+                     WebSocket may pass `?token=TOKEN` instead). Without it (the default) no \
+                     token is needed and the default address is loopback only.",
+                ))
+                .build(),
+        ),
+    );
+    let unauthorized = ResponseBuilder::new()
+        .description(
+            "API token required and missing or not valid (only when QUADFLIGHT_API_TOKEN is set)",
+        )
+        .content(
+            "application/json",
+            utoipa::openapi::ContentBuilder::new()
+                .schema(Some(RefOr::Ref(utoipa::openapi::Ref::from_schema_name(
+                    "ErrorBody",
+                ))))
+                .build(),
+        )
+        .build();
+    for (path, item) in api.paths.paths.iter_mut() {
+        if !(path == "/v1" || path.starts_with("/v1/")) {
+            continue;
+        }
+        for op in [
+            &mut item.get,
+            &mut item.post,
+            &mut item.put,
+            &mut item.delete,
+            &mut item.patch,
+        ]
+        .into_iter()
+        .flatten()
+        {
+            op.security = Some(vec![
+                SecurityRequirement::default(),
+                SecurityRequirement::new("bearerAuth", Vec::<String>::new()),
+            ]);
+            op.responses
+                .responses
+                .insert("401".to_string(), RefOr::T(unauthorized.clone()));
+        }
+    }
 }
 
 /// Log the cause of every internal error (the one place errors are logged), and turn
@@ -275,7 +336,12 @@ pub fn router(state: AppState, cfg: &HttpConfig) -> Router {
                 .load_shed()
                 .concurrency_limit(cfg.max_concurrent_requests.max(1)),
         )
-        .layer(TraceLayer::new_for_http())
+        // a 5xx the service answers on purpose (a full queue, an unavailable store) is a
+        // warning; the causes of internal errors are logged at ERROR by `json_errors`
+        .layer(
+            TraceLayer::new_for_http()
+                .on_failure(tower_http::trace::DefaultOnFailure::new().level(tracing::Level::WARN)),
+        )
         .with_state(state);
     if !cfg.cors_origins.is_empty() {
         let origins: Vec<HeaderValue> = cfg

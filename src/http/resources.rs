@@ -127,8 +127,22 @@ pub struct ListQuery {
     /// and fuzzers can tell a cursor from any other text).
     #[param(pattern = r"^c1\.([1-9a-f][0-9a-f]{0,14}|[1-7][0-9a-f]{15})$")]
     pub cursor: Option<String>,
+    /// `json` (default): a page of flight resources; `csv`: the same page as a table of
+    /// the report's metrics, one row a flight (Table I of the report and the rest), with
+    /// the next page's cursor in the `X-Next-Cursor` header.
+    pub format: Option<ListFormat>,
     /// The API token, for clients that cannot send an Authorization header.
     pub token: Option<String>,
+}
+
+/// How `GET /v1/flights` answers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum ListFormat {
+    /// A JSON page of flights.
+    Json,
+    /// A CSV table of the flights' report metrics.
+    Csv,
 }
 
 /// A stored plan: the plan with its id.
