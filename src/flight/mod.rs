@@ -6,6 +6,7 @@
 //! a [`FlightReport`]. The serde types of the project live here and in `http`, not in the
 //! numerical modules.
 
+pub mod crazyflie;
 mod doc;
 pub mod foxglove;
 mod report;
