@@ -71,9 +71,8 @@ fn sample(exact: &[[f64; COEFFICIENTS_PER_AXIS]; 4], piece: &Poly4d, tau: f64) -
     let mut sq_plain = 0.0;
     let mut sq_fused = 0.0;
     let mut yaw = 0.0f64;
-    for axis in 0..4 {
-        let want = polyval_f64(&exact[axis], tau);
-        let c = &piece.coefficients[axis];
+    for (axis, (e, c)) in exact.iter().zip(&piece.coefficients).enumerate() {
+        let want = polyval_f64(e, tau);
         let plain = f64::from(polyval_f32(c, t32)) - want;
         let fused = f64::from(polyval_f32_fused(c, t32)) - want;
         if axis < 3 {
@@ -194,8 +193,8 @@ pub(super) fn assess(
         }
         record(duration, &mut out);
         let mut sq = 0.0;
-        for axis in 0..3 {
-            let b = axis_bound(&exact[axis], &piece.coefficients[axis], duration);
+        for (e, c) in exact.iter().zip(&piece.coefficients).take(3) {
+            let b = axis_bound(e, c, duration);
             sq += b * b;
         }
         let bound = sq.sqrt();

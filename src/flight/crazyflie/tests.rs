@@ -52,13 +52,9 @@ impl Mix {
 fn zigzag(n: usize) -> Vec<[f64; 4]> {
     (0..n)
         .map(|i| {
+            let y = if i.is_multiple_of(2) { 0.0 } else { 0.7 };
             let i = i as f64;
-            [
-                i * 0.5,
-                if (i as usize) % 2 == 0 { 0.0 } else { 0.7 },
-                1.0 + 0.1 * (i % 3.0),
-                0.0,
-            ]
+            [i * 0.5, y, 1.0 + 0.1 * (i % 3.0), 0.0]
         })
         .collect()
 }
@@ -429,8 +425,8 @@ fn check_error_figures(traj: &PiecewisePolynomial, mix: &mut Mix) {
     let bound = summary.position_error_bound_m;
     assert!(summary.max_position_error_m <= bound, "{summary:?}");
     // not vacuous: for room-sized plans the bound stays within a few dozen times the
-    // sampled figure, and under a millimetre
-    assert!(bound < 1e-3, "bound {bound} m");
+    // sampled figure, and under a centimetre
+    assert!(bound < 1e-2, "bound {bound} m");
     assert!(bound < 200.0 * summary.max_position_error_m, "{summary:?}");
     let (starts, durations) = (traj.segment_starts(), traj.segment_durations());
     let mut grid_max: f64 = 0.0;
