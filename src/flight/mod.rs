@@ -7,6 +7,7 @@
 //! numerical modules.
 
 mod codec;
+pub mod crazyflie;
 mod doc;
 pub mod foxglove;
 mod json;
