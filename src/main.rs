@@ -30,6 +30,13 @@ enum Command {
         /// Leave the coefficient table out of the output.
         #[arg(long)]
         no_coefficients: bool,
+        /// Write the plan in a Crazyflie format to `--out` instead of printing it:
+        /// `crazyflie` (the firmware's trajectory memory image) or `crazyswarm-csv`.
+        #[arg(long, value_enum, requires = "out")]
+        export: Option<ExportArg>,
+        /// The file `--export` writes.
+        #[arg(long, requires = "export")]
+        out: Option<PathBuf>,
     },
     /// Fly a trajectory and print the report.
     Fly {
@@ -65,6 +72,14 @@ enum Command {
         )]
         url: String,
     },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ExportArg {
+    /// The firmware's poly4d trajectory memory image.
+    Crazyflie,
+    /// The Crazyswarm CSV.
+    CrazyswarmCsv,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -209,10 +224,26 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Plan {
             file,
             no_coefficients,
+            export,
+            out: out_file,
         } => {
             let doc = read_document(&file)?;
             let spec = doc.to_spec(&Caps::default())?;
             let plan = flight::plan_flight(&spec)?;
+            if let (Some(format), Some(path)) = (export, out_file) {
+                use flight::crazyflie::ExportFormat;
+                let format = match format {
+                    ExportArg::Crazyflie => ExportFormat::Crazyflie,
+                    ExportArg::CrazyswarmCsv => ExportFormat::CrazyswarmCsv,
+                };
+                let export =
+                    flight::crazyflie::export(&plan.trajectory, format).map_err(SpecError::from)?;
+                if let Some(w) = export.warning() {
+                    eprintln!("warning: {w}");
+                }
+                return std::fs::write(&path, &export.body)
+                    .map_err(|e| Failure::Other(format!("cannot write {}: {e}", path.display())));
+            }
             let view = PlanView::new(&plan, spec.planner.continuity, !no_coefficients);
             out(&format!("{}\n", to_json(&view)?))?;
             Ok(())

@@ -115,6 +115,8 @@ positions and velocities are in the world frame with z up, angular velocity in t
         crate::flight::Frame,
         resources::TelemetryFormat,
         resources::ListFormat,
+        resources::ExportFormatParam,
+        crate::flight::crazyflie::ExportSummary,
         resources::Status
     ))
 )]
@@ -124,6 +126,7 @@ struct ApiDoc;
 pub fn api_router() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(plans::create_plan))
+        .routes(routes!(plans::export_plan))
         .routes(routes!(plans::get_plan))
         .routes(routes!(plans::plan_samples))
         .routes(routes!(flights::create_flight, flights::list_flights))

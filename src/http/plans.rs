@@ -3,7 +3,7 @@
 use super::AppState;
 use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{ApiJson, ApiQuery};
-use super::resources::{PlanResource, PlanSamples, RateQuery, rfc3339};
+use super::resources::{ExportQuery, PlanResource, PlanSamples, RateQuery, rfc3339};
 use crate::flight::PlanDocument;
 use crate::service::MAX_SAMPLES;
 use axum::extract::{Path, State};
@@ -163,6 +163,60 @@ pub async fn plan_samples(
     .await
     .map_err(|e| ApiError::internal("sampling failed", e))?;
     Ok(axum::Json(samples))
+}
+
+/// A stored plan in the Crazyflie's own formats, for the vehicle's high-level commander
+/// (`crazyflie`), Crazyswarm (`crazyswarm-csv`), or a `summary` of both. A plan longer
+/// than the firmware's trajectory memory is still exported; `Crazyflie-Fits: false` says
+/// so.
+#[utoipa::path(
+    get,
+    path = "/v1/plans/{id}/export",
+    tag = "plans",
+    params(("id" = String, Path, description = "Plan id"), ExportQuery),
+    responses(
+        (status = 200, description = "The export", content(
+            (Vec<u8> = "application/octet-stream"),
+            (String = "text/csv"),
+            (crate::flight::crazyflie::ExportSummary = "application/json"),
+        ), headers(
+            ("Crazyflie-Pieces" = u64, description = "Pieces (the plan's segments)"),
+            ("Crazyflie-Bytes" = u64, description = "Size of the binary image (132 bytes a piece)"),
+            ("Crazyflie-Fits" = bool, description = "Whether the image fits the firmware's 4096-byte trajectory memory"),
+        )),
+        (status = 400, description = "Bad parameter", body = ErrorBody),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+        (status = 422, description = "The plan's degree is above 7 (unsupported_degree) or a value is beyond float32", body = ErrorBody),
+        (status = 503, description = "Store unavailable", body = ErrorBody),
+    )
+)]
+pub async fn export_plan(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    ApiQuery(q): ApiQuery<ExportQuery>,
+) -> ApiResult<axum::response::Response> {
+    use crate::flight::crazyflie::ExportFormat;
+    let format = ExportFormat::from(q.format);
+    let export = state.service.export_plan(&id, format).await?;
+    let mut headers = HeaderMap::new();
+    headers.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(format.content_type()),
+    );
+    for (name, value) in export.headers() {
+        if let Ok(v) = HeaderValue::from_str(&value) {
+            headers.insert(name, v);
+        }
+    }
+    if format != ExportFormat::Summary
+        && let Ok(v) = HeaderValue::from_str(&format!(
+            "attachment; filename=\"plan-{id}.{}\"",
+            format.extension()
+        ))
+    {
+        headers.insert(header::CONTENT_DISPOSITION, v);
+    }
+    Ok((headers, export.body).into_response())
 }
 
 #[cfg(test)]

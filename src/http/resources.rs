@@ -169,6 +169,45 @@ pub struct RateQuery {
     pub token: Option<String>,
 }
 
+/// The formats of `GET /v1/plans/{id}/export`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize, ToSchema)]
+pub enum ExportFormatParam {
+    /// The Crazyflie firmware's trajectory memory image: per piece 33 little-endian
+    /// float32 (x, y, z, yaw coefficients 0..7 in ascending powers of the piece's local
+    /// time in seconds, then its duration).
+    #[serde(rename = "crazyflie")]
+    Crazyflie,
+    /// The Crazyswarm CSV: `duration,x^0,...,yaw^7`, one row per piece.
+    #[serde(rename = "crazyswarm-csv")]
+    CrazyswarmCsv,
+    /// A JSON summary: pieces, bytes, whether it fits the trajectory memory, and the
+    /// position error of float32 rounding.
+    #[serde(rename = "summary")]
+    Summary,
+}
+
+impl From<ExportFormatParam> for crate::flight::crazyflie::ExportFormat {
+    fn from(f: ExportFormatParam) -> Self {
+        use crate::flight::crazyflie::ExportFormat as F;
+        match f {
+            ExportFormatParam::Crazyflie => F::Crazyflie,
+            ExportFormatParam::CrazyswarmCsv => F::CrazyswarmCsv,
+            ExportFormatParam::Summary => F::Summary,
+        }
+    }
+}
+
+/// Query of `GET /v1/plans/{id}/export`.
+#[derive(Clone, Debug, Deserialize, IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct ExportQuery {
+    /// The format.
+    pub format: ExportFormatParam,
+    /// The API token, for clients that cannot send an Authorization header.
+    pub token: Option<String>,
+}
+
 /// `[x, y, z]`, in the OpenAPI document.
 struct Vector3;
 

@@ -34,6 +34,10 @@ pub enum ServiceError {
     /// The request conflicts with the resource's state.
     #[error("{0}")]
     Conflict(String),
+    /// The plan cannot be written in the format asked for (a degree the Crazyflie cannot
+    /// store, a coefficient beyond float32).
+    #[error(transparent)]
+    Export(#[from] crate::flight::crazyflie::ExportError),
     /// A fault of the service itself.
     #[error("internal error: {context}")]
     Internal {

@@ -156,6 +156,20 @@ impl Service {
         Ok((rec, view))
     }
 
+    /// A stored plan in one of the Crazyflie's formats (on the blocking pool: the summary
+    /// evaluates the plan at 1 kHz).
+    pub async fn export_plan(
+        &self,
+        id: &str,
+        format: crate::flight::crazyflie::ExportFormat,
+    ) -> ServiceResult<crate::flight::crazyflie::Export> {
+        let plan = self.stored_plan(id).await?;
+        self.compute(false, move || {
+            Ok(crate::flight::crazyflie::export(&plan.trajectory, format)?)
+        })
+        .await
+    }
+
     /// A stored plan, planned again from its request (planning is deterministic).
     pub async fn stored_plan(&self, id: &str) -> ServiceResult<Plan> {
         let rec = self.plan_record(id).await?;
