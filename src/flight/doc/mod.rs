@@ -1,0 +1,513 @@
+//! The flight and plan documents: the JSON that the CLI reads and the HTTP API takes,
+//! their validation, and their translation into the numerical types.
+//!
+//! Every field is optional except the waypoints (or a stored plan's id); what is left out
+//! takes the seed's defaults. Unknown fields are rejected, and every error names the field.
+
+//!
+//! The document types and the validated [`FlightSpec`] live here; [`schema`] holds the
+//! OpenAPI schemas of their bounded values and `validate` their checks and translation.
+
+use crate::control::Gains;
+use crate::math::Vec3;
+use crate::model::VehicleParams;
+use crate::planner::{PlanError, PlannerOptions, Waypoint};
+use crate::sim::{Bounds, Limits, NoiseSpec};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+pub(crate) mod schema;
+mod validate;
+
+pub use validate::{
+    Caps, flight_document_from_text, from_json, parse_waypoint_text, waypoints_from_rows,
+};
+
+/// A problem with an input document, naming the field as a JSON path.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct SpecError {
+    /// JSON path of the offending field, e.g. `planner.degree` or `waypoints[3]`.
+    pub field: String,
+    /// What is wrong with it.
+    pub message: String,
+    /// Whether the field alone is wrong, or only together with others.
+    pub kind: SpecErrorKind,
+}
+
+/// What kind of problem a [`SpecError`] is. The OpenAPI document states every field's
+/// range, so a document that follows it never gets a [`SpecErrorKind::Value`] error; the
+/// other kinds are rules a schema cannot state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SpecErrorKind {
+    /// The value is outside its documented range, or missing where it is required.
+    Value,
+    /// Values each valid on their own that do not work together, or not within the
+    /// service's caps (e.g. fewer than two distinct waypoints, a control rate the physics
+    /// rate is not a multiple of, a plan longer than allowed).
+    Combination,
+    /// A reference to something that does not exist (a `plan_id` no plan has).
+    NotFound,
+}
+
+impl SpecError {
+    /// A new error for `field`: its value is out of range.
+    pub fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
+        SpecError {
+            field: field.into(),
+            message: message.into(),
+            kind: SpecErrorKind::Value,
+        }
+    }
+
+    /// A new error for `field`: it does not work together with other fields.
+    pub fn combination(field: impl Into<String>, message: impl Into<String>) -> Self {
+        SpecError {
+            kind: SpecErrorKind::Combination,
+            ..SpecError::new(field, message)
+        }
+    }
+
+    /// A new error for `field`: it names something that does not exist.
+    pub fn not_found(field: impl Into<String>, message: impl Into<String>) -> Self {
+        SpecError {
+            kind: SpecErrorKind::NotFound,
+            ..SpecError::new(field, message)
+        }
+    }
+}
+
+impl From<PlanError> for SpecError {
+    fn from(e: PlanError) -> Self {
+        // The document's vehicle fields are checked before planning, so what the planner
+        // finds wrong with the vehicle is a derived quantity, such as a thrust limit
+        // k_f·ω_max² that underflows to 0: a rule across fields.
+        let across_fields = match &e {
+            PlanError::TooFewWaypoints { .. }
+            | PlanError::ExplicitTimesMismatch { .. }
+            | PlanError::InvalidDuration { .. }
+            | PlanError::HoverInfeasible { .. }
+            | PlanError::NumericalFailure { .. } => true,
+            PlanError::InvalidOption { field, .. } => field.starts_with("vehicle."),
+            PlanError::NonFinite { .. }
+            | PlanError::InvalidDegree { .. }
+            | PlanError::InvalidSegmentTime { .. } => false,
+        };
+        if across_fields {
+            SpecError::combination(e.field(), e.to_string())
+        } else {
+            SpecError::new(e.field(), e.to_string())
+        }
+    }
+}
+
+/// A waypoint row: `[x, y, z]` or `[x, y, z, yaw]` (m, m, m, rad).
+pub type WaypointRow = Vec<f64>;
+
+/// Planner options (section V of the seed). All optional.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerDoc {
+    /// Polynomial degree, odd, 3–11. Default 5 (minimum jerk); 7 is minimum snap.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<schema::Degree>, inline)]
+    pub degree: Option<usize>,
+    /// `smooth` (default): derivatives up to degree−1 continuous at interior waypoints.
+    /// `stop`: the vehicle comes to rest at every waypoint.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub continuity: Option<ContinuityDoc>,
+    /// How segment times are chosen. Default `log` (eq. 28); `explicit` when
+    /// `segment_times` is given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_allocation: Option<TimeAllocationDoc>,
+    /// k_t of eq. (28) (m/s near zero distance). Default 0.6.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
+    pub k_t: Option<f64>,
+    /// Speed for `constant_speed` (m/s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
+    pub speed_mps: Option<f64>,
+    /// Durations of the input segments (s), each in (0, 3600], one per pair of consecutive
+    /// waypoints.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Vec<schema::SegmentTime>>, inline)]
+    pub segment_times: Option<Vec<f64>>,
+    /// Factor on every segment time. Default 1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
+    pub time_scale: Option<f64>,
+    /// Remove interior points that are equally spaced on a line (the seed's clean-up).
+    /// Default true.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub remove_redundant: Option<bool>,
+    /// When set (0–1], stretch the plan just enough that its peak thrust stays within
+    /// this fraction of the vehicle's maximum.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 1.0)]
+    pub thrust_margin: Option<f64>,
+}
+
+/// Continuity at interior waypoints.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ContinuityDoc {
+    /// Derivatives 1..2k−2 continuous.
+    Smooth,
+    /// Derivatives 1..k−1 zero at every waypoint.
+    Stop,
+}
+
+/// Time-allocation rule.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TimeAllocationDoc {
+    /// Eq. (28): t = ln(d + 1)/k_t.
+    Log,
+    /// t = d / speed_mps.
+    ConstantSpeed,
+    /// `segment_times` as given.
+    Explicit,
+}
+
+/// Vehicle selection and overrides. All optional; the preset supplies the rest.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleDoc {
+    /// `crazyflie` (default, the seed's "+" model) or `crazyflie-x` (RotorPy's parameters).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<schema::Preset>, inline)]
+    pub preset: Option<String>,
+    /// Rotor layout, `plus` or `x`; default the preset's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub layout: Option<LayoutDoc>,
+    /// Mass (kg), at most 1000.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
+    pub mass_kg: Option<f64>,
+    /// Principal inertia [Ixx, Iyy, Izz] (kg·m²), each at most 1000.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Inertia; 3]>, inline, min_items = 3, max_items = 3)]
+    pub inertia: Option<[f64; 3]>,
+    /// Arm length (m), at most 10.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 10.0)]
+    pub arm_length_m: Option<f64>,
+    /// Thrust coefficient (N/(rad/s)²).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0)]
+    pub k_f: Option<f64>,
+    /// Yaw-moment coefficient (N·m/(rad/s)²).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0)]
+    pub k_m: Option<f64>,
+    /// Lowest rotor speed (rad/s), 0–100 000 and below `rotor_speed_max`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 100000.0)]
+    pub rotor_speed_min: Option<f64>,
+    /// Highest rotor speed (rad/s), at most 100 000.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 100000.0)]
+    pub rotor_speed_max: Option<f64>,
+    /// Gravity (m/s²), at most 100.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
+    pub gravity: Option<f64>,
+    /// Model first-order motor lag.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub motor_lag: Option<bool>,
+    /// Motor time constant (s), at most 10; implies `motor_lag` unless it is false.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 10.0)]
+    pub motor_time_constant_s: Option<f64>,
+    /// Model rotor drag.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotor_drag: Option<bool>,
+    /// In-plane rotor drag coefficient.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0)]
+    pub k_d: Option<f64>,
+    /// Axial rotor drag coefficient.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0)]
+    pub k_z: Option<f64>,
+}
+
+/// Rotor layout.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LayoutDoc {
+    /// Rotors on ±x and ±y (seed eq. 4).
+    Plus,
+    /// Rotors at 45°.
+    X,
+}
+
+/// Controller gains and options (section IV). All optional.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerDoc {
+    /// K_p diagonal (1/s²). Default [10, 10, 15]. Each 0–10 000.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Gain; 3]>, inline, min_items = 3, max_items = 3)]
+    pub kp: Option<[f64; 3]>,
+    /// K_d diagonal (1/s). Default 0.7·K_p (eq. 24), also when only `kp` is given. Each 0–10 000.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Gain; 3]>, inline, min_items = 3, max_items = 3)]
+    pub kd: Option<[f64; 3]>,
+    /// K_R diagonal (1/s²). Default [180, 180, 180]. Each 0–100 000.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::AttitudeGain; 3]>, inline, min_items = 3, max_items = 3)]
+    pub kr: Option<[f64; 3]>,
+    /// K_ω diagonal (1/s). Default [10, 10, 10]. Each 0–10 000.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Gain; 3]>, inline, min_items = 3, max_items = 3)]
+    pub kw: Option<[f64; 3]>,
+    /// Factor on mg, eq. (27). Default 1.0 (the seed's hardware used 1.12).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 10.0)]
+    pub gravity_factor: Option<f64>,
+    /// Add ω × Iω to u2. Default false.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gyroscopic: Option<bool>,
+    /// Flatness feed-forward of body rates and angular acceleration. Default false.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub feedforward: Option<bool>,
+}
+
+/// Simulation options. All optional.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SimDoc {
+    /// RK4 physics rate (Hz). Default 1000.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 50.0, maximum = 20000.0)]
+    pub physics_rate_hz: Option<f64>,
+    /// Controller rate (Hz); the physics rate must be a whole multiple. Default 500.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 10.0, maximum = 20000.0)]
+    pub control_rate_hz: Option<f64>,
+    /// Telemetry recording rate (Hz); the physics rate must be a whole multiple; 0 records
+    /// only the first and last frame. Default 100.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1000.0)]
+    pub telemetry_rate_hz: Option<f64>,
+    /// Time simulated after the trajectory ends, holding the last point (s). Default 2.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 600.0)]
+    pub settle_time_s: Option<f64>,
+    /// Simulated-time budget (s); a flight that needs more ends with `timeout`. At most the
+    /// service's `QUADFLIGHT_MAX_SIM_TIME_S` (default 600, the maximum stated here).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
+    pub max_time_s: Option<f64>,
+    /// Pacing against wall-clock time (service only): 0 as fast as possible (default),
+    /// 1 real time, 2 twice as fast. 0, or from 0.01 to 1000.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<schema::RealtimeFactor>, inline)]
+    pub realtime_factor: Option<f64>,
+    /// World box; a flight that leaves it ends with `left_bounds`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bounds: Option<BoundsDoc>,
+    /// Speed above which the flight is diverged (m/s). Default 20.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
+    pub max_speed_mps: Option<f64>,
+    /// Body rate above which the flight is diverged (rad/s). Default 100.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 10000.0)]
+    pub max_body_rate_radps: Option<f64>,
+    /// Measurement noise on the state the controller sees.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise: Option<NoiseDoc>,
+    /// Initial state; default at rest at the first waypoint, hovering.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub initial_state: Option<InitialStateDoc>,
+}
+
+/// World box; any bound may be null (open). `floor` and `ceiling` are shorthands for
+/// the z bounds.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BoundsDoc {
+    /// Lower corner [x, y, z] (m), entries may be null.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::OptionalCoordinate; 3]>, inline, min_items = 3, max_items = 3)]
+    pub min: Option<[Option<f64>; 3]>,
+    /// Upper corner [x, y, z] (m), entries may be null; each above the lower corner's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::OptionalCoordinate; 3]>, inline, min_items = 3, max_items = 3)]
+    pub max: Option<[Option<f64>; 3]>,
+    /// Lowest allowed z (m).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = -10000.0, maximum = 10000.0)]
+    pub floor: Option<f64>,
+    /// Highest allowed z (m); above `floor`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = -10000.0, maximum = 10000.0)]
+    pub ceiling: Option<f64>,
+}
+
+/// Gaussian measurement noise (standard deviations) and its seed.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseDoc {
+    /// Position noise (m).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 10.0)]
+    pub position_std_m: Option<f64>,
+    /// Velocity noise (m/s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 10.0)]
+    pub velocity_std_mps: Option<f64>,
+    /// Attitude noise (rad).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1.0)]
+    pub attitude_std_rad: Option<f64>,
+    /// Body-rate noise (rad/s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 10.0)]
+    pub rate_std_radps: Option<f64>,
+    /// Seed, any unsigned 64-bit integer; default 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(format = "uint64", minimum = 0, maximum = 18446744073709551615u64)]
+    pub seed: Option<u64>,
+}
+
+/// Initial state overrides.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct InitialStateDoc {
+    /// Position (m); default the first waypoint.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Coordinate; 3]>, inline, min_items = 3, max_items = 3)]
+    pub position: Option<[f64; 3]>,
+    /// Velocity (m/s), each component within ±100; default zero.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Velocity; 3]>, inline, min_items = 3, max_items = 3)]
+    pub velocity: Option<[f64; 3]>,
+    /// Yaw (rad); default the first waypoint's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = -1000.0, maximum = 1000.0)]
+    pub yaw: Option<f64>,
+}
+
+/// The document for planning only: waypoints, planner options, and the vehicle whose
+/// thrust limit the feasibility check uses.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "waypoints": [[0, 0, 0], [2, 0, 0], [2, 2, 0], [2, 2, 2]],
+    "planner": {"degree": 5, "k_t": 0.6}
+}))]
+pub struct PlanDocument {
+    /// Waypoints as `[x, y, z]` or `[x, y, z, yaw]` rows (m, rad), at least two distinct
+    /// ones; at most the service's `QUADFLIGHT_MAX_WAYPOINTS` (default 10 000, the maximum
+    /// stated here).
+    #[schema(value_type = Vec<schema::WaypointRow>, min_items = 2, max_items = 10000)]
+    pub waypoints: Vec<WaypointRow>,
+    /// Planner options.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub planner: Option<PlannerDoc>,
+    /// Vehicle for the feasibility check.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vehicle: Option<VehicleDoc>,
+}
+
+/// The flight document: what to fly and how. Give `waypoints` or a stored plan's
+/// `plan_id` (service only), not both.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "waypoints": [[0, 0, 0], [2, 0, 0], [2, 2, 0, 1.57]],
+    "sim": {"settle_time_s": 1}
+}))]
+pub struct FlightDocument {
+    /// Waypoints as `[x, y, z]` or `[x, y, z, yaw]` rows (m, rad), at least two distinct
+    /// ones; at most the service's `QUADFLIGHT_MAX_WAYPOINTS` (default 10 000, the maximum
+    /// stated here). Required unless `plan_id` is given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Vec<schema::WaypointRow>>, min_items = 2, max_items = 10000)]
+    pub waypoints: Option<Vec<WaypointRow>>,
+    /// Id of a plan created with `POST /v1/plans`; its waypoints and planner options are used.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plan_id: Option<String>,
+    /// Planner options.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub planner: Option<PlannerDoc>,
+    /// Vehicle preset and overrides.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vehicle: Option<VehicleDoc>,
+    /// Controller gains and options.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller: Option<ControllerDoc>,
+    /// Simulation options.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sim: Option<SimDoc>,
+}
+
+/// Everything the numerical core needs for a flight, validated.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlightSpec {
+    /// Input waypoints (before clean-up).
+    pub waypoints: Vec<Waypoint>,
+    /// Planner options.
+    pub planner: PlannerOptions,
+    /// Vehicle.
+    pub vehicle: VehicleParams,
+    /// Controller gains.
+    pub gains: Gains,
+    /// Simulation settings.
+    pub sim: SimSettings,
+}
+
+/// Validated simulation settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimSettings {
+    /// Physics step (s).
+    pub physics_dt: f64,
+    /// Physics steps per control update.
+    pub control_every: u32,
+    /// Physics steps per telemetry frame; 0 for first and last only.
+    pub telemetry_every: u32,
+    /// Settle time after the trajectory (s).
+    pub settle_time_s: f64,
+    /// Simulated-time budget (s).
+    pub max_time_s: Option<f64>,
+    /// Wall-clock pacing factor (0 = unpaced). The engine ignores it; the service paces.
+    pub realtime_factor: f64,
+    /// Divergence thresholds.
+    pub limits: Limits,
+    /// World box.
+    pub bounds: Option<Bounds>,
+    /// Sensor noise.
+    pub noise: Option<NoiseSpec>,
+    /// Initial position override (m).
+    pub initial_position: Option<Vec3>,
+    /// Initial velocity (m/s).
+    pub initial_velocity: Vec3,
+    /// Initial yaw override (rad).
+    pub initial_yaw: Option<f64>,
+}
+
+impl Default for SimSettings {
+    fn default() -> Self {
+        SimSettings {
+            physics_dt: 1e-3,
+            control_every: 2,
+            telemetry_every: 10,
+            settle_time_s: 2.0,
+            max_time_s: None,
+            realtime_factor: 0.0,
+            limits: Limits::default(),
+            bounds: None,
+            noise: None,
+            initial_position: None,
+            initial_velocity: Vec3::zeros(),
+            initial_yaw: None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,144 @@
+//! Schemas of bounded values for the OpenAPI document. Each type here stands for one kind
+//! of value in a field's `value_type`, with the bounds that [`super::validate`] enforces
+//! (the ranges are the defaults of [`super::Caps`] where a cap applies; `tests/http_api.rs`
+//! checks that the document and the server agree).
+
+use super::validate::{MAX_YAW_RAD, MIN_REALTIME_FACTOR};
+use crate::model::VehicleParams;
+use utoipa::openapi::schema::{
+    ArrayBuilder, ArrayItems, ObjectBuilder, OneOfBuilder, Schema, SchemaType, Type,
+};
+use utoipa::openapi::{KnownFormat, RefOr, SchemaFormat};
+
+/// Largest absolute coordinate, the default of [`super::Caps::max_coordinate_m`] (m).
+const MAX_COORDINATE_M: f64 = 10_000.0;
+
+/// A double in `[lo, hi]`, or in `(lo, hi]` when `lo_open`.
+fn number(lo: f64, hi: f64, lo_open: bool) -> ObjectBuilder {
+    let b = ObjectBuilder::new()
+        .schema_type(Type::Number)
+        .format(Some(SchemaFormat::KnownFormat(KnownFormat::Double)))
+        .maximum(Some(hi));
+    if lo_open {
+        b.exclusive_minimum(Some(lo))
+    } else {
+        b.minimum(Some(lo))
+    }
+}
+
+macro_rules! schema_type {
+    ($(#[doc = $doc:literal])* $name:ident = $schema:expr) => {
+        $(#[doc = $doc])*
+        pub(super) struct $name;
+        impl utoipa::PartialSchema for $name {
+            fn schema() -> RefOr<Schema> {
+                $schema.into()
+            }
+        }
+        impl utoipa::ToSchema for $name {}
+    };
+}
+
+schema_type!(
+    /// A coordinate (m).
+    Coordinate = number(-MAX_COORDINATE_M, MAX_COORDINATE_M, false).build()
+);
+schema_type!(
+    /// A coordinate (m), or null for an open bound.
+    OptionalCoordinate = number(-MAX_COORDINATE_M, MAX_COORDINATE_M, false)
+        .schema_type(SchemaType::from_iter([Type::Number, Type::Null]))
+        .build()
+);
+schema_type!(
+    /// An initial velocity component (m/s).
+    Velocity = number(-100.0, 100.0, false).build()
+);
+schema_type!(
+    /// A position, velocity or rate gain.
+    Gain = number(0.0, 1e4, false).build()
+);
+schema_type!(
+    /// An attitude gain.
+    AttitudeGain = number(0.0, 1e5, false).build()
+);
+schema_type!(
+    /// A principal moment of inertia (kg·m²).
+    Inertia = number(0.0, 1e3, true).build()
+);
+schema_type!(
+    /// A segment duration (s).
+    SegmentTime = number(0.0, 3600.0, true).build()
+);
+schema_type!(
+    /// 0 (unpaced), or a pacing factor.
+    RealtimeFactor = Schema::OneOf(
+        OneOfBuilder::new()
+        .item(
+            ObjectBuilder::new()
+                .schema_type(Type::Number)
+                .enum_values(Some([0])),
+        )
+        .item(number(MIN_REALTIME_FACTOR, 1000.0, false))
+        .build()
+    )
+);
+schema_type!(
+    /// An odd polynomial degree.
+    Degree = ObjectBuilder::new()
+        .schema_type(Type::Integer)
+        .enum_values(Some([3, 5, 7, 9, 11]))
+        .build()
+);
+schema_type!(
+    /// A vehicle preset.
+    Preset = ObjectBuilder::new()
+        .schema_type(Type::String)
+        .enum_values(Some(VehicleParams::PRESETS))
+        .build()
+);
+
+/// `[x, y, z, yaw]` in a plan (m, rad).
+pub(crate) struct Vector4;
+impl utoipa::PartialSchema for Vector4 {
+    fn schema() -> RefOr<Schema> {
+        ArrayBuilder::new()
+            .items(
+                ObjectBuilder::new()
+                    .schema_type(Type::Number)
+                    .format(Some(SchemaFormat::KnownFormat(KnownFormat::Double))),
+            )
+            .min_items(Some(4))
+            .max_items(Some(4))
+            .build()
+            .into()
+    }
+}
+impl utoipa::ToSchema for Vector4 {}
+
+/// `[x, y, z]` or `[x, y, z, yaw]`.
+pub(super) struct WaypointRow;
+impl utoipa::PartialSchema for WaypointRow {
+    fn schema() -> RefOr<Schema> {
+        let c = MAX_COORDINATE_M;
+        let axis = |d: &str| number(-c, c, false).description(Some(d)).build();
+        ArrayBuilder::new()
+            .description(Some(
+                "A waypoint: `[x, y, z]` or `[x, y, z, yaw]`, coordinates in metres \
+                 (world frame, z up), yaw in radians.",
+            ))
+            .prefix_items([
+                axis("x (m)"),
+                axis("y (m)"),
+                axis("z (m)"),
+                number(-MAX_YAW_RAD, MAX_YAW_RAD, false)
+                    .description(Some("yaw (rad); default 0"))
+                    .build(),
+            ])
+            .items(ArrayItems::False)
+            .min_items(Some(3))
+            .max_items(Some(4))
+            .build()
+            .into()
+    }
+}
+impl utoipa::ToSchema for WaypointRow {}
