@@ -8,6 +8,7 @@
 
 mod doc;
 pub mod foxglove;
+mod metrics;
 mod report;
 mod runner;
 mod telemetry;

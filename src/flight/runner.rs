@@ -2,16 +2,18 @@
 //! emitting frames and accumulating the report's metrics.
 
 use super::doc::{FlightSpec, SpecError};
+use super::metrics::{Metrics, collective_thrust};
 use super::report::FlightReport;
 use super::telemetry::{Desired, Frame, TelemetrySink};
 use crate::control::{Controller, Reference};
 use crate::math::lanes::{Lanes, Scalar};
-use crate::math::{Vec3, euler_rpy};
+use crate::math::{Vec3, Vec4, euler_rpy};
 use crate::model::State;
 use crate::planner::{
-    FlatOutput, KinematicsCursor, Plan, PlannerOptions, ThrustLimit, Waypoint, plan,
+    FlatOutput, KinematicsCursor, PiecewisePolynomial as Trajectory, Plan, PlannerOptions,
+    ThrustLimit, Waypoint, plan,
 };
-use crate::sim::{Divergence, Dynamics, Outcome, Sensor, check, squares};
+use crate::sim::{Dynamics, Outcome, Sensor, check, squares};
 use std::ops::ControlFlow;
 
 /// The thrust limit of a vehicle for the planner's feasibility check.
@@ -121,6 +123,133 @@ pub(crate) fn fly_portable(
     fly_impl::<Scalar>(spec, plan, sink)
 }
 
+/// The rotor command of one control update, held for the physics steps until the next.
+#[derive(Clone, Copy)]
+struct RotorCommand {
+    /// Clamped rotor speeds (rad/s).
+    speeds: Vec4,
+    /// The seed model's drive `[u2/I, u1/m]` of those speeds (eqs. 5–8).
+    drive: [f64; 4],
+    /// Whether the mixer or the rotor limits changed what the controller asked for.
+    saturated: bool,
+}
+
+/// The reference r_T(t) and its derivatives, read from the trajectory. Without the
+/// flatness feed-forward, jerk and snap are not needed, and a cursor that evaluates
+/// position to acceleration only is cheaper.
+struct ReferenceSource<L: Lanes> {
+    needs_snap: bool,
+    segment: usize,
+    kinematics: KinematicsCursor<L>,
+}
+
+impl<L: Lanes> ReferenceSource<L> {
+    #[inline(always)]
+    fn at(&mut self, traj: &Trajectory, t: f64) -> Reference {
+        reference(&if self.needs_snap {
+            traj.eval_from(t, &mut self.segment)
+        } else {
+            let o = self.kinematics.eval(traj, t);
+            self.segment = self.kinematics.segment();
+            o
+        })
+    }
+
+    /// Every derivative, for the last frame.
+    fn full_at(&mut self, traj: &Trajectory, t: f64) -> Reference {
+        reference(&traj.eval_from(t, &mut self.segment))
+    }
+}
+
+/// Controller eqs. (9)–(22) on the measured state, the mixer, and the rotor limits.
+#[inline(always)]
+fn control<L: Lanes>(
+    controller: &Controller,
+    dynamics: &Dynamics,
+    measured: &State,
+    r: &Reference,
+) -> RotorCommand {
+    let c = controller.update(measured, r);
+    let (speeds, n) = dynamics.clamp_command(&c.mix.rotor_speeds);
+    // Unsaturated, the rotors produce exactly the commanded wrench (A·A⁻¹ = I), so the
+    // drive is taken from the wrench and the mixer's square roots stay off the chain from
+    // one step to the next; otherwise from ω² of the clamped rotors (the mixer's F/k_f,
+    // or the square of a speed the limits changed).
+    let drive = if c.mix.clamped == 0 && n == 0 {
+        dynamics.drive_of_wrench(c.thrust, &c.moment)
+    } else {
+        let sq = if n == 0 {
+            c.mix.rotor_speeds_sq.into()
+        } else {
+            squares(&speeds)
+        };
+        dynamics.drive_of_squares::<L>(&sq)
+    };
+    RotorCommand {
+        speeds,
+        drive,
+        saturated: c.mix.clamped > 0 || n > 0,
+    }
+}
+
+/// A countdown of physics steps to an event that comes every `every` steps, starting
+/// with the first: cheaper than a division at every step.
+struct Every {
+    every: u64,
+    left: u64,
+}
+
+impl Every {
+    fn new(every: u64) -> Self {
+        Every { every, left: 0 }
+    }
+
+    /// Whether the event is due at this step; counts the step.
+    #[inline(always)]
+    fn tick(&mut self) -> bool {
+        let due = self.left == 0;
+        if due {
+            self.left = self.every;
+        }
+        self.left -= 1;
+        due
+    }
+}
+
+/// The frames sent to the sink.
+struct Recorder<'a> {
+    sink: &'a mut dyn TelemetrySink,
+    /// Every `telemetry_every` steps; with 0, only the first and last frames.
+    due: Every,
+    only_ends: bool,
+    frames: u64,
+    last_step: Option<u64>,
+}
+
+impl Recorder<'_> {
+    /// Send the frame of step `k` at `t`; `Break` when the sink stops the flight.
+    #[inline(always)]
+    fn frame(
+        &mut self,
+        k: u64,
+        t: f64,
+        state: &State,
+        dynamics: &Dynamics,
+        r: &Reference,
+        saturated: bool,
+    ) -> ControlFlow<()> {
+        let acc = dynamics.acceleration(state);
+        let thrust = collective_thrust(dynamics.params().k_f, state);
+        self.frames += 1;
+        self.last_step = Some(k);
+        self.sink
+            .frame(&frame(t, state, &acc, r, thrust, saturated))
+    }
+}
+
+/// The flight: the reference at t, the controller at control updates, RK4 on the
+/// dynamics at every physics step, then the checks and the telemetry, accumulating the
+/// report's metrics as it goes.
 #[inline(always)]
 fn fly_impl<L: Lanes>(
     spec: &FlightSpec,
@@ -135,75 +264,43 @@ fn fly_impl<L: Lanes>(
     let traj = &plan.trajectory;
     let duration = traj.duration();
     let dt = sim.physics_dt;
-    let first = plan.waypoints.first().copied().unwrap_or(Waypoint {
-        position: Vec3::zeros(),
-        yaw: 0.0,
-    });
-    let last = plan.waypoints.last().copied().unwrap_or(first);
-    let mut state = State::at_rest(
-        sim.initial_position.unwrap_or(first.position),
-        sim.initial_yaw.unwrap_or(first.yaw),
-        v.hover_rotor_speed()
-            .clamp(v.rotor_speed_min, v.rotor_speed_max),
-    );
-    state.velocity = sim.initial_velocity;
+    let mut state = initial_state(spec, plan);
     let mut sensor = sim.noise.map(Sensor::new);
 
     let wanted = duration + sim.settle_time_s;
     let budget = sim.max_time_s.unwrap_or(f64::INFINITY);
-    let end_time = wanted.min(budget);
-    let steps = (end_time / dt - 1e-9).ceil().max(0.0) as u64;
-    let control_every = u64::from(sim.control_every.max(1));
-    let tel_every = u64::from(sim.telemetry_every);
-    let cancel_every = ((0.01 / dt).round() as u64).max(1);
-
-    // waypoint closest approach, each over [t_{j-1}, t_{j+1}]
-    let n_wp = plan.waypoints.len();
-    let mut miss = vec![f64::INFINITY; n_wp];
-
-    let mut cursor = 0usize;
-    let mut kinematics = KinematicsCursor::<L>::default();
-    // jerk and snap feed only the flatness feed-forward
-    let needs_snap = spec.gains.feedforward;
-    let mut r = Reference::default();
-    let mut rotor_cmd = state.rotor_speeds;
-    let mut drive = [0.0; 4];
-    let mut saturated = false;
-    let mut outcome = Outcome::Completed;
-    let (mut err2_sum, mut err_max) = (0.0f64, 0.0f64);
-    let (mut control_steps, mut saturated_steps, mut frames) = (0u64, 0u64, 0u64);
-    let (mut dist, mut max_speed, mut min_cos_tilt, mut peak_thrust) =
-        (0.0f64, 0.0f64, 1.0f64, 0.0f64);
-    let mut t_flown_traj = 0.0;
-    let mut k = 0u64;
-    let mut last_frame_k = None;
-    // the same sum, in the same order, as Σ k_f ω²
-    let thrust_of = |s: &State| {
-        let w = &s.rotor_speeds;
-        0.0 + v.k_f * w[0] * w[0] + v.k_f * w[1] * w[1] + v.k_f * w[2] * w[2] + v.k_f * w[3] * w[3]
+    let steps = (wanted.min(budget) / dt - 1e-9).ceil().max(0.0) as u64;
+    let mut control_due = Every::new(u64::from(sim.control_every.max(1)));
+    // the sink is asked about every 10 ms of simulated time
+    let mut cancel_due = Every::new(((0.01 / dt).round() as u64).max(1));
+    let mut recorder = Recorder {
+        sink,
+        due: Every::new(u64::from(sim.telemetry_every.max(1))),
+        only_ends: sim.telemetry_every == 0,
+        frames: 0,
+        last_step: None,
     };
-    let lagged = v.motor_time_constant_s.is_some();
-    let mut thrust_now = thrust_of(&state);
+    let mut references = ReferenceSource::<L> {
+        needs_snap: spec.gains.feedforward,
+        segment: 0,
+        kinematics: KinematicsCursor::default(),
+    };
+    let mut metrics = Metrics::new(plan, &state, dt, v.k_f, v.motor_time_constant_s.is_some());
 
-    // countdowns instead of a division per step
-    let (mut to_control, mut to_cancel, mut to_frame) = (0u64, 0u64, 0u64);
-    let mut v0 = state.velocity.norm();
+    let mut r = Reference::default();
+    let mut command = RotorCommand {
+        speeds: state.rotor_speeds,
+        drive: [0.0; 4],
+        saturated: false,
+    };
+    let mut outcome = Outcome::Completed;
+    let mut k = 0u64;
     while k < steps {
         // k < 2⁵³, so the signed conversion (one instruction) is exact
         let t = k as i64 as f64 * dt;
-        let control_now = to_control == 0;
-        if control_now {
-            to_control = control_every;
-        }
-        to_control -= 1;
-        if control_now {
-            r = reference(&if needs_snap {
-                traj.eval_from(t, &mut cursor)
-            } else {
-                let o = kinematics.eval(traj, t);
-                cursor = kinematics.segment();
-                o
-            });
+        let commanded = control_due.tick();
+        if commanded {
+            r = references.at(traj, t);
             let noisy;
             let measured = match sensor.as_mut() {
                 Some(sn) => {
@@ -212,94 +309,27 @@ fn fly_impl<L: Lanes>(
                 }
                 None => &state,
             };
-            let c = controller.update(measured, &r);
-            let (clamped, n) = dynamics.clamp_command(&c.mix.rotor_speeds);
-            rotor_cmd = clamped;
-            // The seed model's drive [u2/I, u1/m] for the steps to the next update.
-            // Unsaturated, the rotors produce exactly the commanded wrench (A·A⁻¹ = I),
-            // so it is taken from the wrench and the mixer's square roots stay off the
-            // chain from one step to the next; otherwise from ω² of the clamped rotors
-            // (the mixer's F/k_f, or the square of a speed the limits changed).
-            drive = if c.mix.clamped == 0 && n == 0 {
-                dynamics.drive_of_wrench(c.thrust, &c.moment)
-            } else {
-                let sq = if n == 0 {
-                    c.mix.rotor_speeds_sq.into()
-                } else {
-                    squares(&clamped)
-                };
-                dynamics.drive_of_squares::<L>(&sq)
-            };
-            saturated = c.mix.clamped > 0 || n > 0;
-            saturated_steps += u64::from(saturated);
-            control_steps += 1;
-            let e = (state.position - r.position).norm();
-            err2_sum += e * e;
-            err_max = err_max.max(e);
-            // closest approach to the waypoints around the current segment
-            if n_wp > 0 {
-                let seg = cursor.min(n_wp.saturating_sub(2));
-                let (lo, hi) = if t >= duration {
-                    (n_wp - 1, n_wp - 1)
-                } else {
-                    (seg, seg + 1)
-                };
-                // at most two waypoints: a plain index loop, not an iterator chain
-                #[allow(clippy::needless_range_loop)]
-                for j in lo..=hi {
-                    let d = (state.position - plan.waypoints[j].position).norm();
-                    if d < miss[j] {
-                        miss[j] = d;
-                    }
-                }
-            }
+            command = control::<L>(&controller, &dynamics, measured, &r);
+            metrics.observe_control(t, &state, &r, command.saturated, references.segment, plan);
         }
-        if to_cancel == 0 {
-            to_cancel = cancel_every;
-            if sink.cancelled() {
-                outcome = Outcome::Cancelled;
-                break;
-            }
+        if cancel_due.tick() && recorder.sink.cancelled() {
+            outcome = Outcome::Cancelled;
+            break;
         }
-        to_cancel -= 1;
-        let frame_now = to_frame == 0 && (k == 0 || tel_every > 0);
-        if to_frame == 0 {
-            to_frame = tel_every.max(1);
+        let frame_due = recorder.due.tick();
+        if frame_due
+            && (k == 0 || !recorder.only_ends)
+            && recorder
+                .frame(k, t, &state, &dynamics, &r, command.saturated)
+                .is_break()
+        {
+            outcome = Outcome::Cancelled;
+            break;
         }
-        to_frame -= 1;
-        if frame_now {
-            let acc = dynamics.acceleration(&state);
-            let f = frame(t, &state, &acc, &r, thrust_of(&state), saturated);
-            frames += 1;
-            last_frame_k = Some(k);
-            if let ControlFlow::Break(()) = sink.frame(&f) {
-                outcome = Outcome::Cancelled;
-                break;
-            }
-        }
-        dynamics.step_with_drive::<L>(&mut state, &rotor_cmd, &drive, dt);
+        // eqs. (2)–(8), one RK4 step holding the command
+        dynamics.step_with_drive::<L>(&mut state, &command.speeds, &command.drive, dt);
         k += 1;
-        let v1 = state.velocity.norm();
-        // a step that made the state non-finite ends the flight (`check` below) and
-        // counts for neither distance nor time: NaN would reach the report, which JSON
-        // cannot carry
-        if t < duration && v1.is_finite() {
-            let h = dt.min(duration - t);
-            dist += 0.5 * (v0 + v1) * h;
-            t_flown_traj = (t + dt).min(duration);
-        }
-        v0 = v1;
-        max_speed = max_speed.max(v1);
-        // cos of the tilt is the z component of b3; the angle is taken once at the end
-        let q = state.attitude.coords;
-        let cos_tilt = 1.0 - 2.0 * (q.x * q.x + q.y * q.y);
-        min_cos_tilt = min_cos_tilt.min(cos_tilt);
-        // rotor speeds change at every step only with motor lag; otherwise they take
-        // the command, which changes at control updates
-        if lagged || control_now {
-            thrust_now = thrust_of(&state);
-        }
-        peak_thrust = peak_thrust.max(thrust_now);
+        metrics.observe_step(t, &state, commanded);
         if let Some(o) = check(&state, &sim.limits, sim.bounds.as_ref()) {
             outcome = o;
             break;
@@ -310,91 +340,27 @@ fn fly_impl<L: Lanes>(
         outcome = Outcome::Timeout;
     }
     // a last frame at the end time, unless the sink stopped the flight
-    if outcome != Outcome::Cancelled && state.is_finite() && last_frame_k != Some(k) {
-        r = reference(&traj.eval_from(t_end, &mut cursor));
-        let acc = dynamics.acceleration(&state);
-        let f = frame(t_end, &state, &acc, &r, thrust_of(&state), saturated);
-        frames += 1;
-        let _ = sink.frame(&f);
+    if outcome != Outcome::Cancelled && state.is_finite() && recorder.last_step != Some(k) {
+        r = references.full_at(traj, t_end);
+        let _ = recorder.frame(k, t_end, &state, &dynamics, &r, command.saturated);
     }
-
-    let final_err = (state.position - last.position).norm();
-    let miss_max = miss
-        .iter()
-        .filter(|m| m.is_finite())
-        .fold(0.0f64, |a, b| a.max(*b));
-    let all_reached = miss.iter().all(|m| m.is_finite());
-    Ok(FlightReport {
-        outcome: outcome.as_str().to_string(),
-        divergence: match outcome {
-            Outcome::Diverged(d) => Some(divergence_name(d).to_string()),
-            _ => None,
-        },
-        distance_flown_m: dist,
-        planned_distance_m: plan.planned_distance_m,
-        flight_time_s: t_flown_traj,
-        average_speed_mps: if t_flown_traj > 0.0 {
-            dist / t_flown_traj
-        } else {
-            0.0
-        },
-        position_rms_error_m: if control_steps > 0 {
-            (err2_sum / control_steps as f64).sqrt()
-        } else {
-            0.0
-        },
-        position_max_error_m: err_max,
-        waypoint_max_miss_m: if all_reached {
-            miss_max
-        } else {
-            finite_or_max(&miss, &state, plan)
-        },
-        final_position_error_m: finite(final_err),
-        saturated_fraction: if control_steps > 0 {
-            saturated_steps as f64 / control_steps as f64
-        } else {
-            0.0
-        },
-        envelope_excess_m: plan.envelope.excess_m,
-        sim_time_s: t_end,
-        trajectory_duration_s: duration,
-        physics_steps: k,
-        control_steps,
-        saturated_steps,
-        frames,
-        waypoints_kept: n_wp,
-        max_speed_mps: finite(max_speed),
-        max_tilt_deg: finite(min_cos_tilt.clamp(-1.0, 1.0).acos().to_degrees()),
-        peak_thrust_n: finite(peak_thrust),
-        planned_peak_thrust_n: plan.feasibility.peak_thrust_n,
-        plan_feasible: plan.feasibility.feasible,
-    })
+    Ok(metrics.finish(outcome, &state, plan, k, t_end, recorder.frames))
 }
 
-/// JSON cannot carry NaN or ∞; a diverged flight reports the largest finite value.
-fn finite(x: f64) -> f64 {
-    if x.is_finite() { x } else { f64::MAX }
-}
-
-/// Waypoints never approached (the flight ended before their window) count as missed by
-/// their distance from where the vehicle ended.
-fn finite_or_max(miss: &[f64], state: &State, plan: &Plan) -> f64 {
-    miss.iter()
-        .zip(&plan.waypoints)
-        .map(|(m, w)| {
-            if m.is_finite() {
-                *m
-            } else {
-                finite((state.position - w.position).norm())
-            }
-        })
-        .fold(0.0, f64::max)
-}
-
-fn divergence_name(d: Divergence) -> &'static str {
-    match d {
-        Divergence::NonFinite => "non_finite",
-        Divergence::Speed => "speed",
-        Divergence::BodyRate => "body_rate",
-    }
+/// At rest at the first waypoint (or where the spec says), rotors at hover speed.
+fn initial_state(spec: &FlightSpec, plan: &Plan) -> State {
+    let v = &spec.vehicle;
+    let sim = &spec.sim;
+    let first = plan.waypoints.first().copied().unwrap_or(Waypoint {
+        position: Vec3::zeros(),
+        yaw: 0.0,
+    });
+    let mut state = State::at_rest(
+        sim.initial_position.unwrap_or(first.position),
+        sim.initial_yaw.unwrap_or(first.yaw),
+        v.hover_rotor_speed()
+            .clamp(v.rotor_speed_min, v.rotor_speed_max),
+    );
+    state.velocity = sim.initial_velocity;
+    state
 }

@@ -1,0 +1,238 @@
+//! The report's metrics, accumulated while a flight runs and turned into a
+//! [`FlightReport`] at its end.
+//!
+//! The flight loop calls [`Metrics::observe_control`] at every control update and
+//! [`Metrics::observe_step`] after every physics step; nothing here allocates after
+//! [`Metrics::new`], so the loop stays allocation-free.
+
+use super::report::FlightReport;
+use crate::control::Reference;
+use crate::math::Vec3;
+use crate::model::State;
+use crate::planner::Plan;
+use crate::sim::{Divergence, Outcome};
+
+/// Collective rotor thrust Σ k_f ω² (N), summed in rotor order from 0 so that every
+/// caller gets the same bits.
+#[inline(always)]
+pub(super) fn collective_thrust(k_f: f64, s: &State) -> f64 {
+    let w = &s.rotor_speeds;
+    0.0 + k_f * w[0] * w[0] + k_f * w[1] * w[1] + k_f * w[2] * w[2] + k_f * w[3] * w[3]
+}
+
+/// Running sums and extremes over one flight.
+pub(super) struct Metrics {
+    /// Physics step (s).
+    dt: f64,
+    /// Planned trajectory duration (s); distance and flight time count only up to it.
+    duration: f64,
+    /// Thrust coefficient, for the collective thrust.
+    k_f: f64,
+    /// With motor lag the rotor speeds change at every step, not only at control updates.
+    lagged: bool,
+    /// Closest approach to each kept waypoint (m), ∞ until its window is reached.
+    miss: Vec<f64>,
+    /// Σ ‖r − r_T‖² over control updates (m²).
+    err2_sum: f64,
+    /// Largest ‖r − r_T‖ (m).
+    err_max: f64,
+    control_steps: u64,
+    saturated_steps: u64,
+    /// Path length flown during the trajectory (m), by the trapezoid rule on the speed.
+    distance: f64,
+    /// Speed after the previous step (m/s).
+    last_speed: f64,
+    /// Time flown of the trajectory (s).
+    flight_time: f64,
+    max_speed: f64,
+    /// Smallest z component of b₃; the tilt angle is taken once, in [`Metrics::finish`].
+    min_cos_tilt: f64,
+    /// Collective thrust of the rotors as they are now (N).
+    thrust: f64,
+    peak_thrust: f64,
+}
+
+impl Metrics {
+    /// Metrics of a flight of `plan` starting in `state`, stepped by `dt`.
+    pub(super) fn new(plan: &Plan, state: &State, dt: f64, k_f: f64, lagged: bool) -> Self {
+        Metrics {
+            dt,
+            duration: plan.trajectory.duration(),
+            k_f,
+            lagged,
+            miss: vec![f64::INFINITY; plan.waypoints.len()],
+            err2_sum: 0.0,
+            err_max: 0.0,
+            control_steps: 0,
+            saturated_steps: 0,
+            distance: 0.0,
+            last_speed: state.velocity.norm(),
+            flight_time: 0.0,
+            max_speed: 0.0,
+            min_cos_tilt: 1.0,
+            thrust: collective_thrust(k_f, state),
+            peak_thrust: 0.0,
+        }
+    }
+
+    /// A control update at `t` in `state` towards `r`, on trajectory segment `segment`.
+    #[inline(always)]
+    pub(super) fn observe_control(
+        &mut self,
+        t: f64,
+        state: &State,
+        r: &Reference,
+        saturated: bool,
+        segment: usize,
+        plan: &Plan,
+    ) {
+        self.saturated_steps += u64::from(saturated);
+        self.control_steps += 1;
+        let e = (state.position - r.position).norm();
+        self.err2_sum += e * e;
+        self.err_max = self.err_max.max(e);
+        // closest approach to the waypoints around the current segment: each waypoint is
+        // searched between its neighbours' planned times
+        let n_wp = self.miss.len();
+        if n_wp > 0 {
+            let seg = segment.min(n_wp.saturating_sub(2));
+            let (lo, hi) = if t >= self.duration {
+                (n_wp - 1, n_wp - 1)
+            } else {
+                (seg, seg + 1)
+            };
+            // at most two waypoints: a plain index loop, not an iterator chain
+            #[allow(clippy::needless_range_loop)]
+            for j in lo..=hi {
+                let d = (state.position - plan.waypoints[j].position).norm();
+                if d < self.miss[j] {
+                    self.miss[j] = d;
+                }
+            }
+        }
+    }
+
+    /// The physics step that started at `t` ended in `state`; `commanded` says whether a
+    /// control update gave the rotors a new command before it.
+    #[inline(always)]
+    pub(super) fn observe_step(&mut self, t: f64, state: &State, commanded: bool) {
+        let dt = self.dt;
+        let speed = state.velocity.norm();
+        // a step that made the state non-finite ends the flight (the flight's checks) and
+        // counts for neither distance nor time: NaN would reach the report, which JSON
+        // cannot carry
+        if t < self.duration && speed.is_finite() {
+            let h = dt.min(self.duration - t);
+            self.distance += 0.5 * (self.last_speed + speed) * h;
+            self.flight_time = (t + dt).min(self.duration);
+        }
+        self.last_speed = speed;
+        self.max_speed = self.max_speed.max(speed);
+        // cos of the tilt is the z component of b3
+        let q = state.attitude.coords;
+        let cos_tilt = 1.0 - 2.0 * (q.x * q.x + q.y * q.y);
+        self.min_cos_tilt = self.min_cos_tilt.min(cos_tilt);
+        // without motor lag the rotors take the command, which changes only at control
+        // updates
+        if self.lagged || commanded {
+            self.thrust = collective_thrust(self.k_f, state);
+        }
+        self.peak_thrust = self.peak_thrust.max(self.thrust);
+    }
+
+    /// The report of a flight of `plan` that ended with `outcome` in `state` after
+    /// `physics_steps` steps (at `sim_time_s`), having sent `frames` frames.
+    pub(super) fn finish(
+        self,
+        outcome: Outcome,
+        state: &State,
+        plan: &Plan,
+        physics_steps: u64,
+        sim_time_s: f64,
+        frames: u64,
+    ) -> FlightReport {
+        let last = plan.waypoints.last().map_or(Vec3::zeros(), |w| w.position);
+        let final_err = (state.position - last).norm();
+        let miss = &self.miss;
+        let miss_max = miss
+            .iter()
+            .filter(|m| m.is_finite())
+            .fold(0.0f64, |a, b| a.max(*b));
+        let all_reached = miss.iter().all(|m| m.is_finite());
+        let t_flown = self.flight_time;
+        let control_steps = self.control_steps;
+        FlightReport {
+            outcome: outcome.as_str().to_string(),
+            divergence: match outcome {
+                Outcome::Diverged(d) => Some(divergence_name(d).to_string()),
+                _ => None,
+            },
+            distance_flown_m: self.distance,
+            planned_distance_m: plan.planned_distance_m,
+            flight_time_s: t_flown,
+            average_speed_mps: if t_flown > 0.0 {
+                self.distance / t_flown
+            } else {
+                0.0
+            },
+            position_rms_error_m: if control_steps > 0 {
+                (self.err2_sum / control_steps as f64).sqrt()
+            } else {
+                0.0
+            },
+            position_max_error_m: self.err_max,
+            waypoint_max_miss_m: if all_reached {
+                miss_max
+            } else {
+                finite_or_max(miss, state, plan)
+            },
+            final_position_error_m: finite(final_err),
+            saturated_fraction: if control_steps > 0 {
+                self.saturated_steps as f64 / control_steps as f64
+            } else {
+                0.0
+            },
+            envelope_excess_m: plan.envelope.excess_m,
+            sim_time_s,
+            trajectory_duration_s: self.duration,
+            physics_steps,
+            control_steps,
+            saturated_steps: self.saturated_steps,
+            frames,
+            waypoints_kept: miss.len(),
+            max_speed_mps: finite(self.max_speed),
+            max_tilt_deg: finite(self.min_cos_tilt.clamp(-1.0, 1.0).acos().to_degrees()),
+            peak_thrust_n: finite(self.peak_thrust),
+            planned_peak_thrust_n: plan.feasibility.peak_thrust_n,
+            plan_feasible: plan.feasibility.feasible,
+        }
+    }
+}
+
+/// JSON cannot carry NaN or ∞; a diverged flight reports the largest finite value.
+fn finite(x: f64) -> f64 {
+    if x.is_finite() { x } else { f64::MAX }
+}
+
+/// Waypoints never approached (the flight ended before their window) count as missed by
+/// their distance from where the vehicle ended.
+fn finite_or_max(miss: &[f64], state: &State, plan: &Plan) -> f64 {
+    miss.iter()
+        .zip(&plan.waypoints)
+        .map(|(m, w)| {
+            if m.is_finite() {
+                *m
+            } else {
+                finite((state.position - w.position).norm())
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+fn divergence_name(d: Divergence) -> &'static str {
+    match d {
+        Divergence::NonFinite => "non_finite",
+        Divergence::Speed => "speed",
+        Divergence::BodyRate => "body_rate",
+    }
+}
