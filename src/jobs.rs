@@ -12,7 +12,7 @@
 //! the store or for an async thread to pass it work. At most `workers` simulations run at
 //! once.
 
-use crate::flight::{FlightReport, FlightSpec, Frame, TelemetrySink, fly};
+use crate::flight::{FlightReport, FlightSpec, Frame, Outcome, TelemetrySink, fly};
 use crate::planner::Plan;
 use crate::store::{Finish, FlightStatus, RunStore, StoreError};
 use std::collections::HashMap;
@@ -657,7 +657,7 @@ impl Worker {
                     .sim_micros
                     .fetch_add((report.sim_time_s * 1e6) as u64, Ordering::Relaxed);
                 self.stats.flown.fetch_add(1, Ordering::Relaxed);
-                Some(if report.outcome == "cancelled" {
+                Some(if report.outcome == Outcome::Cancelled {
                     Finish::Cancelled {
                         report: Some(value),
                         telemetry: Some(telemetry),
@@ -754,7 +754,7 @@ impl Worker {
         }));
         match result {
             Ok(Ok(report)) => {
-                if abort.load(Ordering::SeqCst) && report.outcome == "cancelled" {
+                if abort.load(Ordering::SeqCst) && report.outcome == Outcome::Cancelled {
                     Ran::Aborted
                 } else {
                     let telemetry = live.encode();

@@ -140,7 +140,7 @@ fn write_telemetry(
 
 fn table(r: &FlightReport) -> String {
     let rows: [(&str, String); 12] = [
-        ("outcome", r.outcome.clone()),
+        ("outcome", r.outcome.as_str().to_string()),
         ("distance flown [m]", format!("{:.4}", r.distance_flown_m)),
         (
             "planned distance [m]",

@@ -5,12 +5,12 @@
 //! [`Metrics::observe_step`] after every physics step; nothing here allocates after
 //! [`Metrics::new`], so the loop stays allocation-free.
 
-use super::report::FlightReport;
+use super::report::{FlightReport, Outcome};
 use crate::control::Reference;
 use crate::math::Vec3;
 use crate::model::State;
 use crate::planner::Plan;
-use crate::sim::{Divergence, Outcome};
+use crate::sim;
 
 /// Collective rotor thrust Σ k_f ω² (N), summed in rotor order from 0 so that every
 /// caller gets the same bits.
@@ -144,7 +144,7 @@ impl Metrics {
     /// `physics_steps` steps (at `sim_time_s`), having sent `frames` frames.
     pub(super) fn finish(
         self,
-        outcome: Outcome,
+        outcome: sim::Outcome,
         state: &State,
         plan: &Plan,
         physics_steps: u64,
@@ -159,14 +159,12 @@ impl Metrics {
             .filter(|m| m.is_finite())
             .fold(0.0f64, |a, b| a.max(*b));
         let all_reached = miss.iter().all(|m| m.is_finite());
+        let (outcome, divergence) = Outcome::of(outcome);
         let t_flown = self.flight_time;
         let control_steps = self.control_steps;
         FlightReport {
-            outcome: outcome.as_str().to_string(),
-            divergence: match outcome {
-                Outcome::Diverged(d) => Some(divergence_name(d).to_string()),
-                _ => None,
-            },
+            outcome,
+            divergence,
             distance_flown_m: self.distance,
             planned_distance_m: plan.planned_distance_m,
             flight_time_s: t_flown,
@@ -227,12 +225,4 @@ fn finite_or_max(miss: &[f64], state: &State, plan: &Plan) -> f64 {
             }
         })
         .fold(0.0, f64::max)
-}
-
-fn divergence_name(d: Divergence) -> &'static str {
-    match d {
-        Divergence::NonFinite => "non_finite",
-        Divergence::Speed => "speed",
-        Divergence::BodyRate => "body_rate",
-    }
 }

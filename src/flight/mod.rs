@@ -20,7 +20,8 @@ pub use doc::{
     parse_waypoint_text, waypoints_from_rows,
 };
 pub use report::{
-    COEFFICIENT_CONVENTION, EnvelopeView, FeasibilityView, FlightReport, PlanView, RemovedWaypoint,
+    COEFFICIENT_CONVENTION, Divergence, EnvelopeView, FeasibilityView, FlightReport, Outcome,
+    PlanView, RemovedWaypoint,
 };
 pub use runner::{fly, plan_flight, plan_waypoints, thrust_limit};
 pub use telemetry::{

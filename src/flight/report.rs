@@ -1,6 +1,7 @@
 //! Serializable views of a plan and of a flight's result.
 
 use crate::planner::{Continuity, Plan, Removal};
+use crate::sim;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -169,14 +170,80 @@ impl PlanView {
     }
 }
 
+/// How a flight ended: [`sim::Outcome`] at the boundary, serialised as its lower-case
+/// name. The cause of a divergence is the report's own `divergence` field, so that the
+/// JSON keeps one plain string per field.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// The trajectory and the settle time were flown.
+    Completed,
+    /// The state left the physically plausible region; see [`FlightReport::divergence`].
+    Diverged,
+    /// The vehicle left the world box.
+    LeftBounds,
+    /// The simulated-time budget ran out first.
+    Timeout,
+    /// The caller stopped the flight.
+    Cancelled,
+}
+
+/// Which plausibility limit a diverged flight crossed ([`sim::Divergence`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Divergence {
+    /// A state component became NaN or infinite.
+    NonFinite,
+    /// The speed exceeded its limit.
+    Speed,
+    /// The body rate exceeded its limit.
+    BodyRate,
+}
+
+impl Outcome {
+    /// The report's outcome and, for a divergence, its cause.
+    pub fn of(o: sim::Outcome) -> (Outcome, Option<Divergence>) {
+        match o {
+            sim::Outcome::Completed => (Outcome::Completed, None),
+            sim::Outcome::Diverged(d) => (Outcome::Diverged, Some(d.into())),
+            sim::Outcome::LeftBounds => (Outcome::LeftBounds, None),
+            sim::Outcome::Timeout => (Outcome::Timeout, None),
+            sim::Outcome::Cancelled => (Outcome::Cancelled, None),
+        }
+    }
+
+    /// The name it is serialised as, the same as [`sim::Outcome::as_str`].
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Outcome::Completed => "completed",
+            Outcome::Diverged => "diverged",
+            Outcome::LeftBounds => "left_bounds",
+            Outcome::Timeout => "timeout",
+            Outcome::Cancelled => "cancelled",
+        }
+    }
+}
+
+impl From<sim::Divergence> for Divergence {
+    fn from(d: sim::Divergence) -> Self {
+        match d {
+            sim::Divergence::NonFinite => Divergence::NonFinite,
+            sim::Divergence::Speed => Divergence::Speed,
+            sim::Divergence::BodyRate => Divergence::BodyRate,
+        }
+    }
+}
+
 /// The result of a flight: the seed's Table I and more.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct FlightReport {
     /// `completed`, `diverged`, `left_bounds`, `timeout` or `cancelled`.
-    pub outcome: String,
+    #[schema(value_type = String)]
+    pub outcome: Outcome,
     /// For `diverged`: `non_finite`, `speed` or `body_rate`.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub divergence: Option<String>,
+    #[schema(value_type = Option<String>)]
+    pub divergence: Option<Divergence>,
     /// Path length flown during the trajectory, `[0, flight_time_s]` (m). Table I "Distance".
     pub distance_flown_m: f64,
     /// Arc length of the plan (m). Table I "Planned distance".

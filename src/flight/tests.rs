@@ -26,7 +26,7 @@ fn square() -> serde_json::Value {
 #[test]
 fn square_climb_tracks_within_centimetres() {
     let (r, frames) = run(square());
-    assert_eq!(r.outcome, "completed");
+    assert_eq!(r.outcome, Outcome::Completed);
     assert!(
         r.position_rms_error_m < 0.03,
         "rms {}",
@@ -91,7 +91,7 @@ fn grid_samples_are_cleaned_and_flown() {
     }
     let (r, _) = run(serde_json::json!({ "waypoints": wps }));
     assert_eq!(r.waypoints_kept, 4, "start, two corners, end");
-    assert_eq!(r.outcome, "completed");
+    assert_eq!(r.outcome, Outcome::Completed);
     assert!(
         r.position_rms_error_m < 0.03,
         "rms {}",
@@ -110,7 +110,7 @@ fn short_segment_of_five_centimetres() {
     let (r, _) = run(serde_json::json!({
         "waypoints": [[0,0,1],[1,0,1],[1.05,0,1],[1.05,1,1]]
     }));
-    assert_eq!(r.outcome, "completed");
+    assert_eq!(r.outcome, Outcome::Completed);
     assert!(
         r.position_max_error_m < 0.08,
         "max {}",
@@ -154,13 +154,13 @@ fn crazyflie_x_needs_softer_gains_than_the_seeds() {
     let mut doc = square();
     doc["vehicle"] = serde_json::json!({"preset": "crazyflie-x"});
     let (r, _) = run(doc.clone());
-    assert_eq!(r.outcome, "diverged");
+    assert_eq!(r.outcome, Outcome::Diverged);
     // softer attitude and position gains fly it
     doc["controller"] = serde_json::json!({
         "kp": [4, 4, 6], "kd": [3.5, 3.5, 5], "kr": [50, 50, 50], "kw": [9, 9, 9], "gyroscopic": true
     });
     let (r, _) = run(doc);
-    assert_eq!(r.outcome, "completed");
+    assert_eq!(r.outcome, Outcome::Completed);
     assert!(
         r.position_rms_error_m < 0.1,
         "rms {}",
@@ -175,7 +175,7 @@ fn crazyflie_x_needs_softer_gains_than_the_seeds() {
     let mut doc = square();
     doc["vehicle"] = serde_json::json!({"preset": "crazyflie-x", "motor_lag": false});
     let (r, _) = run(doc);
-    assert_eq!(r.outcome, "completed");
+    assert_eq!(r.outcome, Outcome::Completed);
     assert!(
         r.position_rms_error_m < 0.03,
         "rms {}",
@@ -189,7 +189,7 @@ fn feedforward_does_not_hurt_tracking() {
     let mut doc = square();
     doc["controller"] = serde_json::json!({"feedforward": true, "gyroscopic": true});
     let (ff, _) = run(doc);
-    assert_eq!(ff.outcome, "completed");
+    assert_eq!(ff.outcome, Outcome::Completed);
     assert!(
         ff.position_rms_error_m <= plain.position_rms_error_m * 1.05,
         "feed-forward {} vs plain {}",
@@ -203,7 +203,7 @@ fn ceiling_ends_the_flight_left_bounds() {
     let mut doc = square();
     doc["sim"] = serde_json::json!({"bounds": {"ceiling": 1.0}});
     let (r, _) = run(doc);
-    assert_eq!(r.outcome, "left_bounds");
+    assert_eq!(r.outcome, Outcome::LeftBounds);
     assert!(r.sim_time_s < r.trajectory_duration_s);
 }
 
@@ -212,7 +212,7 @@ fn budget_ends_the_flight_timeout() {
     let mut doc = square();
     doc["sim"] = serde_json::json!({"max_time_s": 3.0});
     let (r, frames) = run(doc);
-    assert_eq!(r.outcome, "timeout");
+    assert_eq!(r.outcome, Outcome::Timeout);
     assert!((r.sim_time_s - 3.0).abs() < 1e-9);
     assert!((frames.last().expect("frames").t - 3.0).abs() < 1e-9);
 }
@@ -222,8 +222,8 @@ fn absurd_initial_speed_is_diverged_not_a_panic() {
     let mut doc = square();
     doc["sim"] = serde_json::json!({"initial_state": {"velocity": [30, 0, 0]}});
     let (r, _) = run(doc);
-    assert_eq!(r.outcome, "diverged");
-    assert_eq!(r.divergence.as_deref(), Some("speed"));
+    assert_eq!(r.outcome, Outcome::Diverged);
+    assert_eq!(r.divergence, Some(Divergence::Speed));
 }
 
 #[test]
@@ -267,11 +267,11 @@ fn the_sink_can_stop_the_flight() {
     let plan = plan_flight(&s).expect("plannable");
     let mut sink = StopAfter(25, Vec::new());
     let r = fly(&s, &plan, &mut sink).expect("flyable");
-    assert_eq!(r.outcome, "cancelled");
+    assert_eq!(r.outcome, Outcome::Cancelled);
     assert_eq!(sink.1.len(), 25);
     let mut flag = CancelFlag(0);
     let r = fly(&s, &plan, &mut flag).expect("flyable");
-    assert_eq!(r.outcome, "cancelled");
+    assert_eq!(r.outcome, Outcome::Cancelled);
     assert!((r.sim_time_s - 0.5).abs() < 0.02, "{}", r.sim_time_s);
 }
 
@@ -323,8 +323,8 @@ fn a_non_finite_divergence_reports_finite_numbers() {
             "waypoints": [[0, 0, 1], [1, 0, 1], [1, 1, 1]],
             "vehicle": vehicle,
         }));
-        assert_eq!(r.outcome, "diverged", "{vehicle}");
-        assert_eq!(r.divergence.as_deref(), Some("non_finite"));
+        assert_eq!(r.outcome, Outcome::Diverged, "{vehicle}");
+        assert_eq!(r.divergence, Some(Divergence::NonFinite));
         let v = serde_json::to_value(&r).expect("json");
         for (k, x) in v.as_object().expect("object") {
             assert!(!x.is_null(), "{vehicle}: {k} is not finite: {r:?}");
@@ -335,7 +335,7 @@ fn a_non_finite_divergence_reports_finite_numbers() {
             "the diverging step is not counted"
         );
         let back: FlightReport = serde_json::from_value(v).expect("the report reads back");
-        assert_eq!(back.outcome, "diverged");
+        assert_eq!(back.outcome, Outcome::Diverged);
     }
 }
 
@@ -449,5 +449,37 @@ fn unsaturated_mixing_drives_the_vehicle_with_the_commanded_wrench() {
             checked += 1;
         }
         assert!(checked > 300, "mostly unsaturated: {checked}");
+    }
+}
+
+#[test]
+fn outcomes_serialise_as_the_engines_names() {
+    // stored reports and clients read these strings: they are the engine's names, and a
+    // divergence's cause is a field of its own
+    use crate::sim::{self, Divergence as D};
+    let cases = [
+        (sim::Outcome::Completed, None),
+        (sim::Outcome::Diverged(D::NonFinite), Some("non_finite")),
+        (sim::Outcome::Diverged(D::Speed), Some("speed")),
+        (sim::Outcome::Diverged(D::BodyRate), Some("body_rate")),
+        (sim::Outcome::LeftBounds, None),
+        (sim::Outcome::Timeout, None),
+        (sim::Outcome::Cancelled, None),
+    ];
+    for (engine, cause) in cases {
+        let (outcome, divergence) = Outcome::of(engine);
+        assert_eq!(outcome.as_str(), engine.as_str());
+        let json = serde_json::to_value(outcome).expect("json");
+        assert_eq!(json, serde_json::json!(engine.as_str()));
+        assert_eq!(
+            serde_json::from_value::<Outcome>(json).expect("reads back"),
+            outcome
+        );
+        let cause_json = divergence.map(|d| serde_json::to_value(d).expect("json"));
+        assert_eq!(
+            cause_json,
+            cause.map(|c| serde_json::json!(c)),
+            "{engine:?}"
+        );
     }
 }
