@@ -310,9 +310,9 @@ fn gravity_factor_raises_hover_thrust_and_height() {
 
 #[test]
 fn a_non_finite_divergence_reports_finite_numbers() {
-    // absurd but valid vehicles whose state turns NaN within a few steps: the last step
-    // used to add NaN to the distance flown (and so the average speed), and over HTTP a
-    // completed flight then showed `report: null`
+    // absurd but valid vehicles whose state turns NaN within a few steps: the diverging
+    // step must not add NaN to the distance flown (and so the average speed), since JSON
+    // cannot carry NaN and the stored report would be lost
     for vehicle in [
         // Euler's gyroscopic coefficient (I_z − I_y)/I_x overflows with the first rates
         serde_json::json!({"inertia": [1e-300, 1.43e-5, 2.89e-5]}),
@@ -344,6 +344,7 @@ fn a_non_finite_divergence_reports_finite_numbers() {
 fn avx_and_portable_flights_are_bit_identical() {
     use super::runner::{fly_avx2, fly_portable};
     if !crate::math::lanes::avx_available() {
+        eprintln!("SKIPPED: this CPU has no AVX2, so there is no AVX2 flight to compare");
         return;
     }
     let docs = [

@@ -178,8 +178,8 @@ fn kd_follows_kp_and_presets_override() {
 
 #[test]
 fn realtime_factor_is_zero_or_bounded_below() {
-    // a tiny positive factor used to reach the service's pacing as t / factor seconds,
-    // which overflowed `Duration` (the flight failed with a panic) or slept for ages
+    // the service paces a flight to t / factor seconds: a tiny positive factor would
+    // overflow `Duration` (a panic) or hold a worker for years, so it is rejected
     let sim = |r: f64| SimDoc {
         realtime_factor: Some(r),
         ..SimDoc::default()
