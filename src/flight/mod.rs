@@ -11,6 +11,7 @@ pub mod crazyflie;
 mod doc;
 pub mod foxglove;
 mod json;
+mod metrics;
 mod report;
 mod runner;
 mod telemetry;
@@ -24,7 +25,8 @@ pub use doc::{
 };
 pub use json::duplicate_key;
 pub use report::{
-    COEFFICIENT_CONVENTION, EnvelopeView, FeasibilityView, FlightReport, PlanView, RemovedWaypoint,
+    COEFFICIENT_CONVENTION, Divergence, EnvelopeView, FeasibilityView, FlightReport, Outcome,
+    PlanView, RemovedWaypoint,
 };
 pub use runner::{fly, plan_flight, plan_waypoints, thrust_limit};
 pub use telemetry::{
