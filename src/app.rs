@@ -180,10 +180,10 @@ pub fn serve_blocking(args: ServeArgs) -> anyhow::Result<()> {
 /// Keep flight-sized buffers in the allocator's heap (glibc on Linux only). Every flight
 /// allocates and frees a few buffers of a few hundred kilobytes (its frames, its blob,
 /// SQLite's copy of the blob). By default glibc serves those with fresh `mmap`s, or trims
-/// them back to the system soon after they are freed, so each flight paid for its pages
-/// again: page faults and zeroing were about 8 % of the service's CPU. Measured on two
-/// cores: 8–10 % less CPU per flight with these settings, for a resident size that stays
-/// near its peak instead of shrinking between bursts. Settings the operator gave through
+/// them back to the system soon after they are freed, so each flight would pay for its
+/// pages again (page faults and zeroing). Kept in the heap, the pages are reused, for a
+/// resident size that stays near its peak instead of shrinking between bursts
+/// (`docs/PERFORMANCE.md` has the figures). Settings the operator gave through
 /// glibc's own `MALLOC_MMAP_THRESHOLD_` / `MALLOC_TRIM_THRESHOLD_` win.
 fn tune_allocator() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]

@@ -7,38 +7,58 @@
 //!
 //! ## Code map
 //!
-//! Dependencies point one way:
-//! `math → model → {sim, control, planner} → flight → {jobs, store} → http → app/main`.
+//! Dependencies point one way (a module imports only those to its left; `tests/architecture.rs`
+//! checks it on the source):
+//!
+//! `math → model → {sim, control, planner} → flight → jobs → service → http → config/app → main`,
+//! with `store` a leaf that imports nothing of the crate, which `jobs`, `service` and
+//! `http` use through its trait.
 //!
 //! | module | job |
 //! |---|---|
-//! | [`math`] | nalgebra aliases, hat/vee maps (eq. 19), angle helpers; [`math::lanes`], four-`f64` lanes with a portable and an AVX implementation for the inner loops |
-//! | [`model`] | vehicle parameters (units and source on every field), rotor geometry and the allocation matrix derived from it, the state |
-//! | [`sim`] | rigid-body and rotor dynamics (eqs. 2–8), fixed-step RK4, seeded sensor noise, the checks that end a flight |
-//! | [`control`] | the geometric controller (eqs. 9–27) and the rotor mixer |
+//! | [`math`] | nalgebra aliases, hat/vee maps (eq. 19), angle helpers; [`math::lanes`], four-`f64` lanes with a portable and a crate-private AVX2 implementation for the inner loops |
+//! | [`model`] | vehicle parameters (units and source on every field; battery and body drag optional), rotor geometry and the allocation matrix derived from it, the state |
+//! | [`sim`] | rigid-body and rotor dynamics (eqs. 2–8), fixed-step RK4, seeded sensor noise, the checks that end a flight; [`sim::battery`] (a draining 1S LiPo whose voltage caps the rotors) and [`sim::wind`] (mean wind, gusts, Dryden turbulence) |
+//! | [`control`] | the geometric controller (eqs. 9–27) and the rotor mixer; [`control::time_scaling`], a governor for a reference that waits for the vehicle |
 //! | [`planner`] | waypoint clean-up, time allocation (eq. 28), piecewise polynomials solved with a banded (block-tridiagonal) system, feasibility and envelope |
-//! | [`flight`] | the boundary: JSON documents in, validated [`flight::FlightSpec`], [`flight::fly`] with a caller-supplied telemetry sink that can cancel, [`flight::FlightReport`] out; Foxglove channels, schemas and MCAP export ([`flight::foxglove`]) |
-//! | [`jobs`] | the worker pool: a bounded queue and worker threads of their own (nice +10 on Linux) that take jobs and fly them, never on the async executor's threads; the live hub |
-//! | [`store`] | run results behind the [`store::RunStore`] trait; the embedded default is SQLite, with one writing connection and group commit on a thread of its own |
-//! | [`http`] | routes, extractors, the JSON error type, WebSocket streaming (the JSON `live` stream and the Foxglove protocol at `/foxglove`), the OpenAPI document, the embedded dashboard (`static/`) |
-//! | [`app`] | configuration, start-up, graceful shutdown (the only place `anyhow` is used) |
+//! | [`flight`] | the boundary: the JSON documents (`flight::doc`: types, schema, validation) in, a validated [`flight::FlightSpec`], [`flight::fly`] (the loop, its metrics accumulated in `flight::metrics`) with a caller-supplied telemetry sink that can cancel, [`flight::FlightReport`] with a typed [`flight::Outcome`] out; the telemetry codec, Foxglove channels and MCAP export ([`flight::foxglove`]), and the Crazyflie export ([`flight::crazyflie`]) |
+//! | [`store`] | run results behind the [`store::RunStore`] trait, with one contract test suite: SQLite (the embedded default; one writing connection, group commit on a thread of its own), PostgreSQL, and an in-memory store; [`store::connect`] picks one by URL |
+//! | [`jobs`] | the worker pool: a bounded queue and simulation threads of their own (nice +10 on Linux) that fly jobs and store their results, never on the async executor's threads; the live hub that fans frames out to streams |
+//! | [`service`] | the application logic that HTTP, the CLI and start-up recovery share: validate, resolve a `plan_id`, plan (inline or on the blocking pool), reserve a queue place, store and submit, cancel, delete, read frames and plans back, export, recover. Its [`service::ServiceError`] knows nothing of HTTP |
+//! | [`http`] | routes (one module per resource), extractors, the JSON error type and the one middleware that logs internal errors, WebSocket streaming (the JSON `live` stream and the Foxglove protocol at `/foxglove`), the OpenAPI document, the embedded dashboard (`static/`) |
+//! | [`config`] | the `serve` flags and their environment variables, every default written once, validated into a [`config::Config`] |
+//! | [`app`] | start-up (store, pool, service, recovery, listener), graceful shutdown, logging: the only place `anyhow` is used |
 //! | [`bench`] | the standard workloads behind `quadflight bench` |
+//!
+//! A flight request goes: `http::flights::create_flight` parses the body
+//! (`http::extract::ApiJson`) → [`service::Service::submit_flight`] validates and plans it
+//! (`flight::doc`, [`planner`]), takes a queue place and stores it `queued`
+//! ([`store::RunStore::insert_flight`]) → a [`jobs`] worker thread flies it
+//! ([`flight::fly`] over [`sim`] and [`control`]), streams frames through the hub to
+//! `http::live` and `http::foxglove`, and stores the report and telemetry → `GET
+//! /v1/flights/{id}` reads it back through the service.
 //!
 //! ## Invariants
 //!
 //! - The numerical core (`math`, `model`, `sim`, `control`, `planner`) is pure: no async,
-//!   no I/O, no wall clock, no global state. Time comes in as `t` and `dt`; randomness from
-//!   a seed. The same spec gives bit-identical output.
+//!   no I/O, no serde, no wall clock, no global state. Time comes in as `t` and `dt`;
+//!   randomness from a seed. The same spec gives bit-identical output.
 //! - Which CPU path runs never changes a result: [`flight::fly`] and the planner's
 //!   per-segment kernels run on AVX2 registers where the CPU has them (detected once)
 //!   and on plain arrays elsewhere. The lane code is written once against
 //!   [`math::lanes::Lanes`], whose operations are lane-wise IEEE arithmetic and exact
 //!   comparisons with nothing fused, so both give the same bits (tested op by op, on
-//!   whole flights and on plans).
+//!   whole flights and on plans). The AVX2 type cannot be named outside the crate, so
+//!   safe code cannot reach AVX2 instructions on a CPU without them.
 //! - A failed flight is an outcome (`diverged`, `left_bounds`, `timeout`, `cancelled`),
 //!   never a panic. Input that can be wrong is checked at the edge (`flight`, `http`) and
 //!   every error names its field.
-//! - Serde types live in `flight` and `http` only.
+//! - Serde types live in `flight`, `service` and `http`; the store keeps documents as
+//!   opaque JSON text.
+//! - Simulations run on the pool's threads and CPU-heavy requests on the blocking pool,
+//!   never on the async executor's threads.
+//! - Internal errors are logged once, by `http`'s error middleware; error constructors
+//!   do not log.
 
 pub mod app;
 pub mod bench;

@@ -219,7 +219,7 @@ fn modules_import_only_what_lies_below_them() {
         for f in files_of(module) {
             let text = std::fs::read_to_string(&f).expect("source file");
             for name in crate_refs(&code(&text)) {
-                let is_module = mods.iter().any(|m| *m == name);
+                let is_module = mods.contains(&name);
                 if is_module && name != *module && !ok.contains(&name.as_str()) {
                     wrong.push(format!("{} ({module}) imports {name}", f.display()));
                 }

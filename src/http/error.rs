@@ -221,6 +221,9 @@ impl IntoResponse for ApiError {
     }
 }
 
+/// Result type of handlers.
+pub type ApiResult<T> = Result<T, ApiError>;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -243,6 +246,3 @@ mod tests {
         );
     }
 }
-
-/// Result type of handlers.
-pub type ApiResult<T> = Result<T, ApiError>;

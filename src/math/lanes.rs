@@ -230,6 +230,7 @@ mod avx {
         ($name:ident, $i:expr) => {
             #[inline(always)]
             fn $name(self) -> Self {
+                // SAFETY: AVX2 is present whenever `Avx` code runs (see above).
                 Avx(unsafe { _mm256_permute4x64_pd::<{ imm($i) }>(self.0) })
             }
         };
@@ -243,56 +244,68 @@ mod avx {
     impl Lanes for Avx {
         #[inline(always)]
         fn new(a: f64, b: f64, c: f64, d: f64) -> Self {
+            // SAFETY: AVX2 is present whenever `Avx` code runs (see above).
             Avx(unsafe { _mm256_setr_pd(a, b, c, d) })
         }
         #[inline(always)]
         fn splat(x: f64) -> Self {
+            // SAFETY: AVX2 is present whenever `Avx` code runs (see above).
             Avx(unsafe { _mm256_set1_pd(x) })
         }
         #[inline(always)]
         fn to_array(self) -> [f64; 4] {
             let mut out = [0.0; 4];
+            // SAFETY: AVX2 is present whenever `Avx` code runs (see above).
             unsafe { _mm256_storeu_pd(out.as_mut_ptr(), self.0) };
             out
         }
         #[inline(always)]
         fn add(self, o: Self) -> Self {
+            // SAFETY: AVX2 is present whenever `Avx` code runs (see above).
             Avx(unsafe { _mm256_add_pd(self.0, o.0) })
         }
         #[inline(always)]
         fn sub(self, o: Self) -> Self {
+            // SAFETY: AVX2 is present whenever `Avx` code runs (see above).
             Avx(unsafe { _mm256_sub_pd(self.0, o.0) })
         }
         #[inline(always)]
         fn mul(self, o: Self) -> Self {
+            // SAFETY: AVX2 is present whenever `Avx` code runs (see above).
             Avx(unsafe { _mm256_mul_pd(self.0, o.0) })
         }
         #[inline(always)]
         fn div(self, o: Self) -> Self {
+            // SAFETY: AVX2 is present whenever `Avx` code runs (see above).
             Avx(unsafe { _mm256_div_pd(self.0, o.0) })
         }
         #[inline(always)]
         fn sqrt(self) -> Self {
+            // SAFETY: AVX2 is present whenever `Avx` code runs (see above).
             Avx(unsafe { _mm256_sqrt_pd(self.0) })
         }
         // MAXPD and MINPD return the second operand unless the comparison holds, which is
         // the definition of `Lanes::max` and `Lanes::min`.
         #[inline(always)]
         fn max(self, o: Self) -> Self {
+            // SAFETY: AVX2 is present whenever `Avx` code runs (see above).
             Avx(unsafe { _mm256_max_pd(self.0, o.0) })
         }
         #[inline(always)]
         fn min(self, o: Self) -> Self {
+            // SAFETY: AVX2 is present whenever `Avx` code runs (see above).
             Avx(unsafe { _mm256_min_pd(self.0, o.0) })
         }
         #[inline(always)]
         fn load(x: &[f64; 4]) -> Self {
+            // SAFETY: AVX2 is present whenever `Avx` code runs (see above).
             Avx(unsafe { _mm256_loadu_pd(x.as_ptr()) })
         }
         permutes!(avx_permute);
         #[inline(always)]
         fn swap_pairs(self) -> Self {
             // within each 128-bit half: cheaper than a cross-half permute
+            // SAFETY: AVX2 is present whenever `Avx` code runs (see above).
             Avx(unsafe { _mm256_permute_pd::<0b0101>(self.0) })
         }
     }

@@ -47,10 +47,8 @@
 //! velocity and acceleration (convex hull property), so the reported figures
 //! equal those of evaluating every sample.
 //!
-//! Performance (release build, one core, default x86-64 target, degree 5):
-//! about 0.2 µs per waypoint for the whole [`plan`] call, roughly flat from
-//! 1 000 to 100 000 waypoints; a fifth of it is the arc-length quadrature.
-//! The module is pure: no I/O, clocks or global state, and no allocation
+//! The cost of a plan grows linearly with its waypoints (`docs/PERFORMANCE.md` has the
+//! figures). The module is pure: no I/O, clocks or global state, and no allocation
 //! per waypoint inside loops (a plan call makes a fixed number of
 //! allocations).
 #![warn(missing_docs)]

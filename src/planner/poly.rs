@@ -226,7 +226,7 @@ impl PiecewisePolynomial {
     }
 
     /// Like [`eval_from`](Self::eval_from) but only up to acceleration: `jerk` and
-    /// `snap` are left zero. About 40 % cheaper; for controllers without feed-forward.
+    /// `snap` are left zero: cheaper, for controllers without feed-forward.
     #[inline(always)]
     pub fn eval_kinematics_from(&self, t: f64, cursor: &mut usize) -> FlatOutput {
         match self.segment_from(t, cursor) {
