@@ -329,11 +329,7 @@ mod tests {
         let ids: Vec<String> = (0..4).map(|i| format!("f{i}")).collect();
         for id in &ids {
             store
-                .insert_flight(&NewFlight {
-                    id: id.clone(),
-                    created_at: now(),
-                    request: serde_json::json!({}),
-                })
+                .insert_flight(&NewFlight::new(id.clone(), now(), serde_json::json!({})))
                 .await
                 .expect("insert");
             let doc: crate::flight::FlightDocument =

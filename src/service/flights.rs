@@ -7,7 +7,9 @@ use super::{Service, new_id};
 use crate::flight::{FlightDocument, Frame, PlanDocument, SpecError};
 use crate::jobs::{Job, decode_telemetry};
 use crate::planner::Plan;
-use crate::store::{DeleteOutcome, FlightPage, FlightRecord, FlightStatus, NewFlight};
+use crate::store::{
+    DeleteOutcome, FlightFilter, FlightPage, FlightRecord, FlightStatus, NewFlight,
+};
 use std::sync::Arc;
 use time::OffsetDateTime;
 
@@ -115,6 +117,9 @@ impl Service {
                 id,
                 created_at: OffsetDateTime::now_utc(),
                 request,
+                world_id: None,
+                name: None,
+                tags: Vec::new(),
             })
             .await?;
         reservation.send(job);
@@ -139,7 +144,10 @@ impl Service {
         limit: u32,
         cursor: Option<&str>,
     ) -> ServiceResult<FlightPage> {
-        Ok(self.store.list_flights(status, limit, cursor).await?)
+        Ok(self
+            .store
+            .list_flights(&FlightFilter::status(status), limit, cursor)
+            .await?)
     }
 
     /// Cancel a queued flight at once, or ask a running one to stop.

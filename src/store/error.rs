@@ -36,6 +36,14 @@ pub enum StoreError {
         /// The id that is taken.
         id: String,
     },
+    /// A record that a write refers to does not exist (a flight's world).
+    #[error("{kind} {id:?} does not exist")]
+    Missing {
+        /// What kind of record (`"world"`).
+        kind: &'static str,
+        /// The id that names nothing.
+        id: String,
+    },
     /// A stored value (or the database file) cannot be decoded.
     #[error("corrupt store data: {what}")]
     Corrupt {

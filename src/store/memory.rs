@@ -6,10 +6,12 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use time::OffsetDateTime;
 
+use super::idempotency::format_key_ts;
 use super::{
-    DeleteOutcome, Finish, FlightPage, FlightRecord, FlightStatus, NewFlight, PlanRecord, RunStore,
-    StoreError, UnavailableReason, blob_len, clamp_limit, decode_cursor, encode_cursor, format_ts,
-    to_utc,
+    DeleteOutcome, DeleteWorldOutcome, Finish, FlightFilter, FlightPage, FlightRecord,
+    FlightStatus, IdemOutcome, IdemRecord, InsertOutcome, NewFlight, PlanRecord, RunStore,
+    SCOPE_FLIGHTS, StoreError, UnavailableReason, WorldHeader, WorldPage, WorldRecord, blob_len,
+    clamp_limit, decode_cursor, format_ts, into_page, to_utc,
 };
 
 /// The data behind the lock.
@@ -24,6 +26,15 @@ struct Inner {
     telemetry: BTreeMap<String, Vec<u8>>,
     /// Last `seq` handed out; never decreases, so values are never reused.
     last_seq: i64,
+    /// Worlds keyed by their own insertion number, so iteration order is insertion
+    /// order.
+    worlds: BTreeMap<i64, WorldRecord>,
+    /// World id to its insertion number.
+    world_by_id: BTreeMap<String, i64>,
+    /// Last world insertion number handed out.
+    last_world_seq: i64,
+    /// Idempotency keys by (scope, key).
+    idem: BTreeMap<(String, String), IdemRecord>,
 }
 
 impl Inner {
@@ -36,6 +47,39 @@ impl Inner {
         let seq = *self.by_id.get(id)?;
         self.flights.get(&seq)
     }
+
+    /// Inserts a flight, checking what the databases' keys check.
+    fn insert_flight(&mut self, flight: &NewFlight) -> Result<FlightRecord, StoreError> {
+        if self.by_id.contains_key(&flight.id) {
+            return Err(StoreError::Duplicate {
+                kind: "flight",
+                id: flight.id.clone(),
+            });
+        }
+        if let Some(world) = &flight.world_id
+            && !self.world_by_id.contains_key(world)
+        {
+            return Err(StoreError::Missing {
+                kind: "world",
+                id: world.clone(),
+            });
+        }
+        let seq = self.last_seq + 1;
+        self.last_seq = seq;
+        let record = flight.queued(seq);
+        self.by_id.insert(flight.id.clone(), seq);
+        self.flights.insert(seq, record.clone());
+        Ok(record)
+    }
+}
+
+/// `record` with its timestamp in UTC, checking that it can be stored.
+fn idem_for_storage(record: &IdemRecord) -> Result<IdemRecord, StoreError> {
+    format_key_ts(record.created_at)?;
+    Ok(IdemRecord {
+        created_at: to_utc(record.created_at),
+        ..record.clone()
+    })
 }
 
 /// Run store kept in process memory, with the same semantics as
@@ -102,31 +146,36 @@ impl RunStore for MemoryStore {
 
     async fn insert_flight(&self, flight: &NewFlight) -> Result<FlightRecord, StoreError> {
         format_ts(flight.created_at)?;
+        self.lock()?.insert_flight(flight)
+    }
+
+    async fn insert_flight_idempotent(
+        &self,
+        flight: &NewFlight,
+        key: &str,
+        body_sha256_hex: &str,
+    ) -> Result<InsertOutcome, StoreError> {
+        format_ts(flight.created_at)?;
+        let entry = idem_for_storage(&IdemRecord {
+            scope: SCOPE_FLIGHTS.to_string(),
+            key: key.to_string(),
+            body_sha256_hex: body_sha256_hex.to_string(),
+            target_id: flight.id.clone(),
+            created_at: flight.created_at,
+        })?;
         let mut inner = self.lock()?;
-        if inner.by_id.contains_key(&flight.id) {
-            return Err(StoreError::Duplicate {
-                kind: "flight",
-                id: flight.id.clone(),
+        let slot = (entry.scope.clone(), entry.key.clone());
+        if let Some(existing) = inner.idem.get(&slot) {
+            let flight_id = existing.target_id.clone();
+            return Ok(InsertOutcome::Existing {
+                body_sha256_hex: existing.body_sha256_hex.clone(),
+                flight: inner.flight(&flight_id).cloned(),
+                flight_id,
             });
         }
-        let seq = inner.last_seq + 1;
-        inner.last_seq = seq;
-        let record = FlightRecord {
-            id: flight.id.clone(),
-            seq,
-            status: FlightStatus::Queued,
-            created_at: to_utc(flight.created_at),
-            started_at: None,
-            finished_at: None,
-            request: flight.request.clone(),
-            report: None,
-            error: None,
-            attempts: 0,
-            telemetry_bytes: None,
-        };
-        inner.by_id.insert(flight.id.clone(), seq);
-        inner.flights.insert(seq, record.clone());
-        Ok(record)
+        let record = inner.insert_flight(flight)?;
+        inner.idem.insert(slot, entry);
+        Ok(InsertOutcome::Inserted(record))
     }
 
     async fn get_flight(&self, id: &str) -> Result<Option<FlightRecord>, StoreError> {
@@ -135,7 +184,7 @@ impl RunStore for MemoryStore {
 
     async fn list_flights(
         &self,
-        status: Option<FlightStatus>,
+        filter: &FlightFilter,
         limit: u32,
         cursor: Option<&str>,
     ) -> Result<FlightPage, StoreError> {
@@ -143,24 +192,18 @@ impl RunStore for MemoryStore {
             Some(c) => decode_cursor(c)?,
             None => i64::MAX,
         };
-        let limit = clamp_limit(limit);
         let inner = self.lock()?;
-        let mut items: Vec<FlightRecord> = inner
+        let items: Vec<FlightRecord> = inner
             .flights
             .range(..before)
             .rev()
             .map(|(_, f)| f)
-            .filter(|f| status.is_none_or(|s| f.status == s))
-            .take(limit + 1)
+            .filter(|f| filter.matches(f))
+            .take(clamp_limit(limit) + 1)
             .cloned()
             .collect();
         drop(inner);
-        let next_cursor = if items.len() > limit {
-            items.truncate(limit);
-            items.last().map(|f| encode_cursor(f.seq))
-        } else {
-            None
-        };
+        let (items, next_cursor) = into_page(items, limit, |f| f.seq);
         Ok(FlightPage { items, next_cursor })
     }
 
@@ -262,5 +305,101 @@ impl RunStore for MemoryStore {
             }
         }
         Ok(counts)
+    }
+
+    async fn insert_world(&self, world: &WorldRecord) -> Result<(), StoreError> {
+        format_ts(world.created_at)?;
+        let mut inner = self.lock()?;
+        if inner.world_by_id.contains_key(&world.id) {
+            return Err(StoreError::Duplicate {
+                kind: "world",
+                id: world.id.clone(),
+            });
+        }
+        let seq = inner.last_world_seq + 1;
+        inner.last_world_seq = seq;
+        let mut stored = world.clone();
+        stored.created_at = to_utc(world.created_at);
+        inner.world_by_id.insert(world.id.clone(), seq);
+        inner.worlds.insert(seq, stored);
+        Ok(())
+    }
+
+    async fn get_world(&self, id: &str) -> Result<Option<WorldRecord>, StoreError> {
+        let inner = self.lock()?;
+        Ok(inner
+            .world_by_id
+            .get(id)
+            .and_then(|seq| inner.worlds.get(seq))
+            .cloned())
+    }
+
+    async fn list_worlds(&self, limit: u32, cursor: Option<&str>) -> Result<WorldPage, StoreError> {
+        let before = match cursor {
+            Some(c) => decode_cursor(c)?,
+            None => i64::MAX,
+        };
+        let inner = self.lock()?;
+        let rows: Vec<(i64, WorldHeader)> = inner
+            .worlds
+            .range(..before)
+            .rev()
+            .take(clamp_limit(limit) + 1)
+            .map(|(seq, w)| (*seq, WorldHeader::from(w)))
+            .collect();
+        drop(inner);
+        let (rows, next_cursor) = into_page(rows, limit, |(seq, _)| *seq);
+        Ok(WorldPage {
+            items: rows.into_iter().map(|(_, w)| w).collect(),
+            next_cursor,
+        })
+    }
+
+    async fn delete_world(&self, id: &str) -> Result<DeleteWorldOutcome, StoreError> {
+        let mut inner = self.lock()?;
+        let Some(&seq) = inner.world_by_id.get(id) else {
+            return Ok(DeleteWorldOutcome::NotFound);
+        };
+        let in_use = inner
+            .flights
+            .values()
+            .any(|f| !f.status.is_finished() && f.world_id.as_deref() == Some(id));
+        if in_use {
+            return Ok(DeleteWorldOutcome::InUse);
+        }
+        inner.worlds.remove(&seq);
+        inner.world_by_id.remove(id);
+        Ok(DeleteWorldOutcome::Deleted)
+    }
+
+    async fn idempotency_put(&self, record: &IdemRecord) -> Result<IdemOutcome, StoreError> {
+        let entry = idem_for_storage(record)?;
+        let mut inner = self.lock()?;
+        let slot = (entry.scope.clone(), entry.key.clone());
+        if let Some(existing) = inner.idem.get(&slot) {
+            return Ok(IdemOutcome::Existing(existing.clone()));
+        }
+        inner.idem.insert(slot, entry);
+        Ok(IdemOutcome::Stored)
+    }
+
+    async fn idempotency_get(
+        &self,
+        scope: &str,
+        key: &str,
+    ) -> Result<Option<IdemRecord>, StoreError> {
+        let inner = self.lock()?;
+        Ok(inner
+            .idem
+            .get(&(scope.to_string(), key.to_string()))
+            .cloned())
+    }
+
+    async fn purge_idempotency(&self, older_than: OffsetDateTime) -> Result<u64, StoreError> {
+        format_key_ts(older_than)?;
+        let mut inner = self.lock()?;
+        let before = inner.idem.len();
+        inner.idem.retain(|_, r| r.created_at >= older_than);
+        Ok((before - inner.idem.len()) as u64)
     }
 }

@@ -14,15 +14,21 @@
 //!
 //! [`connect`] picks the backend from the database URL's scheme.
 //!
+//! Besides plans and flights the store keeps worlds (obstacle maps flights refer to
+//! by id, see [`WorldRecord`]) and idempotency keys (see [`idempotency`]).
+//!
 //! Timestamps are normalised to UTC when stored; values read back compare
 //! equal (same instant, nanosecond precision) to what was written.
 
 mod error;
+mod filter;
+pub mod idempotency;
 mod memory;
 mod postgres;
 mod sqlite;
 #[cfg(test)]
 mod tests;
+mod worlds;
 
 use std::fmt;
 use std::sync::Arc;
@@ -31,12 +37,15 @@ use time::format_description::well_known::Rfc3339;
 use time::{OffsetDateTime, UtcOffset};
 
 pub use error::{CorruptCause, Report, StoreError, UnavailableReason, UrlProblem};
+pub use filter::FlightFilter;
+pub use idempotency::{IdemOutcome, IdemRecord, InsertOutcome, SCOPE_FLIGHTS, SCOPE_STUDIES};
 pub use memory::MemoryStore;
 pub use postgres::PostgresStore;
 pub use sqlite::SqliteStore;
+pub use worlds::{DeleteWorldOutcome, WorldHeader, WorldPage, WorldRecord};
 
-/// Largest page size honoured by [`RunStore::list_flights`]; larger limits are
-/// clamped to this value.
+/// Largest page size honoured by [`RunStore::list_flights`] and
+/// [`RunStore::list_worlds`]; larger limits are clamped to this value.
 pub const MAX_PAGE_LIMIT: u32 = 500;
 
 /// Lifecycle state of a flight.
@@ -138,6 +147,13 @@ pub struct FlightRecord {
     pub attempts: i64,
     /// Size in bytes of the stored telemetry blob, if any.
     pub telemetry_bytes: Option<i64>,
+    /// The stored world the flight flies in, if it names one. Kept after the flight
+    /// finishes, even once the world is deleted.
+    pub world_id: Option<String>,
+    /// An optional name given by the user.
+    pub name: Option<String>,
+    /// The user's tags, in the order given.
+    pub tags: Vec<String>,
 }
 
 /// A flight to be accepted by [`RunStore::insert_flight`].
@@ -149,6 +165,49 @@ pub struct NewFlight {
     pub created_at: OffsetDateTime,
     /// The flight request, opaque to the store.
     pub request: serde_json::Value,
+    /// A stored world the flight flies in. It must exist when the flight is inserted
+    /// ([`StoreError::Missing`] otherwise), and cannot be deleted while the flight is
+    /// queued or running.
+    pub world_id: Option<String>,
+    /// An optional name (listings can filter by it, exactly).
+    pub name: Option<String>,
+    /// Tags, kept in the order given (listings can filter by one). The store takes
+    /// them as they are: limits and normalisation are the caller's.
+    pub tags: Vec<String>,
+}
+
+impl NewFlight {
+    /// A flight with no world, name or tags.
+    pub fn new(id: String, created_at: OffsetDateTime, request: serde_json::Value) -> Self {
+        NewFlight {
+            id,
+            created_at,
+            request,
+            world_id: None,
+            name: None,
+            tags: Vec::new(),
+        }
+    }
+
+    /// The record of this flight just accepted, with the `seq` the store gave it.
+    fn queued(&self, seq: i64) -> FlightRecord {
+        FlightRecord {
+            id: self.id.clone(),
+            seq,
+            status: FlightStatus::Queued,
+            created_at: to_utc(self.created_at),
+            started_at: None,
+            finished_at: None,
+            request: self.request.clone(),
+            report: None,
+            error: None,
+            attempts: 0,
+            telemetry_bytes: None,
+            world_id: self.world_id.clone(),
+            name: self.name.clone(),
+            tags: self.tags.clone(),
+        }
+    }
 }
 
 /// One page of [`RunStore::list_flights`].
@@ -269,19 +328,35 @@ pub trait RunStore: Send + Sync + 'static {
     async fn get_plan(&self, id: &str) -> Result<Option<PlanRecord>, StoreError>;
 
     /// Accepts a flight: status queued, zero attempts. The flight is durable
-    /// when this returns. A duplicate id is an error.
+    /// when this returns. A duplicate id is [`StoreError::Duplicate`]; a `world_id`
+    /// naming no stored world is [`StoreError::Missing`] (checked atomically with
+    /// [`RunStore::delete_world`]).
     async fn insert_flight(&self, flight: &NewFlight) -> Result<FlightRecord, StoreError>;
+
+    /// [`RunStore::insert_flight`] under an idempotency key of scope
+    /// [`SCOPE_FLIGHTS`]: atomically, either the key was free and the flight and the
+    /// key (with `body_sha256_hex`, the flight's id and `flight.created_at`) are both
+    /// stored, or the key was taken and nothing is written and the existing entry is
+    /// returned. Of requests racing with one key exactly one inserts its flight; the
+    /// others see its key once it is committed. When the flight cannot be inserted
+    /// (duplicate id, missing world) the key is not stored either.
+    async fn insert_flight_idempotent(
+        &self,
+        flight: &NewFlight,
+        key: &str,
+        body_sha256_hex: &str,
+    ) -> Result<InsertOutcome, StoreError>;
 
     /// Fetches a flight by id.
     async fn get_flight(&self, id: &str) -> Result<Option<FlightRecord>, StoreError>;
 
-    /// Lists flights newest first (by `seq` descending), optionally only those
-    /// with `status`. `limit` is clamped to `1..=MAX_PAGE_LIMIT`. `cursor` is a
-    /// value from a previous page's `next_cursor`; anything else yields
-    /// [`StoreError::InvalidCursor`].
+    /// Lists flights newest first (by `seq` descending), only those `filter`
+    /// passes. `limit` is clamped to `1..=MAX_PAGE_LIMIT`. `cursor` is a value from
+    /// a previous page's `next_cursor` (of a listing with the same filter); anything
+    /// else yields [`StoreError::InvalidCursor`].
     async fn list_flights(
         &self,
-        status: Option<FlightStatus>,
+        filter: &FlightFilter,
         limit: u32,
         cursor: Option<&str>,
     ) -> Result<FlightPage, StoreError>;
@@ -317,6 +392,38 @@ pub trait RunStore: Send + Sync + 'static {
     /// Number of flights per status, for all five statuses in
     /// [`FlightStatus::ALL`] order, zeros included.
     async fn count_by_status(&self) -> Result<Vec<(FlightStatus, i64)>, StoreError>;
+
+    /// Stores a world. A duplicate id is an error.
+    async fn insert_world(&self, world: &WorldRecord) -> Result<(), StoreError>;
+
+    /// Fetches a world by id, with its document.
+    async fn get_world(&self, id: &str) -> Result<Option<WorldRecord>, StoreError>;
+
+    /// Lists worlds newest first (in the order they were stored), without their
+    /// documents. `limit` and `cursor` work as for [`RunStore::list_flights`].
+    async fn list_worlds(&self, limit: u32, cursor: Option<&str>) -> Result<WorldPage, StoreError>;
+
+    /// Deletes a world unless a queued or running flight refers to it
+    /// ([`DeleteWorldOutcome::InUse`]). The check and the delete are one atomic step,
+    /// ordered against [`RunStore::insert_flight`]: a flight inserted concurrently
+    /// either lands first and keeps the world, or finds the world gone and fails with
+    /// [`StoreError::Missing`]. Finished flights do not hold a world.
+    async fn delete_world(&self, id: &str) -> Result<DeleteWorldOutcome, StoreError>;
+
+    /// Stores an idempotency key if its `(scope, key)` is free (atomically:
+    /// insert-if-absent); otherwise changes nothing and returns what is stored.
+    async fn idempotency_put(&self, record: &IdemRecord) -> Result<IdemOutcome, StoreError>;
+
+    /// Fetches an idempotency key.
+    async fn idempotency_get(
+        &self,
+        scope: &str,
+        key: &str,
+    ) -> Result<Option<IdemRecord>, StoreError>;
+
+    /// Deletes the idempotency keys (of every scope) stored before `older_than`;
+    /// returns how many.
+    async fn purge_idempotency(&self, older_than: OffsetDateTime) -> Result<u64, StoreError>;
 }
 
 /// Prefix of the cursors produced by this module (versioned so the format can
@@ -345,6 +452,23 @@ fn decode_cursor(cursor: &str) -> Result<i64, StoreError> {
         Ok(seq) if seq > 0 => Ok(seq),
         _ => Err(StoreError::InvalidCursor),
     }
+}
+
+/// Cuts rows fetched with [`fetch_for_page`] to the page of `limit`, with the cursor
+/// of the next page if there is one.
+fn into_page<T>(
+    mut items: Vec<T>,
+    limit: u32,
+    seq: impl Fn(&T) -> i64,
+) -> (Vec<T>, Option<String>) {
+    let limit = clamp_limit(limit);
+    let next_cursor = if items.len() > limit {
+        items.truncate(limit);
+        items.last().map(|last| encode_cursor(seq(last)))
+    } else {
+        None
+    };
+    (items, next_cursor)
 }
 
 /// Clamps a caller-supplied page size to `1..=MAX_PAGE_LIMIT`.

@@ -15,7 +15,9 @@
 //! migration once. The URL is libpq's (`postgres://user@host:port/db`); a schema other
 //! than `public` is chosen with `?options[search_path]=name`.
 
+mod idempotency;
 mod rows;
+mod worlds;
 
 use std::collections::HashSet;
 use std::fmt;
@@ -26,12 +28,16 @@ use std::time::Duration;
 use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 use time::OffsetDateTime;
 
+use super::filter::{distinct_tags, flight_page_sql, tags_to_json};
 use super::{
-    DeleteOutcome, Finish, FlightPage, FlightRecord, FlightStatus, NewFlight, PlanRecord, RunStore,
-    StoreError, UnavailableReason, UrlProblem, blob_len, clamp_limit, decode_cursor, encode_cursor,
-    fetch_for_page, format_ts, parse_status, to_json, to_utc,
+    DeleteOutcome, DeleteWorldOutcome, Finish, FlightFilter, FlightPage, FlightRecord,
+    FlightStatus, IdemOutcome, IdemRecord, InsertOutcome, NewFlight, PlanRecord, RunStore,
+    StoreError, UnavailableReason, UrlProblem, WorldPage, WorldRecord, blob_len, decode_cursor,
+    fetch_for_page, format_ts, into_page, parse_status, to_json,
 };
-use rows::{col, flight_cols, flight_from_row, map_err, map_insert_err, map_migrate_err, ts_col};
+use rows::{
+    col, flight_cols, flight_from_row, map_err, map_flight_insert_err, map_migrate_err, ts_col,
+};
 
 /// The embedded schema migrations (`migrations/postgres/` next to the crate manifest).
 static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("migrations/postgres");
@@ -240,36 +246,19 @@ impl RunStore for PostgresStore {
     }
 
     async fn insert_flight(&self, flight: &NewFlight) -> Result<FlightRecord, StoreError> {
-        // One statement: the counter row is locked and moved on, and the flight takes
-        // its value. A duplicate id fails the statement and the counter keeps its
-        // value; concurrent inserts wait for the lock, so `seq` follows commit order.
-        let seq: i64 = sqlx::query_scalar(
-            "WITH next AS (UPDATE store_counters SET value = value + 1 \
-                           WHERE name = 'flight_seq' RETURNING value) \
-             INSERT INTO flights (id, seq, status, created_at, request, attempts) \
-             SELECT $1, value, 'queued', $2, $3, 0 FROM next RETURNING seq",
-        )
-        .bind(flight.id.as_str())
-        .bind(format_ts(flight.created_at)?)
-        .bind(to_json(&flight.request)?)
-        .fetch_optional(&self.pool)
-        .await
-        .map_err(|e| map_insert_err(e, "flight", &flight.id))?
-        .ok_or_else(|| StoreError::corrupt_value("the flight_seq counter row is missing"))?;
+        let mut conn = self.pool.acquire().await.map_err(map_err)?;
+        let seq = insert_flight_on(&mut conn, flight).await?;
+        Ok(flight.queued(seq))
+    }
 
-        Ok(FlightRecord {
-            id: flight.id.clone(),
-            seq,
-            status: FlightStatus::Queued,
-            created_at: to_utc(flight.created_at),
-            started_at: None,
-            finished_at: None,
-            request: flight.request.clone(),
-            report: None,
-            error: None,
-            attempts: 0,
-            telemetry_bytes: None,
-        })
+    async fn insert_flight_idempotent(
+        &self,
+        flight: &NewFlight,
+        key: &str,
+        body_sha256_hex: &str,
+    ) -> Result<InsertOutcome, StoreError> {
+        self.insert_flight_idempotent_impl(flight, key, body_sha256_hex)
+            .await
     }
 
     async fn get_flight(&self, id: &str) -> Result<Option<FlightRecord>, StoreError> {
@@ -287,7 +276,7 @@ impl RunStore for PostgresStore {
 
     async fn list_flights(
         &self,
-        status: Option<FlightStatus>,
+        filter: &FlightFilter,
         limit: u32,
         cursor: Option<&str>,
     ) -> Result<FlightPage, StoreError> {
@@ -295,45 +284,26 @@ impl RunStore for PostgresStore {
             Some(c) => decode_cursor(c)?,
             None => i64::MAX,
         };
-        let fetch = fetch_for_page(limit);
-        let limit = clamp_limit(limit);
-        let rows = match status {
-            Some(status) => {
-                sqlx::query(concat!(
-                    "SELECT ",
-                    flight_cols!(),
-                    " FROM flights WHERE status = $1 AND seq < $2 ORDER BY seq DESC LIMIT $3"
-                ))
-                .bind(status.as_str())
-                .bind(before)
-                .bind(fetch)
-                .fetch_all(&self.pool)
-                .await
-            }
-            None => {
-                sqlx::query(concat!(
-                    "SELECT ",
-                    flight_cols!(),
-                    " FROM flights WHERE seq < $1 ORDER BY seq DESC LIMIT $2"
-                ))
-                .bind(before)
-                .bind(fetch)
-                .fetch_all(&self.pool)
-                .await
-            }
+        // built from the filter's shape alone: placeholders, never values
+        let sql = flight_page_sql(flight_cols!(), filter);
+        let mut query = sqlx::query(sqlx::AssertSqlSafe(sql))
+            .bind(before)
+            .bind(fetch_for_page(limit));
+        if let Some(status) = filter.status {
+            query = query.bind(status.as_str());
         }
-        .map_err(map_err)?;
-
-        let mut items = rows
+        if let Some(name) = &filter.name {
+            query = query.bind(name.as_str());
+        }
+        if let Some(tag) = &filter.tag {
+            query = query.bind(tag.as_str());
+        }
+        let rows = query.fetch_all(&self.pool).await.map_err(map_err)?;
+        let items = rows
             .iter()
             .map(flight_from_row)
             .collect::<Result<Vec<_>, _>>()?;
-        let next_cursor = if items.len() > limit {
-            items.truncate(limit);
-            items.last().map(|f| encode_cursor(f.seq))
-        } else {
-            None
-        };
+        let (items, next_cursor) = into_page(items, limit, |f| f.seq);
         Ok(FlightPage { items, next_cursor })
     }
 
@@ -367,14 +337,14 @@ impl RunStore for PostgresStore {
         let query = match &telemetry {
             Some(_) => sqlx::query(
                 "WITH done AS (UPDATE flights SET status = $2, finished_at = $3, report = $4, \
-                               error = $5, telemetry_bytes = $6 \
+                               error = $5, telemetry_bytes = $6, active_world_id = NULL \
                                WHERE id = $1 AND status IN ('queued', 'running') RETURNING id) \
                  INSERT INTO flight_telemetry (flight_id, data) SELECT id, $7 FROM done \
                  ON CONFLICT (flight_id) DO UPDATE SET data = excluded.data",
             ),
             None => sqlx::query(
                 "UPDATE flights SET status = $2, finished_at = $3, report = $4, \
-                 error = $5, telemetry_bytes = $6 \
+                 error = $5, telemetry_bytes = $6, active_world_id = NULL \
                  WHERE id = $1 AND status IN ('queued', 'running')",
             ),
         };
@@ -398,8 +368,8 @@ impl RunStore for PostgresStore {
 
     async fn cancel_queued(&self, id: &str, at: OffsetDateTime) -> Result<bool, StoreError> {
         self.guarded_update(
-            "UPDATE flights SET status = 'cancelled', finished_at = $2 \
-             WHERE id = $1 AND status = 'queued'",
+            "UPDATE flights SET status = 'cancelled', finished_at = $2, \
+             active_world_id = NULL WHERE id = $1 AND status = 'queued'",
             id,
             at,
         )
@@ -466,4 +436,70 @@ impl RunStore for PostgresStore {
         }
         Ok(counts)
     }
+
+    async fn insert_world(&self, world: &WorldRecord) -> Result<(), StoreError> {
+        self.insert_world_impl(world).await
+    }
+
+    async fn get_world(&self, id: &str) -> Result<Option<WorldRecord>, StoreError> {
+        self.get_world_impl(id).await
+    }
+
+    async fn list_worlds(&self, limit: u32, cursor: Option<&str>) -> Result<WorldPage, StoreError> {
+        self.list_worlds_impl(limit, cursor).await
+    }
+
+    async fn delete_world(&self, id: &str) -> Result<DeleteWorldOutcome, StoreError> {
+        self.delete_world_impl(id).await
+    }
+
+    async fn idempotency_put(&self, record: &IdemRecord) -> Result<IdemOutcome, StoreError> {
+        self.idempotency_put_impl(record).await
+    }
+
+    async fn idempotency_get(
+        &self,
+        scope: &str,
+        key: &str,
+    ) -> Result<Option<IdemRecord>, StoreError> {
+        self.idempotency_get_impl(scope, key).await
+    }
+
+    async fn purge_idempotency(&self, older_than: OffsetDateTime) -> Result<u64, StoreError> {
+        self.purge_idempotency_impl(older_than).await
+    }
+}
+
+/// Inserts a flight on `conn` and returns its `seq`, in one statement: the counter row
+/// is locked and moved on, the flight takes its value, and its distinct tags go into
+/// `flight_tags`. A duplicate id or a missing world fails the statement and the
+/// counter keeps its value; concurrent inserts wait for the lock, so `seq` follows
+/// commit order. The foreign key of `active_world_id` locks the world's row (key
+/// share) until the flight commits, which a concurrent delete of the world waits for.
+async fn insert_flight_on(
+    conn: &mut sqlx::PgConnection,
+    flight: &NewFlight,
+) -> Result<i64, StoreError> {
+    sqlx::query_scalar(
+        "WITH next AS (UPDATE store_counters SET value = value + 1 \
+                       WHERE name = 'flight_seq' RETURNING value), \
+              f AS (INSERT INTO flights (id, seq, status, created_at, request, attempts, \
+                                         world_id, active_world_id, name, tags) \
+                    SELECT $1, value, 'queued', $2, $3, 0, $4, $4, $5, $6 FROM next \
+                    RETURNING seq), \
+              t AS (INSERT INTO flight_tags (tag, seq) \
+                    SELECT u.tag, f.seq FROM f, unnest($7::text[]) AS u (tag)) \
+         SELECT seq FROM f",
+    )
+    .bind(flight.id.as_str())
+    .bind(format_ts(flight.created_at)?)
+    .bind(to_json(&flight.request)?)
+    .bind(flight.world_id.as_deref())
+    .bind(flight.name.as_deref())
+    .bind(tags_to_json(&flight.tags)?)
+    .bind(distinct_tags(&flight.tags))
+    .fetch_optional(&mut *conn)
+    .await
+    .map_err(|e| map_flight_insert_err(e, &flight.id, flight.world_id.as_deref()))?
+    .ok_or_else(|| StoreError::corrupt_value("the flight_seq counter row is missing"))
 }

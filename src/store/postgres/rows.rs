@@ -6,15 +6,17 @@ use sqlx::Row;
 use sqlx::postgres::{PgRow, Postgres};
 use time::OffsetDateTime;
 
+use crate::store::filter::parse_tags;
 use crate::store::{
-    FlightRecord, StoreError, UnavailableReason, parse_json, parse_status, parse_ts,
+    FlightRecord, IdemRecord, StoreError, UnavailableReason, WorldHeader, WorldRecord, parse_json,
+    parse_status, parse_ts,
 };
 
 /// The column list shared by every query that builds a [`FlightRecord`].
 macro_rules! flight_cols {
     () => {
         "id, seq, status, created_at, started_at, finished_at, request, report, error, \
-         attempts, telemetry_bytes"
+         attempts, telemetry_bytes, world_id, name, tags"
     };
 }
 pub(super) use flight_cols;
@@ -89,6 +91,29 @@ pub(super) fn map_err(e: sqlx::Error) -> StoreError {
     }
 }
 
+/// Maps the error of a flight's insert: a taken id is [`StoreError::Duplicate`], and a
+/// foreign key that fails is the flight's world, which is [`StoreError::Missing`].
+pub(super) fn map_flight_insert_err(
+    e: sqlx::Error,
+    id: &str,
+    world_id: Option<&str>,
+) -> StoreError {
+    match (&e, world_id) {
+        (sqlx::Error::Database(db), Some(world)) if db.is_foreign_key_violation() => {
+            StoreError::Missing {
+                kind: "world",
+                id: world.to_string(),
+            }
+        }
+        _ => map_insert_err(e, "flight", id),
+    }
+}
+
+/// Whether `e` is a foreign key violation.
+pub(super) fn is_foreign_key_violation(e: &sqlx::Error) -> bool {
+    matches!(e, sqlx::Error::Database(db) if db.is_foreign_key_violation())
+}
+
 /// Maps an insert error, naming the duplicate id on a key violation.
 pub(super) fn map_insert_err(e: sqlx::Error, kind: &'static str, id: &str) -> StoreError {
     match &e {
@@ -148,5 +173,43 @@ pub(super) fn flight_from_row(row: &PgRow) -> Result<FlightRecord, StoreError> {
         error: col(row, "error")?,
         attempts: col(row, "attempts")?,
         telemetry_bytes: col(row, "telemetry_bytes")?,
+        world_id: col(row, "world_id")?,
+        name: col(row, "name")?,
+        tags: parse_tags(&col::<String>(row, "tags")?)?,
+    })
+}
+
+/// Builds a [`WorldRecord`] from a row of `id, created_at, name, document, summary`.
+pub(super) fn world_from_row(row: &PgRow) -> Result<WorldRecord, StoreError> {
+    Ok(WorldRecord {
+        id: col(row, "id")?,
+        created_at: ts_col(row, "created_at")?,
+        name: col(row, "name")?,
+        document: col(row, "document")?,
+        summary: col(row, "summary")?,
+    })
+}
+
+/// Builds a [`WorldHeader`] from a row of `id, created_at, name, summary`.
+pub(super) fn world_header_from_row(row: &PgRow) -> Result<WorldHeader, StoreError> {
+    Ok(WorldHeader {
+        id: col(row, "id")?,
+        created_at: ts_col(row, "created_at")?,
+        name: col(row, "name")?,
+        summary: col(row, "summary")?,
+    })
+}
+
+/// The columns [`idem_from_row`] reads.
+pub(super) const IDEM_COLS: &str = "scope, key, body_sha256, target_id, created_at";
+
+/// Builds an [`IdemRecord`] from a row of [`IDEM_COLS`].
+pub(super) fn idem_from_row(row: &PgRow) -> Result<IdemRecord, StoreError> {
+    Ok(IdemRecord {
+        scope: col(row, "scope")?,
+        key: col(row, "key")?,
+        body_sha256_hex: col(row, "body_sha256")?,
+        target_id: col(row, "target_id")?,
+        created_at: ts_col(row, "created_at")?,
     })
 }

@@ -15,7 +15,9 @@
 //! placeholders, `RETURNING`, `ON CONFLICT ... DO UPDATE`), so porting the
 //! store mostly means a new connect function and `BYTEA` in the schema.
 
+mod idempotency;
 mod rows;
+mod worlds;
 mod writer;
 
 use std::fmt;
@@ -30,12 +32,16 @@ use sqlx::sqlite::{
 use sqlx::{ConnectOptions, Connection};
 use time::OffsetDateTime;
 
+use super::filter::{distinct_tags, flight_page_sql, tags_to_json};
 use super::{
-    DeleteOutcome, Finish, FlightPage, FlightRecord, FlightStatus, NewFlight, PlanRecord, RunStore,
-    StoreError, UrlProblem, blob_len, clamp_limit, decode_cursor, encode_cursor, fetch_for_page,
-    format_ts, parse_status, to_json, to_utc,
+    DeleteOutcome, DeleteWorldOutcome, Finish, FlightFilter, FlightPage, FlightRecord,
+    FlightStatus, IdemOutcome, IdemRecord, InsertOutcome, NewFlight, PlanRecord, RunStore,
+    StoreError, UrlProblem, WorldPage, WorldRecord, blob_len, decode_cursor, fetch_for_page,
+    format_ts, into_page, parse_status, to_json,
 };
-use rows::{col, flight_cols, flight_from_row, map_err, map_insert_err, map_migrate_err, ts_col};
+use rows::{
+    col, flight_cols, flight_from_row, map_err, map_flight_insert_err, map_migrate_err, ts_col,
+};
 use writer::{PlanRow, Writer, WriterConn};
 
 /// How long a statement waits for a competing writer before failing with
@@ -362,50 +368,24 @@ impl RunStore for SqliteStore {
     }
 
     async fn insert_flight(&self, flight: &NewFlight) -> Result<FlightRecord, StoreError> {
-        let created_at = format_ts(flight.created_at)?;
-        let request = to_json(&flight.request)?;
-
-        let id = flight.id.clone();
-        // One call, two statements: the row takes the next `seq`, then the counter moves
-        // on. A duplicate id fails the INSERT, which SQLite undoes, and the UPDATE never
-        // runs, so a failed insert consumes no `seq` without a savepoint.
+        let row = FlightRow::of(flight)?;
+        // Without a savepoint: of the statements of the insert only the first can fail
+        // on its own (see `FlightRow::insert`).
         let seq = self
             .writer
-            .write_single(move |c| {
-                Box::pin(async move {
-                    let rows = sqlx::query(
-                        "INSERT INTO flights (id, seq, status, created_at, request, attempts) \
-                         SELECT $1, value + 1, 'queued', $2, $3, 0 FROM store_counters \
-                         WHERE name = 'flight_seq' RETURNING seq; \
-                         UPDATE store_counters SET value = value + 1 WHERE name = 'flight_seq'",
-                    )
-                    .bind(id.as_str())
-                    .bind(created_at)
-                    .bind(request)
-                    .fetch_all(&mut *c)
-                    .await
-                    .map_err(|e| map_insert_err(e, "flight", &id))?;
-                    let row = rows.first().ok_or_else(|| {
-                        StoreError::corrupt_value("the flight_seq counter row is missing")
-                    })?;
-                    col::<i64>(row, "seq")
-                })
-            })
+            .write_single(move |c| Box::pin(async move { row.insert(c).await }))
             .await?;
+        Ok(flight.queued(seq))
+    }
 
-        Ok(FlightRecord {
-            id: flight.id.clone(),
-            seq,
-            status: FlightStatus::Queued,
-            created_at: to_utc(flight.created_at),
-            started_at: None,
-            finished_at: None,
-            request: flight.request.clone(),
-            report: None,
-            error: None,
-            attempts: 0,
-            telemetry_bytes: None,
-        })
+    async fn insert_flight_idempotent(
+        &self,
+        flight: &NewFlight,
+        key: &str,
+        body_sha256_hex: &str,
+    ) -> Result<InsertOutcome, StoreError> {
+        self.insert_flight_idempotent_impl(flight, key, body_sha256_hex)
+            .await
     }
 
     async fn get_flight(&self, id: &str) -> Result<Option<FlightRecord>, StoreError> {
@@ -423,7 +403,7 @@ impl RunStore for SqliteStore {
 
     async fn list_flights(
         &self,
-        status: Option<FlightStatus>,
+        filter: &FlightFilter,
         limit: u32,
         cursor: Option<&str>,
     ) -> Result<FlightPage, StoreError> {
@@ -431,45 +411,26 @@ impl RunStore for SqliteStore {
             Some(c) => decode_cursor(c)?,
             None => i64::MAX,
         };
-        let fetch = fetch_for_page(limit);
-        let limit = clamp_limit(limit);
-        let rows = match status {
-            Some(status) => {
-                sqlx::query(concat!(
-                    "SELECT ",
-                    flight_cols!(),
-                    " FROM flights WHERE status = $1 AND seq < $2 ORDER BY seq DESC LIMIT $3"
-                ))
-                .bind(status.as_str())
-                .bind(before)
-                .bind(fetch)
-                .fetch_all(&self.pool)
-                .await
-            }
-            None => {
-                sqlx::query(concat!(
-                    "SELECT ",
-                    flight_cols!(),
-                    " FROM flights WHERE seq < $1 ORDER BY seq DESC LIMIT $2"
-                ))
-                .bind(before)
-                .bind(fetch)
-                .fetch_all(&self.pool)
-                .await
-            }
+        // built from the filter's shape alone: placeholders, never values
+        let sql = flight_page_sql(flight_cols!(), filter);
+        let mut query = sqlx::query(sqlx::AssertSqlSafe(sql))
+            .bind(before)
+            .bind(fetch_for_page(limit));
+        if let Some(status) = filter.status {
+            query = query.bind(status.as_str());
         }
-        .map_err(map_err)?;
-
-        let mut items = rows
+        if let Some(name) = &filter.name {
+            query = query.bind(name.as_str());
+        }
+        if let Some(tag) = &filter.tag {
+            query = query.bind(tag.as_str());
+        }
+        let rows = query.fetch_all(&self.pool).await.map_err(map_err)?;
+        let items = rows
             .iter()
             .map(flight_from_row)
             .collect::<Result<Vec<_>, _>>()?;
-        let next_cursor = if items.len() > limit {
-            items.truncate(limit);
-            items.last().map(|f| encode_cursor(f.seq))
-        } else {
-            None
-        };
+        let (items, next_cursor) = into_page(items, limit, |f| f.seq);
         Ok(FlightPage { items, next_cursor })
     }
 
@@ -509,7 +470,7 @@ impl RunStore for SqliteStore {
                     let query = match &telemetry {
                         Some(_) => sqlx::query(
                             "UPDATE flights SET status = $2, finished_at = $3, report = $4, \
-                         error = $5, telemetry_bytes = $6 \
+                         error = $5, telemetry_bytes = $6, active_world_id = NULL \
                          WHERE id = $1 AND status IN ('queued', 'running'); \
                          INSERT INTO flight_telemetry (flight_id, data) \
                          SELECT $1, $7 WHERE changes() > 0 \
@@ -517,7 +478,7 @@ impl RunStore for SqliteStore {
                         ),
                         None => sqlx::query(
                             "UPDATE flights SET status = $2, finished_at = $3, report = $4, \
-                         error = $5, telemetry_bytes = $6 \
+                         error = $5, telemetry_bytes = $6, active_world_id = NULL \
                          WHERE id = $1 AND status IN ('queued', 'running')",
                         ),
                     };
@@ -544,8 +505,8 @@ impl RunStore for SqliteStore {
 
     async fn cancel_queued(&self, id: &str, at: OffsetDateTime) -> Result<bool, StoreError> {
         self.guarded_update(
-            "UPDATE flights SET status = 'cancelled', finished_at = $2 \
-             WHERE id = $1 AND status = 'queued'",
+            "UPDATE flights SET status = 'cancelled', finished_at = $2, \
+             active_world_id = NULL WHERE id = $1 AND status = 'queued'",
             id,
             at,
         )
@@ -623,6 +584,97 @@ impl RunStore for SqliteStore {
             }
         }
         Ok(counts)
+    }
+
+    async fn insert_world(&self, world: &WorldRecord) -> Result<(), StoreError> {
+        self.insert_world_impl(world).await
+    }
+
+    async fn get_world(&self, id: &str) -> Result<Option<WorldRecord>, StoreError> {
+        self.get_world_impl(id).await
+    }
+
+    async fn list_worlds(&self, limit: u32, cursor: Option<&str>) -> Result<WorldPage, StoreError> {
+        self.list_worlds_impl(limit, cursor).await
+    }
+
+    async fn delete_world(&self, id: &str) -> Result<DeleteWorldOutcome, StoreError> {
+        self.delete_world_impl(id).await
+    }
+
+    async fn idempotency_put(&self, record: &IdemRecord) -> Result<IdemOutcome, StoreError> {
+        self.idempotency_put_impl(record).await
+    }
+
+    async fn idempotency_get(
+        &self,
+        scope: &str,
+        key: &str,
+    ) -> Result<Option<IdemRecord>, StoreError> {
+        self.idempotency_get_impl(scope, key).await
+    }
+
+    async fn purge_idempotency(&self, older_than: OffsetDateTime) -> Result<u64, StoreError> {
+        self.purge_idempotency_impl(older_than).await
+    }
+}
+
+/// A flight to insert, in the columns' text form.
+struct FlightRow {
+    id: String,
+    created_at: String,
+    request: String,
+    world_id: Option<String>,
+    name: Option<String>,
+    tags: String,
+    /// The distinct tags as a JSON array, for `flight_tags`.
+    tag_index: String,
+}
+
+impl FlightRow {
+    fn of(flight: &NewFlight) -> Result<FlightRow, StoreError> {
+        Ok(FlightRow {
+            id: flight.id.clone(),
+            created_at: format_ts(flight.created_at)?,
+            request: to_json(&flight.request)?,
+            world_id: flight.world_id.clone(),
+            name: flight.name.clone(),
+            tags: tags_to_json(&flight.tags)?,
+            tag_index: tags_to_json(&distinct_tags(&flight.tags))?,
+        })
+    }
+
+    /// Inserts the flight on the writer's connection and returns its `seq`.
+    ///
+    /// One call, three statements: the row takes the next `seq`, the counter moves on,
+    /// and the tags go into `flight_tags`. A duplicate id or a missing world fails the
+    /// first, which SQLite undoes, and the others never run, so a failed insert
+    /// consumes no `seq` and leaves nothing behind without a savepoint; the other two
+    /// cannot fail on their own.
+    async fn insert(self, c: &mut SqliteConnection) -> Result<i64, StoreError> {
+        let rows = sqlx::query(
+            "INSERT INTO flights (id, seq, status, created_at, request, attempts, \
+                                  world_id, active_world_id, name, tags) \
+             SELECT $1, value + 1, 'queued', $2, $3, 0, $4, $4, $5, $6 FROM store_counters \
+             WHERE name = 'flight_seq' RETURNING seq; \
+             UPDATE store_counters SET value = value + 1 WHERE name = 'flight_seq'; \
+             INSERT INTO flight_tags (tag, seq) \
+             SELECT j.value, f.seq FROM flights f, json_each($7) j WHERE f.id = $1",
+        )
+        .bind(self.id.as_str())
+        .bind(self.created_at)
+        .bind(self.request)
+        .bind(self.world_id.as_deref())
+        .bind(self.name)
+        .bind(self.tags)
+        .bind(self.tag_index)
+        .fetch_all(&mut *c)
+        .await
+        .map_err(|e| map_flight_insert_err(e, &self.id, self.world_id.as_deref()))?;
+        let row = rows
+            .first()
+            .ok_or_else(|| StoreError::corrupt_value("the flight_seq counter row is missing"))?;
+        col::<i64>(row, "seq")
     }
 }
 

@@ -3,7 +3,7 @@
 use std::sync::Arc;
 
 use super::{Store, add, completed, get, new_flight, ts};
-use crate::store::{FlightStatus, MemoryStore, StoreError};
+use crate::store::{FlightFilter, FlightStatus, IdemRecord, MemoryStore, StoreError, WorldRecord};
 
 #[tokio::test]
 async fn memory_fault_switch() {
@@ -12,12 +12,29 @@ async fn memory_fault_switch() {
     let store: Store = Arc::new(store);
     add(&store, "a", 0).await;
 
+    let world = WorldRecord {
+        id: "w".into(),
+        created_at: ts(0),
+        name: None,
+        document: "{}".into(),
+        summary: "{}".into(),
+    };
+    let key = IdemRecord {
+        scope: "studies".into(),
+        key: "k".into(),
+        body_sha256_hex: "00".into(),
+        target_id: "s".into(),
+        created_at: ts(0),
+    };
     handle.set_unavailable(true);
     let errs = vec![
         store.ping().await.err(),
         store.insert_flight(&new_flight("b", 1)).await.err(),
         store.get_flight("a").await.err(),
-        store.list_flights(None, 10, None).await.err(),
+        store
+            .list_flights(&FlightFilter::default(), 10, None)
+            .await
+            .err(),
         store.mark_running("a", ts(1)).await.err(),
         store.finish_flight("a", completed(1), ts(1)).await.err(),
         store.cancel_queued("a", ts(1)).await.err(),
@@ -26,6 +43,17 @@ async fn memory_fault_switch() {
         store.unfinished_flights().await.err(),
         store.count_by_status().await.err(),
         store.get_plan("p").await.err(),
+        store
+            .insert_flight_idempotent(&new_flight("c", 1), "k", "h")
+            .await
+            .err(),
+        store.insert_world(&world).await.err(),
+        store.get_world("w").await.err(),
+        store.list_worlds(10, None).await.err(),
+        store.delete_world("w").await.err(),
+        store.idempotency_put(&key).await.err(),
+        store.idempotency_get("flights", "k").await.err(),
+        store.purge_idempotency(ts(0)).await.err(),
     ];
     for (i, e) in errs.iter().enumerate() {
         assert!(
@@ -43,4 +71,10 @@ async fn memory_fault_switch() {
         "nothing changed"
     );
     assert_eq!(store.get_flight("b").await.expect("get"), None);
+    assert_eq!(store.get_flight("c").await.expect("get"), None);
+    assert_eq!(store.get_world("w").await.expect("get"), None);
+    assert_eq!(
+        store.idempotency_get("studies", "k").await.expect("get"),
+        None
+    );
 }

@@ -1,7 +1,11 @@
 //! Tests of the run store. The generic contract suite runs against a fresh temp-file
-//! SQLite database, an in-memory SQLite database, [`MemoryStore`] and a fresh schema
-//! of the PostgreSQL test database (see [`pg`]); each backend's specifics are in a
-//! file of their own.
+//! SQLite database, an in-memory SQLite database, [`MemoryStore`](super::MemoryStore)
+//! and a fresh schema of the PostgreSQL test database (see [`pg`] and [`suite`]): the
+//! plans and flights here, worlds, names and tags, and idempotency keys in files of
+//! their own. Each backend's specifics are in a file of its own too.
+
+#[macro_use]
+mod suite;
 
 mod memory_store;
 mod pg;
@@ -14,7 +18,7 @@ use serde_json::json;
 use time::{Duration, OffsetDateTime, UtcOffset};
 
 use super::{
-    DeleteOutcome, Finish, FlightRecord, FlightStatus, MemoryStore, NewFlight, PlanRecord,
+    DeleteOutcome, Finish, FlightFilter, FlightRecord, FlightStatus, NewFlight, PlanRecord,
     RunStore, SqliteStore, StoreError, UnavailableReason, decode_cursor, encode_cursor,
 };
 
@@ -28,12 +32,17 @@ fn ts(secs: i64) -> OffsetDateTime {
     (base + Duration::seconds(secs)).to_offset(offset)
 }
 
+/// The filter that lists every flight.
+fn every() -> FlightFilter {
+    FlightFilter::default()
+}
+
 fn new_flight(id: &str, secs: i64) -> NewFlight {
-    NewFlight {
-        id: id.to_string(),
-        created_at: ts(secs),
-        request: json!({ "flight": id, "duration_s": 12.5, "waypoints": [[0, 0, 1], [1, 2, 3]] }),
-    }
+    NewFlight::new(
+        id.to_string(),
+        ts(secs),
+        json!({ "flight": id, "duration_s": 12.5, "waypoints": [[0, 0, 1], [1, 2, 3]] }),
+    )
 }
 
 async fn add(store: &Store, id: &str, secs: i64) -> FlightRecord {
@@ -326,7 +335,7 @@ async fn walk(store: &Store, status: Option<FlightStatus>, limit: u32) -> Vec<Ve
     let mut cursor: Option<String> = None;
     loop {
         let page = store
-            .list_flights(status, limit, cursor.as_deref())
+            .list_flights(&FlightFilter::status(status), limit, cursor.as_deref())
             .await
             .expect("list page");
         assert!(page.items.len() <= limit.max(1) as usize);
@@ -362,7 +371,10 @@ async fn pagination(store: Store) {
     assert_eq!(pages, vec![newest_first.clone()]);
 
     // Limit 0 is clamped to 1.
-    let page = store.list_flights(None, 0, None).await.expect("limit 0");
+    let page = store
+        .list_flights(&every(), 0, None)
+        .await
+        .expect("limit 0");
     assert_eq!(page.items, vec![newest_first[0].clone()]);
     assert!(page.next_cursor.is_some());
 
@@ -383,11 +395,14 @@ async fn pagination(store: Store) {
     assert_eq!(completed.len(), 9);
 
     // Newer inserts do not disturb a walk in progress.
-    let first = store.list_flights(None, 10, None).await.expect("page 1");
+    let first = store
+        .list_flights(&every(), 10, None)
+        .await
+        .expect("page 1");
     add(&store, "late", 500).await;
     let cursor = first.next_cursor.expect("more pages");
     let second = store
-        .list_flights(None, 10, Some(&cursor))
+        .list_flights(&every(), 10, Some(&cursor))
         .await
         .expect("page 2");
     assert_eq!(second.items, newest_first[10..20].to_vec());
@@ -409,13 +424,17 @@ async fn bad_cursor(store: Store) {
         "c1.ffffffffffffffff",
         "c1.11111111111111111",
     ] {
-        let res = store.list_flights(None, 10, Some(bad)).await;
+        let res = store.list_flights(&every(), 10, Some(bad)).await;
         assert!(
             matches!(res, Err(StoreError::InvalidCursor)),
             "{bad:?}: {res:?}"
         );
         let res = store
-            .list_flights(Some(FlightStatus::Queued), 10, Some(bad))
+            .list_flights(
+                &FlightFilter::status(Some(FlightStatus::Queued)),
+                10,
+                Some(bad),
+            )
             .await;
         assert!(
             matches!(res, Err(StoreError::InvalidCursor)),
@@ -424,7 +443,7 @@ async fn bad_cursor(store: Store) {
     }
     // A well-formed cursor past the oldest flight gives an empty last page.
     let page = store
-        .list_flights(None, 10, Some(&encode_cursor(1)))
+        .list_flights(&every(), 10, Some(&encode_cursor(1)))
         .await
         .expect("cursor at the start");
     assert!(page.items.is_empty());
@@ -675,11 +694,7 @@ async fn json_floats_round_trip_exactly(store: Store) {
             f64::MAX,
         ])
         .collect();
-    let flight = NewFlight {
-        id: "floats".to_string(),
-        created_at: ts(0),
-        request: json!({ "xs": floats }),
-    };
+    let flight = NewFlight::new("floats".to_string(), ts(0), json!({ "xs": floats }));
     store.insert_flight(&flight).await.expect("insert");
     let got = get(&store, "floats").await.request;
     let back: Vec<f64> = got["xs"]
@@ -695,52 +710,6 @@ async fn json_floats_round_trip_exactly(store: Store) {
         .count();
     assert_eq!(back.len(), floats.len());
     assert_eq!(off, 0, "{off} floats changed in a store round trip");
-}
-
-macro_rules! suite {
-    ($($name:ident),* $(,)?) => {
-        mod sqlite_file {
-            $(
-                #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-                async fn $name() {
-                    let db = super::TempDb::new().await;
-                    super::$name(std::sync::Arc::new(db.store.clone())).await;
-                    db.store.close().await;
-                }
-            )*
-        }
-        mod sqlite_memory {
-            $(
-                #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-                async fn $name() {
-                    let store = super::SqliteStore::connect("sqlite::memory:")
-                        .await
-                        .expect("connect to memory db");
-                    super::$name(std::sync::Arc::new(store)).await;
-                }
-            )*
-        }
-        mod memory {
-            $(
-                #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-                async fn $name() {
-                    super::$name(std::sync::Arc::new(super::MemoryStore::new())).await;
-                }
-            )*
-        }
-        mod postgres {
-            $(
-                #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-                async fn $name() {
-                    let Some(db) = super::pg::PgTestDb::new(stringify!($name)).await else {
-                        return;
-                    };
-                    super::$name(std::sync::Arc::new(db.store.clone())).await;
-                    db.store.close().await;
-                }
-            )*
-        }
-    };
 }
 
 suite!(

@@ -16,7 +16,8 @@ use sqlx::{Connection, Executor, PgConnection};
 
 use super::{Store, add, completed, get, new_flight, plan_record, ts};
 use crate::store::{
-    Backend, DeleteOutcome, FlightStatus, PostgresStore, StoreError, UnavailableReason, UrlProblem,
+    Backend, DeleteOutcome, FlightFilter, FlightStatus, PostgresStore, StoreError,
+    UnavailableReason, UrlProblem,
 };
 
 /// The server and database the tests create their schemas in.
@@ -194,7 +195,7 @@ async fn postgres_migrations_idempotent_and_schema() {
         assert_eq!(raw_count(&store, "SELECT COUNT(*) FROM flights").await, 1);
         assert_eq!(
             raw_count(&store, "SELECT COUNT(*) FROM store_counters").await,
-            1
+            2
         );
         store.close().await;
     }
@@ -362,7 +363,7 @@ async fn postgres_corrupt_rows_are_reported() {
             "{id}: {res:?}"
         );
     }
-    let res = store.list_flights(None, 10, None).await;
+    let res = store.list_flights(&FlightFilter::default(), 10, None).await;
     assert!(matches!(res, Err(StoreError::Corrupt { .. })), "{res:?}");
 }
 
@@ -419,7 +420,10 @@ async fn postgres_two_stores_share_one_database() {
         assert!(seqs.insert(rec.seq), "seq {} twice", rec.seq);
     }
     assert_eq!(seqs, (1..=60).collect::<BTreeSet<i64>>());
-    let page = b.list_flights(None, 100, None).await.expect("list");
+    let page = b
+        .list_flights(&FlightFilter::default(), 100, None)
+        .await
+        .expect("list");
     assert_eq!(page.items.len(), 60);
 
     assert!(a.mark_running("r-0", ts(1)).await.expect("run"));

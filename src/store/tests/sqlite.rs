@@ -9,8 +9,8 @@ use time::{Duration, OffsetDateTime};
 
 use super::{Store, TempDb, add, completed, get, ids_with_duplicates, new_flight, plan_record, ts};
 use crate::store::{
-    DeleteOutcome, Finish, FlightStatus, MemoryStore, NewFlight, PlanRecord, RunStore, SqliteStore,
-    StoreError, UnavailableReason,
+    DeleteOutcome, Finish, FlightFilter, FlightStatus, MemoryStore, NewFlight, PlanRecord,
+    RunStore, SqliteStore, StoreError, UnavailableReason,
 };
 
 async fn raw_count(store: &SqliteStore, sql: &'static str) -> i64 {
@@ -90,7 +90,7 @@ async fn sqlite_migrations_idempotent() {
         assert_eq!(raw_count(&store, "SELECT COUNT(*) FROM flights").await, 1);
         assert_eq!(
             raw_count(&store, "SELECT COUNT(*) FROM store_counters").await,
-            1
+            2
         );
         store.close().await;
     }
@@ -358,11 +358,11 @@ async fn sqlite_disk_full_then_recovers() {
         .await
         .expect("cap size");
 
-    let big = NewFlight {
-        id: "big".to_string(),
-        created_at: ts(2),
-        request: json!({ "payload": "x".repeat(256 * 1024) }),
-    };
+    let big = NewFlight::new(
+        "big".to_string(),
+        ts(2),
+        json!({ "payload": "x".repeat(256 * 1024) }),
+    );
     let res = store.insert_flight(&big).await;
     assert!(
         res.as_ref().err().and_then(StoreError::unavailable_reason)
@@ -472,7 +472,7 @@ async fn sqlite_corrupt_rows_are_reported() {
             "{id}: {res:?}"
         );
     }
-    let res = store.list_flights(None, 10, None).await;
+    let res = store.list_flights(&FlightFilter::default(), 10, None).await;
     assert!(matches!(res, Err(StoreError::Corrupt { .. })), "{res:?}");
 }
 

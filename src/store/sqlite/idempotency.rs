@@ -1,0 +1,160 @@
+//! Idempotency keys in the SQLite store.
+
+use time::OffsetDateTime;
+
+use super::rows::{IDEM_COLS, flight_cols, flight_from_row, idem_from_row, map_err};
+use super::{FlightRow, SqliteStore};
+use crate::store::idempotency::format_key_ts;
+use crate::store::{
+    IdemOutcome, IdemRecord, InsertOutcome, NewFlight, SCOPE_FLIGHTS, StoreError, format_ts,
+};
+
+/// Insert-if-absent of a key; `$1..$5` are scope, key, hash, target id, timestamp.
+const PUT_KEY: &str = "INSERT INTO idempotency_keys \
+     (scope, key, body_sha256, target_id, created_at) VALUES ($1, $2, $3, $4, $5) \
+     ON CONFLICT (scope, key) DO NOTHING";
+
+/// A key's row, by scope (`$1`) and key (`$2`).
+fn select_key_sql() -> String {
+    format!("SELECT {IDEM_COLS} FROM idempotency_keys WHERE scope = $1 AND key = $2")
+}
+
+/// The stored key `(scope, key)`, read on `c`.
+async fn read_key(
+    c: &mut sqlx::SqliteConnection,
+    scope: &str,
+    key: &str,
+) -> Result<Option<IdemRecord>, StoreError> {
+    let row = sqlx::query(sqlx::AssertSqlSafe(select_key_sql()))
+        .bind(scope)
+        .bind(key)
+        .fetch_optional(&mut *c)
+        .await
+        .map_err(map_err)?;
+    row.as_ref().map(idem_from_row).transpose()
+}
+
+impl SqliteStore {
+    /// One write, in a savepoint, on the one connection that writes: the key goes in
+    /// first (if free), then the flight. A failed flight insert undoes the savepoint,
+    /// key included. Writes are serial, so of two requests with one key the second
+    /// finds the first's key and flight.
+    pub(super) async fn insert_flight_idempotent_impl(
+        &self,
+        flight: &NewFlight,
+        key: &str,
+        body_sha256_hex: &str,
+    ) -> Result<InsertOutcome, StoreError> {
+        let row = FlightRow::of(flight)?;
+        let key_ts = format_key_ts(flight.created_at)?;
+        let (key, hash) = (key.to_string(), body_sha256_hex.to_string());
+        let outcome = self
+            .writer
+            .write(move |c| {
+                Box::pin(async move {
+                    let stored = sqlx::query(PUT_KEY)
+                        .bind(SCOPE_FLIGHTS)
+                        .bind(key.as_str())
+                        .bind(hash)
+                        .bind(row.id.as_str())
+                        .bind(key_ts)
+                        .execute(&mut *c)
+                        .await
+                        .map_err(map_err)?
+                        .rows_affected();
+                    if stored > 0 {
+                        return Ok(Ok(row.insert(c).await?));
+                    }
+                    let existing = read_key(c, SCOPE_FLIGHTS, &key).await?.ok_or_else(|| {
+                        StoreError::corrupt_value("an idempotency key vanished inside a write")
+                    })?;
+                    let flight = sqlx::query(concat!(
+                        "SELECT ",
+                        flight_cols!(),
+                        " FROM flights WHERE id = $1"
+                    ))
+                    .bind(existing.target_id.as_str())
+                    .fetch_optional(&mut *c)
+                    .await
+                    .map_err(map_err)?;
+                    let flight = flight.as_ref().map(flight_from_row).transpose()?;
+                    Ok(Err(InsertOutcome::Existing {
+                        body_sha256_hex: existing.body_sha256_hex,
+                        flight_id: existing.target_id,
+                        flight,
+                    }))
+                })
+            })
+            .await?;
+        Ok(match outcome {
+            Ok(seq) => InsertOutcome::Inserted(flight.queued(seq)),
+            Err(existing) => existing,
+        })
+    }
+
+    pub(super) async fn idempotency_put_impl(
+        &self,
+        record: &IdemRecord,
+    ) -> Result<IdemOutcome, StoreError> {
+        let created_at = format_key_ts(record.created_at)?;
+        let r = record.clone();
+        self.writer
+            .write_single(move |c| {
+                Box::pin(async move {
+                    let stored = sqlx::query(PUT_KEY)
+                        .bind(r.scope.as_str())
+                        .bind(r.key.as_str())
+                        .bind(r.body_sha256_hex.as_str())
+                        .bind(r.target_id.as_str())
+                        .bind(created_at)
+                        .execute(&mut *c)
+                        .await
+                        .map_err(map_err)?
+                        .rows_affected();
+                    if stored > 0 {
+                        return Ok(IdemOutcome::Stored);
+                    }
+                    let existing = read_key(c, &r.scope, &r.key).await?.ok_or_else(|| {
+                        StoreError::corrupt_value("an idempotency key vanished inside a write")
+                    })?;
+                    Ok(IdemOutcome::Existing(existing))
+                })
+            })
+            .await
+    }
+
+    pub(super) async fn idempotency_get_impl(
+        &self,
+        scope: &str,
+        key: &str,
+    ) -> Result<Option<IdemRecord>, StoreError> {
+        let row = sqlx::query(sqlx::AssertSqlSafe(select_key_sql()))
+            .bind(scope)
+            .bind(key)
+            .fetch_optional(&self.pool)
+            .await
+            .map_err(map_err)?;
+        row.as_ref().map(idem_from_row).transpose()
+    }
+
+    pub(super) async fn purge_idempotency_impl(
+        &self,
+        older_than: OffsetDateTime,
+    ) -> Result<u64, StoreError> {
+        // checked as every timestamp is, then in the keys' own fixed-width form
+        format_ts(older_than)?;
+        let before = format_key_ts(older_than)?;
+        self.writer
+            .write_single(move |c| {
+                Box::pin(async move {
+                    let done = sqlx::query("DELETE FROM idempotency_keys WHERE created_at < $1")
+                        .bind(before)
+                        .execute(&mut *c)
+                        .await
+                        .map_err(map_err)?;
+                    Ok(done.rows_affected())
+                })
+            })
+            .await
+    }
+}
