@@ -7,9 +7,12 @@
 #[macro_use]
 mod suite;
 
+mod idempotency;
 mod memory_store;
 mod pg;
 mod sqlite;
+mod tags;
+mod worlds;
 
 use std::collections::BTreeSet;
 use std::sync::Arc;
