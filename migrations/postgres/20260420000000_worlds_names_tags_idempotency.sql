@@ -37,13 +37,14 @@ CREATE TABLE flight_tags (
 CREATE INDEX flight_tags_seq ON flight_tags (seq);
 
 -- Idempotency keys. `created_at` is RFC 3339 in UTC with all nine fractional digits,
--- so that text order is time order for the purge.
+-- so that text order is time order for the purge; byte order ("C"), whatever the
+-- database's collation.
 CREATE TABLE idempotency_keys (
     scope       TEXT NOT NULL,
     key         TEXT NOT NULL,
     body_sha256 TEXT NOT NULL,
     target_id   TEXT NOT NULL,
-    created_at  TEXT NOT NULL,
+    created_at  TEXT COLLATE "C" NOT NULL,
     PRIMARY KEY (scope, key)
 );
 CREATE INDEX idempotency_keys_created ON idempotency_keys (created_at);

@@ -230,6 +230,16 @@ async fn postgres_migrations_idempotent_and_schema() {
         .await,
         1
     );
+    // the purge of idempotency keys compares their timestamps as bytes
+    let collation: Option<String> = sqlx::query_scalar(
+        "SELECT collation_name::text FROM information_schema.columns \
+         WHERE table_schema = current_schema() AND table_name = 'idempotency_keys' \
+         AND column_name = 'created_at'",
+    )
+    .fetch_one(db.store.pool())
+    .await
+    .expect("collation");
+    assert_eq!(collation.as_deref(), Some("C"));
 }
 
 #[tokio::test]
