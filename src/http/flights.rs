@@ -19,8 +19,9 @@ use axum::response::{IntoResponse, Response};
     path = "/v1/flights",
     tag = "flights",
     request_body = FlightDocument,
+    params(("Idempotency-Key" = Option<String>, Header, description = "Makes the submission safe to retry: the same key with the same document answers the flight the first submission made (nothing new is queued); the same key with another document is 422. 1–200 printable characters.")),
     responses(
-        (status = 202, description = "Accepted and queued", body = FlightResource,
+        (status = 202, description = "Accepted and queued (or, for a repeated Idempotency-Key, the flight the first submission made)", body = FlightResource,
             headers(("Location" = String, description = "URL of the flight"))),
         (status = 400, description = "Malformed JSON", body = ErrorBody),
         (status = 413, description = "Body too large", body = ErrorBody),
@@ -32,9 +33,21 @@ use axum::response::{IntoResponse, Response};
 )]
 pub async fn create_flight(
     State(state): State<AppState>,
+    request_headers: HeaderMap,
     ApiJson(doc): ApiJson<FlightDocument>,
 ) -> ApiResult<Response> {
-    let rec = state.service.submit_flight(&doc).await?.record;
+    let key = match request_headers.get("idempotency-key") {
+        Some(v) => Some(v.to_str().map_err(|_| {
+            ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid_value",
+                "the Idempotency-Key header must be printable ASCII",
+            )
+            .field("Idempotency-Key")
+        })?),
+        None => None,
+    };
+    let rec = state.service.submit_flight(&doc, key).await?.record;
     let id = &rec.id;
     let mut headers = HeaderMap::new();
     if let Ok(v) = HeaderValue::from_str(&format!("/v1/flights/{id}")) {
@@ -77,7 +90,15 @@ pub async fn list_flights(
     }
     let page = state
         .service
-        .list_flights(q.status.map(Into::into), limit, q.cursor.as_deref())
+        .list_flights(
+            &crate::store::FlightFilter {
+                status: q.status.map(Into::into),
+                name: q.name.clone(),
+                tag: q.tag.clone(),
+            },
+            limit,
+            q.cursor.as_deref(),
+        )
         .await?;
     if q.format == Some(ListFormat::Csv) {
         let mut headers = HeaderMap::new();

@@ -67,6 +67,12 @@ pub struct FlightResource {
     pub finished_at: Option<String>,
     /// How many times a worker started it (more than 1 after a restart).
     pub attempts: i64,
+    /// The flight's name, when the document gave one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// The flight's tags (empty when the document gave none).
+    #[serde(default)]
+    pub tags: Vec<String>,
     /// The flight document as submitted; left out of list pages.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub request: Option<FlightDocument>,
@@ -88,6 +94,8 @@ impl FlightResource {
             started_at: r.started_at.map(rfc3339),
             finished_at: r.finished_at.map(rfc3339),
             attempts: r.attempts,
+            name: r.name.clone(),
+            tags: r.tags.clone(),
             // read from the stored trees in place, without copying them first
             request: if with_request {
                 FlightDocument::deserialize(&r.request).ok()
@@ -120,6 +128,10 @@ pub struct FlightPageResource {
 pub struct ListQuery {
     /// Only flights with this status.
     pub status: Option<Status>,
+    /// Only flights with this `name`.
+    pub name: Option<String>,
+    /// Only flights with this tag among their `tags`.
+    pub tag: Option<String>,
     /// Page size, 1–500, default 20.
     #[param(minimum = 1, maximum = 500)]
     pub limit: Option<u32>,

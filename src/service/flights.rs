@@ -8,7 +8,8 @@ use crate::flight::{FlightDocument, Frame, PlanDocument, SpecError};
 use crate::jobs::{Job, decode_telemetry};
 use crate::planner::Plan;
 use crate::store::{
-    DeleteOutcome, FlightFilter, FlightPage, FlightRecord, FlightStatus, NewFlight,
+    DeleteOutcome, FlightFilter, FlightPage, FlightRecord, FlightStatus, InsertOutcome, NewFlight,
+    SCOPE_FLIGHTS,
 };
 use std::sync::Arc;
 use time::OffsetDateTime;
@@ -25,8 +26,33 @@ pub enum Cancelled {
 /// A flight accepted and queued.
 #[derive(Debug)]
 pub struct SubmittedFlight {
-    /// Its stored record (status `queued`).
+    /// Its stored record (status `queued`, or whatever it is now when `replayed`).
     pub record: FlightRecord,
+    /// Whether this answers a repeated idempotency key with the first submission's flight.
+    pub replayed: bool,
+}
+
+/// Longest idempotency key (characters).
+pub const MAX_IDEMPOTENCY_KEY_CHARS: usize = 200;
+
+fn check_key(key: &str) -> ServiceResult<&str> {
+    let n = key.chars().count();
+    if n == 0 || n > MAX_IDEMPOTENCY_KEY_CHARS || key.chars().any(char::is_control) {
+        return Err(SpecError::new(
+            "Idempotency-Key",
+            format!("must be 1 to {MAX_IDEMPOTENCY_KEY_CHARS} printable characters"),
+        )
+        .into());
+    }
+    Ok(key)
+}
+
+/// SHA-256 of the document as stored (its canonical JSON), hex.
+fn body_hash(request: &serde_json::Value) -> ServiceResult<String> {
+    use sha2::Digest;
+    let bytes = serde_json::to_vec(request).map_err(|e| ServiceError::internal("encoding", e))?;
+    let digest = sha2::Sha256::digest(&bytes);
+    Ok(digest.iter().map(|b| format!("{b:02x}")).collect())
 }
 
 impl Service {
@@ -64,6 +90,8 @@ impl Service {
             vehicle: doc.vehicle.clone().or(pd.vehicle),
             controller: doc.controller.clone(),
             sim: doc.sim.clone(),
+            name: doc.name.clone(),
+            tags: doc.tags.clone(),
         })
     }
 
@@ -100,7 +128,28 @@ impl Service {
     /// Submit a flight: validate and plan it, take a queue place, store it as `queued`
     /// and hand it to the pool. Nothing is stored when any step before fails, and the
     /// flight is stored before this returns.
-    pub async fn submit_flight(&self, doc: &FlightDocument) -> ServiceResult<SubmittedFlight> {
+    ///
+    /// With an idempotency key, the same key and document again answer the flight the
+    /// first submission made (nothing new is queued), and the same key with another
+    /// document is an error: a client that lost an answer can retry safely.
+    pub async fn submit_flight(
+        &self,
+        doc: &FlightDocument,
+        idempotency_key: Option<&str>,
+    ) -> ServiceResult<SubmittedFlight> {
+        let request =
+            serde_json::to_value(doc).map_err(|e| ServiceError::internal("encoding", e))?;
+        let key = match idempotency_key {
+            Some(k) => Some((check_key(k)?, body_hash(&request)?)),
+            None => None,
+        };
+        if let Some((k, hash)) = &key
+            && let Some(existing) = self.store.idempotency_get(SCOPE_FLIGHTS, k).await?
+        {
+            return self
+                .replayed(hash, &existing.body_sha256_hex, &existing.target_id, None)
+                .await;
+        }
         let id = new_id();
         let job = self.prepare_job(id.clone(), doc).await?;
         let reservation = self
@@ -109,21 +158,67 @@ impl Service {
             .map_err(|_| ServiceError::QueueFull {
                 capacity: self.pool.queue_capacity(),
             })?;
-        let request =
-            serde_json::to_value(doc).map_err(|e| ServiceError::internal("encoding", e))?;
-        let record = self
-            .store
-            .insert_flight(&NewFlight {
-                id,
-                created_at: OffsetDateTime::now_utc(),
-                request,
-                world_id: None,
-                name: None,
-                tags: Vec::new(),
-            })
-            .await?;
+        let new = NewFlight {
+            id,
+            created_at: OffsetDateTime::now_utc(),
+            request,
+            world_id: None,
+            name: doc.name.clone(),
+            tags: doc.tags.clone().unwrap_or_default(),
+        };
+        let record = match &key {
+            None => self.store.insert_flight(&new).await?,
+            Some((k, hash)) => match self.store.insert_flight_idempotent(&new, k, hash).await? {
+                InsertOutcome::Inserted(record) => record,
+                InsertOutcome::Existing {
+                    body_sha256_hex,
+                    flight_id,
+                    flight,
+                } => {
+                    // another request with the key won the race: answer its flight, and
+                    // the reservation goes back unused
+                    drop(reservation);
+                    return self
+                        .replayed(hash, &body_sha256_hex, &flight_id, flight)
+                        .await;
+                }
+            },
+        };
         reservation.send(job);
-        Ok(SubmittedFlight { record })
+        Ok(SubmittedFlight {
+            record,
+            replayed: false,
+        })
+    }
+
+    /// The answer to a repeated idempotency key.
+    async fn replayed(
+        &self,
+        hash: &str,
+        stored_hash: &str,
+        flight_id: &str,
+        flight: Option<FlightRecord>,
+    ) -> ServiceResult<SubmittedFlight> {
+        if hash != stored_hash {
+            return Err(SpecError::combination(
+                "Idempotency-Key",
+                "this key was used with another document; use a new key for a new flight",
+            )
+            .into());
+        }
+        let record = match flight {
+            Some(r) => Some(r),
+            None => self.store.get_flight(flight_id).await?,
+        };
+        match record {
+            Some(record) => Ok(SubmittedFlight {
+                record,
+                replayed: true,
+            }),
+            None => Err(ServiceError::Conflict(format!(
+                "the flight {flight_id} made with this idempotency key was deleted"
+            ))),
+        }
     }
 
     /// A flight's record.
@@ -140,14 +235,11 @@ impl Service {
     /// A page of flights, newest first.
     pub async fn list_flights(
         &self,
-        status: Option<FlightStatus>,
+        filter: &FlightFilter,
         limit: u32,
         cursor: Option<&str>,
     ) -> ServiceResult<FlightPage> {
-        Ok(self
-            .store
-            .list_flights(&FlightFilter::status(status), limit, cursor)
-            .await?)
+        Ok(self.store.list_flights(filter, limit, cursor).await?)
     }
 
     /// Cancel a queued flight at once, or ask a running one to stop.

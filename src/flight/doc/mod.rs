@@ -444,6 +444,16 @@ pub struct FlightDocument {
     /// Simulation options.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sim: Option<SimDoc>,
+    /// A name for the flight, shown by the dashboard and usable as a filter of
+    /// `GET /v1/flights` (1–100 characters, no control characters).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(min_length = 1, max_length = 100)]
+    pub name: Option<String>,
+    /// Labels for the flight, each usable as a filter of `GET /v1/flights` (at most 20,
+    /// each 1–50 characters, no control characters).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(max_items = 20, value_type = Option<Vec<schema::Tag>>)]
+    pub tags: Option<Vec<String>>,
 }
 
 /// Everything the numerical core needs for a flight, validated.

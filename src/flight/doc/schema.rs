@@ -142,3 +142,9 @@ impl utoipa::PartialSchema for WaypointRow {
     }
 }
 impl utoipa::ToSchema for WaypointRow {}
+
+/// One tag of a flight, 1–50 characters.
+#[derive(utoipa::ToSchema)]
+#[schema(min_length = 1, max_length = 50)]
+#[allow(dead_code)]
+pub struct Tag(String);

@@ -26,6 +26,49 @@ pub struct Caps {
     pub max_sim_time_s: f64,
 }
 
+/// Longest flight name (characters).
+pub const MAX_NAME_CHARS: usize = 100;
+/// Most tags of one flight.
+pub const MAX_TAGS: usize = 20;
+/// Longest tag (characters).
+pub const MAX_TAG_CHARS: usize = 50;
+
+/// A label (a name or a tag) is 1 to `max` characters and none is a control character.
+fn check_label(field: String, text: &str, max: usize) -> Result<(), SpecError> {
+    let n = text.chars().count();
+    if n == 0 || n > max {
+        return Err(SpecError::new(
+            field,
+            format!("must be 1 to {max} characters, got {n}"),
+        ));
+    }
+    if text.chars().any(char::is_control) {
+        return Err(SpecError::new(field, "must not contain control characters"));
+    }
+    Ok(())
+}
+
+impl FlightDocument {
+    /// The flight's `name` and `tags` are within their limits.
+    pub fn check_labels(&self) -> Result<(), SpecError> {
+        if let Some(name) = &self.name {
+            check_label("name".into(), name, MAX_NAME_CHARS)?;
+        }
+        if let Some(tags) = &self.tags {
+            if tags.len() > MAX_TAGS {
+                return Err(SpecError::new(
+                    "tags",
+                    format!("at most {MAX_TAGS} tags, got {}", tags.len()),
+                ));
+            }
+            for (i, t) in tags.iter().enumerate() {
+                check_label(format!("tags[{i}]"), t, MAX_TAG_CHARS)?;
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Caps {
     /// The ceilings the service runs with unless configured otherwise.
     pub const DEFAULT: Caps = Caps {
@@ -505,6 +548,7 @@ impl FlightDocument {
     /// Validate into a flight spec. `plan_id` must already have been resolved into
     /// `waypoints` (and `planner`) by the caller; here it is an error.
     pub fn to_spec(&self, caps: &Caps) -> Result<FlightSpec, SpecError> {
+        self.check_labels()?;
         if self.plan_id.is_some() && self.waypoints.is_some() {
             return Err(SpecError::combination(
                 "plan_id",
