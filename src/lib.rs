@@ -51,3 +51,4 @@ pub mod model;
 pub mod planner;
 pub mod sim;
 pub mod store;
+pub mod world;

@@ -1,0 +1,15 @@
+//! Worlds: flight bounds and box obstacles, exact clearance geometry, an occupancy grid
+//! of the configuration space of a sphere, route search on it, path shortening by exact
+//! line of sight, certified clearance of polynomial trajectories and their repair.
+//!
+//! The module is pure: no I/O, clock, serde or global state; the same input gives the
+//! same bits.
+#![warn(missing_docs)]
+
+mod geometry;
+mod index;
+mod map;
+
+pub use geometry::Aabb;
+pub use index::{Obstacle, Obstacles};
+pub use map::{Block, MAX_BLOCKS, MAX_EXTENT_M, Part, World, WorldError};
