@@ -7,9 +7,11 @@
 #![warn(missing_docs)]
 
 mod geometry;
+mod grid;
 mod index;
 mod map;
 
 pub use geometry::Aabb;
+pub use grid::{DEFAULT_MAX_VOXELS, GridError, OccupancyGrid, SLACK_M, Voxel};
 pub use index::{Obstacle, Obstacles};
 pub use map::{Block, MAX_BLOCKS, MAX_EXTENT_M, Part, World, WorldError};
