@@ -10,8 +10,15 @@ mod geometry;
 mod grid;
 mod index;
 mod map;
+mod route;
+mod search;
 
 pub use geometry::Aabb;
 pub use grid::{DEFAULT_MAX_VOXELS, GridError, OccupancyGrid, SLACK_M, Voxel};
 pub use index::{Obstacle, Obstacles};
 pub use map::{Block, MAX_BLOCKS, MAX_EXTENT_M, Part, World, WorldError};
+pub use route::{Route, find_route, polyline_length, shorten};
+pub use search::{
+    Algorithm, CONNECT_RADIUS, Obstruction, RouteError, SearchOptions, SearchScratch, VoxelPath,
+    shortest_path,
+};
