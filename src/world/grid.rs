@@ -176,7 +176,8 @@ impl OccupancyGrid {
         let mut v = [0usize; 3];
         for a in 0..3 {
             let f = ((p[a] - self.origin[a]) / self.resolution[a]).floor();
-            if !(f >= 0.0) {
+            // NaN fails too.
+            if f.is_nan() || f < 0.0 {
                 return None;
             }
             let i = f as usize;

@@ -235,7 +235,10 @@ fn an_enclosed_goal_is_unreachable_and_budgets_stop_the_search() {
     check_path(&c, &p, s, g);
 }
 
-fn arb_case() -> impl Strategy<Value = (Vec<[f64; 6]>, [f64; 3], f64, [f64; 3], [f64; 3])> {
+/// Blocks, resolution, margin, and start and goal in unit coordinates.
+type RandomCase = (Vec<[f64; 6]>, [f64; 3], f64, [f64; 3], [f64; 3]);
+
+fn arb_case() -> impl Strategy<Value = RandomCase> {
     (
         prop::collection::vec(
             (
