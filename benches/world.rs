@@ -5,9 +5,13 @@
 //! and the whole pipeline to a checked, repaired plan.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use quadflight::flight::plan_waypoints;
+use quadflight::math::Vec3;
+use quadflight::model::VehicleParams;
+use quadflight::planner::{PlannerOptions, Waypoint};
 use quadflight::world::{
-    DEFAULT_MAX_VOXELS, Obstacles, OccupancyGrid, SearchOptions, SearchScratch, bench_maze,
-    find_route,
+    DEFAULT_MAX_VOXELS, Obstacles, OccupancyGrid, RepairOptions, SearchOptions, SearchScratch,
+    bench_maze, find_route, repair,
 };
 use std::hint::black_box;
 
@@ -48,6 +52,72 @@ fn maze(c: &mut Criterion) {
                 ))
             })
         });
+        let vehicle = VehicleParams::crazyflie();
+        let planner = |points: &[Vec3]| {
+            let wps: Vec<Waypoint> = points
+                .iter()
+                .map(|p| Waypoint::new(p.x, p.y, p.z, 0.0))
+                .collect();
+            plan_waypoints(&wps, &PlannerOptions::default(), &vehicle)
+        };
+        let repair_opts = RepairOptions::new(case.margin);
+        g.bench_with_input(
+            BenchmarkId::new("route_and_plan", voxels),
+            &case,
+            |b, case| {
+                b.iter(|| {
+                    let route = find_route(
+                        &grid,
+                        &obs,
+                        &case.start,
+                        &case.goal,
+                        &opts,
+                        &mut scratch,
+                        &mut || false,
+                    );
+                    let route = match route {
+                        Ok(r) => r,
+                        Err(e) => panic!("maze route: {e}"),
+                    };
+                    black_box(
+                        repair(&obs, &route.points, &route.kept, &repair_opts, planner).is_ok(),
+                    )
+                })
+            },
+        );
+        g.bench_with_input(
+            BenchmarkId::new("grid_route_and_plan", voxels),
+            &case,
+            |b, case| {
+                b.iter(|| {
+                    let grid = match OccupancyGrid::build(
+                        &obs,
+                        case.resolution,
+                        case.margin,
+                        DEFAULT_MAX_VOXELS,
+                    ) {
+                        Ok(g) => g,
+                        Err(e) => panic!("maze grid: {e}"),
+                    };
+                    let route = find_route(
+                        &grid,
+                        &obs,
+                        &case.start,
+                        &case.goal,
+                        &opts,
+                        &mut scratch,
+                        &mut || false,
+                    );
+                    let route = match route {
+                        Ok(r) => r,
+                        Err(e) => panic!("maze route: {e}"),
+                    };
+                    black_box(
+                        repair(&obs, &route.points, &route.kept, &repair_opts, planner).is_ok(),
+                    )
+                })
+            },
+        );
     }
     g.finish();
 }

@@ -48,6 +48,7 @@ impl SplitMix {
 
 /// The maze at resolution `0.1 / refine` m: `refine` 1, 2 and 4 give 600 000,
 /// 4.8 million and 38.4 million voxels (1×, 8× and 64×) over the same world.
+#[allow(clippy::needless_range_loop)] // cell coordinates index several grids at once
 pub fn bench_maze(refine: u32) -> BenchMaze {
     let [nx, ny] = CELLS;
     let mut rng = SplitMix(0x6D61_7A65);
