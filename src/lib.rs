@@ -73,3 +73,4 @@ pub mod planner;
 pub mod service;
 pub mod sim;
 pub mod store;
+pub mod world;
