@@ -207,3 +207,87 @@ fn the_api_token_is_documented() {
     }
     assert!(ops >= 10, "{ops} operations");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn flights_carry_a_name_and_tags_to_filter_by() {
+    let (_d, s) = fresh().await;
+    let wps = json!([[0, 0, 0], [1, 0, 0]]);
+    let a = s
+        .submit(&json!({"waypoints": wps, "name": "sweep k_t", "tags": ["lab", "k_t=0.6"]}))
+        .await;
+    let b = s.submit(&json!({"waypoints": wps, "tags": ["lab"]})).await;
+    let c = s.submit(&json!({"waypoints": wps})).await;
+    let (code, one) = s.get(&format!("/v1/flights/{a}")).await;
+    assert_eq!(code, 200);
+    assert_eq!(one["name"], "sweep k_t");
+    assert_eq!(one["tags"], json!(["lab", "k_t=0.6"]));
+    let ids = |page: &Value| -> Vec<String> {
+        page["items"]
+            .as_array()
+            .expect("items")
+            .iter()
+            .map(|f| f["id"].as_str().expect("id").to_string())
+            .collect()
+    };
+    let (_, lab) = s.get("/v1/flights?tag=lab").await;
+    assert_eq!(ids(&lab), vec![b.clone(), a.clone()]);
+    let (_, named) = s.get("/v1/flights?name=sweep%20k_t").await;
+    assert_eq!(ids(&named), vec![a.clone()]);
+    let (_, all) = s.get("/v1/flights").await;
+    assert_eq!(ids(&all), vec![c, b, a]);
+    for (doc, field) in [
+        (json!({"waypoints": wps, "name": ""}), "name"),
+        (json!({"waypoints": wps, "name": "x".repeat(101)}), "name"),
+        (json!({"waypoints": wps, "tags": ["ok", "a\nb"]}), "tags[1]"),
+        (json!({"waypoints": wps, "tags": vec!["t"; 21]}), "tags"),
+    ] {
+        let (code, err) = s.post("/v1/flights", &doc).await;
+        assert_eq!(code, 422, "{err}");
+        assert_eq!(err["error"]["field"], field, "{err}");
+    }
+    s.server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_idempotency_key_makes_a_retry_safe() {
+    let (_d, s) = fresh().await;
+    let doc = json!({"waypoints": [[0,0,0],[1,0,0],[1,1,0]]});
+    let post = |body: Value, key: &'static str| {
+        let req = s
+            .client
+            .post(s.url("/v1/flights"))
+            .header("idempotency-key", key)
+            .json(&body);
+        async move {
+            let r = req.send().await.expect("request");
+            let code = r.status().as_u16();
+            (code, r.json::<Value>().await.expect("json"))
+        }
+    };
+    let (c1, first) = post(doc.clone(), "retry-1").await;
+    assert_eq!(c1, 202, "{first}");
+    let (c2, again) = post(doc.clone(), "retry-1").await;
+    assert_eq!(c2, 202, "{again}");
+    assert_eq!(again["id"], first["id"], "the first flight, not a new one");
+    let (c3, other) = post(json!({"waypoints": [[0,0,0],[2,0,0]]}), "retry-1").await;
+    assert_eq!(c3, 422, "{other}");
+    assert_eq!(other["error"]["field"], "Idempotency-Key");
+    let (c4, fresh_key) = post(doc.clone(), "retry-2").await;
+    assert_eq!(c4, 202);
+    assert_ne!(fresh_key["id"], first["id"]);
+    // racing retries with one new key make one flight
+    let racers: Vec<_> = (0..8).map(|_| post(doc.clone(), "race")).collect();
+    let answers = futures_util::future::join_all(racers).await;
+    let mut ids: Vec<String> = answers
+        .iter()
+        .map(|(code, b)| {
+            assert_eq!(*code, 202, "{b}");
+            b["id"].as_str().expect("id").to_string()
+        })
+        .collect();
+    ids.dedup();
+    assert_eq!(ids.len(), 1, "{ids:?}");
+    let (_, all) = s.get("/v1/flights?limit=50").await;
+    assert_eq!(all["items"].as_array().expect("items").len(), 3);
+    s.server.shutdown().await;
+}

@@ -211,6 +211,10 @@ fn valid(spec: &Value, s: &Value) -> String {
         };
         return format!("[{}]", vec![element; n].join(","));
     }
+    if has_type(s, "string") {
+        let n = s["minLength"].as_u64().unwrap_or(1).max(1) as usize;
+        return serde_json::to_string(&"a".repeat(n)).unwrap_or_default();
+    }
     let lo = s["minimum"].as_f64().or(s["maximum"].as_f64());
     number_text(lo.unwrap_or(0.0))
 }
