@@ -143,6 +143,19 @@ fn read_document(path: &Path) -> Result<flight::FlightDocument, Failure> {
     Ok(flight_document_from_text(&text)?)
 }
 
+/// Plan a document with the service's own validation and limits, so the CLI accepts and
+/// answers exactly what `POST /v1/plans` does.
+fn plan_as_the_service_does(
+    doc: &flight::FlightDocument,
+) -> Result<quadflight::planner::Plan, Failure> {
+    let pd = flight::PlanDocument {
+        waypoints: doc.waypoints.clone().unwrap_or_default(),
+        planner: doc.planner.clone(),
+        vehicle: doc.vehicle.clone(),
+    };
+    Ok(quadflight::service::plan_document(&pd, &Caps::default())?.0)
+}
+
 fn to_json<T: serde::Serialize>(v: &T) -> Result<String, Failure> {
     serde_json::to_string_pretty(v).map_err(|e| Failure::Other(format!("cannot encode JSON: {e}")))
 }
@@ -229,7 +242,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         } => {
             let doc = read_document(&file)?;
             let spec = doc.to_spec(&Caps::default())?;
-            let plan = flight::plan_flight(&spec)?;
+            let plan = plan_as_the_service_does(&doc)?;
             if let (Some(format), Some(path)) = (export, out_file) {
                 use flight::crazyflie::ExportFormat;
                 let format = match format {
@@ -259,7 +272,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 // a wrong extension is an input error before any work is done
                 check_telemetry_path(path)?;
             }
-            let plan = flight::plan_flight(&spec)?;
+            let plan = plan_as_the_service_does(&doc)?;
             let mut frames: Vec<Frame> = Vec::new();
             let report = flight::fly(&spec, &plan, &mut frames)?;
             if let Some(path) = telemetry {

@@ -209,3 +209,48 @@ fn a_key_given_twice_is_rejected_naming_it() {
     assert!(stderr.contains("planner.degree"), "{stderr}");
     assert!(stderr.contains("more than once"), "{stderr}");
 }
+
+/// A vehicle that stops flying the trajectory is not `completed`: the issue's aggressive
+/// path (k_t = 5) turns the vehicle over and the flight ends `lost_control` at that
+/// instant, and the crazyflie-x preset on the report's gains falls behind; a gentle
+/// flight is `completed` and `tracked`.
+#[test]
+fn a_vehicle_that_lost_control_is_not_completed() {
+    let report = |doc: &str| -> serde_json::Value {
+        let out = quadflight(&["fly", "-"], doc);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).expect("report JSON")
+    };
+    let wild = report(
+        r#"{"waypoints":[[0,0,1],[2,0,1],[2,2,1],[2,2,3],[0,2,3],[0,0,3]],"planner":{"k_t":5}}"#,
+    );
+    assert_eq!(wild["outcome"], "lost_control", "{wild}");
+    assert!(
+        matches!(wild["reason"].as_str(), Some("flipped" | "tracking")),
+        "{wild}"
+    );
+    assert_eq!(wild["tracked"], false);
+    // it ended where control was lost, not after a 15-m fall
+    assert!(
+        wild["position_max_error_m"].as_f64().expect("error") < 3.0,
+        "{wild}"
+    );
+    let x = report(
+        r#"{"waypoints":[[0,0,1],[2,0,1],[2,2,1],[2,2,3],[0,2,3],[0,0,3]],"vehicle":{"preset":"crazyflie-x"}}"#,
+    );
+    assert_ne!(x["outcome"], "completed", "{x}");
+    assert_eq!(x["tracked"], false);
+    let calm = report(r#"{"waypoints":[[0,0,1],[1,0,1],[1,1,1]]}"#);
+    assert_eq!(calm["outcome"], "completed", "{calm}");
+    assert_eq!(calm["tracked"], true, "{calm}");
+    assert!(calm.get("reason").is_none());
+    // a tolerance tighter than the flight's miss makes it completed but not tracked
+    let strict =
+        report(r#"{"waypoints":[[0,0,1],[1,0,1],[1,1,1]],"sim":{"waypoint_tolerance_m":1e-6}}"#);
+    assert_eq!(strict["outcome"], "completed");
+    assert_eq!(strict["tracked"], false);
+}

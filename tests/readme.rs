@@ -45,3 +45,72 @@ async fn readme_curl_examples_work() {
     assert!(stdout.contains("\"status\":\"ready\""), "readiness printed");
     s.server.shutdown().await;
 }
+
+/// Every error code the service answers with is listed in docs/ERRORS.md, and every code
+/// listed there is one the code can answer with.
+#[test]
+fn the_error_codes_listed_are_the_ones_answered() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let doc = std::fs::read_to_string(root.join("docs/ERRORS.md")).expect("docs/ERRORS.md");
+    // the table's code column: `| status | `code`, `code` | when |`
+    let mut listed = std::collections::BTreeSet::new();
+    for line in doc.lines().filter(|l| l.starts_with("| ")) {
+        let cells: Vec<&str> = line.split('|').collect();
+        if cells.len() > 3 {
+            for part in cells[2].split(',') {
+                let code = part.trim().trim_matches('`');
+                if !code.is_empty() && code.chars().all(|c| c.is_ascii_lowercase() || c == '_') {
+                    listed.insert(code.to_string());
+                }
+            }
+        }
+    }
+    assert!(listed.len() > 15, "{listed:?}");
+    let mut sources = String::new();
+    let mut dirs = vec![root.join("src")];
+    while let Some(d) = dirs.pop() {
+        for e in std::fs::read_dir(&d).expect("src dir").flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                dirs.push(p);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                sources.push_str(&std::fs::read_to_string(&p).expect("source"));
+            }
+        }
+    }
+    for code in &listed {
+        assert!(
+            sources.contains(&format!("\"{code}\"")),
+            "docs/ERRORS.md lists {code}, which no code answers"
+        );
+    }
+    // the codes given to the error constructors, the first string after the status
+    let mut answered = std::collections::BTreeSet::new();
+    for ctor in [
+        "ApiError::new(",
+        "ApiError::bad_request(",
+        "ApiError::unavailable(",
+    ] {
+        for (i, _) in sources.match_indices(ctor) {
+            let mut rest = &sources[i + ctor.len()..];
+            if ctor == "ApiError::new(" {
+                let Some(comma) = rest.find(',') else {
+                    continue;
+                };
+                rest = &rest[comma + 1..];
+            }
+            let rest = rest.trim_start();
+            if let Some(lit) = rest.strip_prefix('"') {
+                let code: String = lit.chars().take_while(|c| *c != '"').collect();
+                answered.insert(code);
+            }
+        }
+    }
+    assert!(answered.len() > 8, "{answered:?}");
+    for code in &answered {
+        assert!(
+            listed.contains(code),
+            "{code} is answered but not listed in docs/ERRORS.md"
+        );
+    }
+}

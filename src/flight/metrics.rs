@@ -142,6 +142,7 @@ impl Metrics {
 
     /// The report of a flight of `plan` that ended with `outcome` in `state` after
     /// `physics_steps` steps (at `sim_time_s`), having sent `frames` frames.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn finish(
         self,
         outcome: sim::Outcome,
@@ -150,6 +151,7 @@ impl Metrics {
         physics_steps: u64,
         sim_time_s: f64,
         frames: u64,
+        waypoint_tolerance_m: f64,
     ) -> FlightReport {
         let last = plan.waypoints.last().map_or(Vec3::zeros(), |w| w.position);
         let final_err = (state.position - last).norm();
@@ -159,12 +161,22 @@ impl Metrics {
             .filter(|m| m.is_finite())
             .fold(0.0f64, |a, b| a.max(*b));
         let all_reached = miss.iter().all(|m| m.is_finite());
+        let reason = Outcome::reason_of(outcome);
         let (outcome, divergence) = Outcome::of(outcome);
         let t_flown = self.flight_time;
         let control_steps = self.control_steps;
+        let waypoint_max_miss_m = if all_reached {
+            miss_max
+        } else {
+            finite_or_max(miss, state, plan)
+        };
         FlightReport {
             outcome,
             divergence,
+            reason,
+            tracked: outcome == Outcome::Completed
+                && all_reached
+                && waypoint_max_miss_m <= waypoint_tolerance_m,
             distance_flown_m: self.distance,
             planned_distance_m: plan.planned_distance_m,
             flight_time_s: t_flown,
@@ -179,11 +191,7 @@ impl Metrics {
                 0.0
             },
             position_max_error_m: self.err_max,
-            waypoint_max_miss_m: if all_reached {
-                miss_max
-            } else {
-                finite_or_max(miss, state, plan)
-            },
+            waypoint_max_miss_m,
             final_position_error_m: finite(final_err),
             saturated_fraction: if control_steps > 0 {
                 self.saturated_steps as f64 / control_steps as f64

@@ -25,8 +25,8 @@ pub use doc::{
 };
 pub use json::duplicate_key;
 pub use report::{
-    COEFFICIENT_CONVENTION, Divergence, EnvelopeView, FeasibilityView, FlightReport, Outcome,
-    PlanView, RemovedWaypoint,
+    COEFFICIENT_CONVENTION, Divergence, EnvelopeView, FeasibilityView, FlightReport, LossReason,
+    Outcome, PlanView, RemovedWaypoint,
 };
 pub use runner::{fly, plan_flight, plan_waypoints, thrust_limit};
 pub use telemetry::{

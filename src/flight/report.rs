@@ -186,6 +186,19 @@ pub enum Outcome {
     Timeout,
     /// The caller stopped the flight.
     Cancelled,
+    /// The vehicle stopped flying the trajectory (see [`FlightReport::reason`]); the
+    /// flight ended there.
+    LostControl,
+}
+
+/// Why a flight lost control ([`sim::LossOfControl`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LossReason {
+    /// The body z axis pointed below the horizon for longer than a short grace period.
+    Flipped,
+    /// The position error exceeded `sim.max_position_error_m`.
+    Tracking,
 }
 
 /// Which plausibility limit a diverged flight crossed ([`sim::Divergence`]).
@@ -209,6 +222,16 @@ impl Outcome {
             sim::Outcome::LeftBounds => (Outcome::LeftBounds, None),
             sim::Outcome::Timeout => (Outcome::Timeout, None),
             sim::Outcome::Cancelled => (Outcome::Cancelled, None),
+            sim::Outcome::LostControl(_) => (Outcome::LostControl, None),
+        }
+    }
+
+    /// For a loss of control, its reason.
+    pub fn reason_of(o: sim::Outcome) -> Option<LossReason> {
+        match o {
+            sim::Outcome::LostControl(sim::LossOfControl::Flipped) => Some(LossReason::Flipped),
+            sim::Outcome::LostControl(sim::LossOfControl::Tracking) => Some(LossReason::Tracking),
+            _ => None,
         }
     }
 
@@ -220,6 +243,7 @@ impl Outcome {
             Outcome::LeftBounds => "left_bounds",
             Outcome::Timeout => "timeout",
             Outcome::Cancelled => "cancelled",
+            Outcome::LostControl => "lost_control",
         }
     }
 }
@@ -237,13 +261,24 @@ impl From<sim::Divergence> for Divergence {
 /// The result of a flight: the seed's Table I and more.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct FlightReport {
-    /// `completed`, `diverged`, `left_bounds`, `timeout` or `cancelled`.
+    /// `completed` (the vehicle flew the trajectory and the settle time under control),
+    /// `lost_control`, `diverged`, `left_bounds`, `timeout` or `cancelled`.
     #[schema(value_type = String)]
     pub outcome: Outcome,
     /// For `diverged`: `non_finite`, `speed` or `body_rate`.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Option<String>)]
     pub divergence: Option<Divergence>,
+    /// For `lost_control`: `flipped` (the body z axis pointed below the horizon for
+    /// longer than 0.25 s) or `tracking` (the position error exceeded
+    /// `sim.max_position_error_m`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<String>)]
+    pub reason: Option<LossReason>,
+    /// The one-word verdict: `completed`, and every kept waypoint passed within
+    /// `sim.waypoint_tolerance_m` (default 0.1 m).
+    #[serde(default)]
+    pub tracked: bool,
     /// Path length flown during the trajectory, `[0, flight_time_s]` (m). Table I "Distance".
     pub distance_flown_m: f64,
     /// Arc length of the plan (m). Table I "Planned distance".

@@ -13,7 +13,7 @@ use crate::planner::{
     FlatOutput, KinematicsCursor, PiecewisePolynomial as Trajectory, Plan, PlannerOptions,
     ThrustLimit, Waypoint, plan,
 };
-use crate::sim::{Dynamics, Outcome, Sensor, check, squares};
+use crate::sim::{Dynamics, LossOfControl, Outcome, Sensor, check, squares};
 use std::ops::ControlFlow;
 
 /// The thrust limit of a vehicle for the planner's feasibility check.
@@ -294,6 +294,7 @@ fn fly_impl<L: Lanes>(
         saturated: false,
     };
     let mut outcome = Outcome::Completed;
+    let mut watch = ControlWatch::new(sim.max_position_error_m);
     let mut k = 0u64;
     while k < steps {
         // k < 2⁵³, so the signed conversion (one instruction) is exact
@@ -311,6 +312,10 @@ fn fly_impl<L: Lanes>(
             };
             command = control::<L>(&controller, &dynamics, measured, &r);
             metrics.observe_control(t, &state, &r, command.saturated, references.segment, plan);
+            if let Some(lost) = watch.check(t, &state, &r) {
+                outcome = Outcome::LostControl(lost);
+                break;
+            }
         }
         if cancel_due.tick() && recorder.sink.cancelled() {
             outcome = Outcome::Cancelled;
@@ -344,7 +349,54 @@ fn fly_impl<L: Lanes>(
         r = references.full_at(traj, t_end);
         let _ = recorder.frame(k, t_end, &state, &dynamics, &r, command.saturated);
     }
-    Ok(metrics.finish(outcome, &state, plan, k, t_end, recorder.frames))
+    Ok(metrics.finish(
+        outcome,
+        &state,
+        plan,
+        k,
+        t_end,
+        recorder.frames,
+        sim.waypoint_tolerance_m,
+    ))
+}
+
+/// How long the body z axis may point below the horizon before the vehicle counts as
+/// turned over (s): long enough for a recovering flip to come back, short enough that a
+/// falling vehicle is caught within a few centimetres of its fall.
+pub const FLIP_GRACE_S: f64 = 0.25;
+
+/// Watches, at each control update, whether the vehicle still flies the trajectory.
+struct ControlWatch {
+    max_error_sq: f64,
+    upside_down_since: Option<f64>,
+}
+
+impl ControlWatch {
+    fn new(max_error_m: f64) -> Self {
+        ControlWatch {
+            max_error_sq: max_error_m * max_error_m,
+            upside_down_since: None,
+        }
+    }
+
+    #[inline(always)]
+    fn check(&mut self, t: f64, state: &State, r: &Reference) -> Option<LossOfControl> {
+        if (state.position - r.position).norm_squared() > self.max_error_sq {
+            return Some(LossOfControl::Tracking);
+        }
+        // the z component of the body z axis, from the attitude quaternion
+        let q = state.attitude.coords;
+        let cos_tilt = 1.0 - 2.0 * (q.x * q.x + q.y * q.y);
+        if cos_tilt < 0.0 {
+            let since = *self.upside_down_since.get_or_insert(t);
+            if t - since >= FLIP_GRACE_S {
+                return Some(LossOfControl::Flipped);
+            }
+        } else {
+            self.upside_down_since = None;
+        }
+        None
+    }
 }
 
 /// At rest at the first waypoint (or where the spec says), rotors at hover speed.

@@ -150,11 +150,13 @@ fn same_spec_gives_bit_identical_output() {
 #[test]
 fn crazyflie_x_needs_softer_gains_than_the_seeds() {
     // With a 72 ms motor lag the seed's attitude gains (K_R = 180, ω_n ≈ 13 rad/s) are
-    // faster than the motors: the loop is unstable and the flight diverges (an outcome).
+    // faster than the motors: the loop is unstable, and the vehicle loses control (an
+    // outcome) before it would diverge.
     let mut doc = square();
     doc["vehicle"] = serde_json::json!({"preset": "crazyflie-x"});
     let (r, _) = run(doc.clone());
-    assert_eq!(r.outcome, Outcome::Diverged);
+    assert_eq!(r.outcome, Outcome::LostControl, "{r:?}");
+    assert!(!r.tracked);
     // softer attitude and position gains fly it
     doc["controller"] = serde_json::json!({
         "kp": [4, 4, 6], "kd": [3.5, 3.5, 5], "kr": [50, 50, 50], "kw": [9, 9, 9], "gyroscopic": true

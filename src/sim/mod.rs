@@ -503,6 +503,17 @@ pub enum Outcome {
     Timeout,
     /// The caller stopped the flight.
     Cancelled,
+    /// The vehicle no longer flew the trajectory: it turned over, or fell too far behind.
+    LostControl(LossOfControl),
+}
+
+/// How a vehicle lost control.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LossOfControl {
+    /// Its body z axis pointed below the horizon for longer than the grace period.
+    Flipped,
+    /// Its distance from the reference exceeded the tracking limit.
+    Tracking,
 }
 
 impl Outcome {
@@ -510,6 +521,7 @@ impl Outcome {
     pub fn as_str(&self) -> &'static str {
         match self {
             Outcome::Completed => "completed",
+            Outcome::LostControl(_) => "lost_control",
             Outcome::Diverged(_) => "diverged",
             Outcome::LeftBounds => "left_bounds",
             Outcome::Timeout => "timeout",

@@ -317,6 +317,16 @@ pub struct SimDoc {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 10000.0)]
     pub max_body_rate_radps: Option<f64>,
+    /// Distance from the reference beyond which the vehicle has lost control (m): the
+    /// flight ends `lost_control` (reason `tracking`) at that instant. Default 2.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 10000.0)]
+    pub max_position_error_m: Option<f64>,
+    /// How close every kept waypoint must be passed for the report's `tracked` (m).
+    /// Default 0.1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
+    pub waypoint_tolerance_m: Option<f64>,
     /// Measurement noise on the state the controller sees.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub noise: Option<NoiseDoc>,
@@ -488,6 +498,10 @@ pub struct SimSettings {
     pub realtime_factor: f64,
     /// Divergence thresholds.
     pub limits: Limits,
+    /// Position error beyond which the vehicle has lost control (m).
+    pub max_position_error_m: f64,
+    /// Closest approach to each kept waypoint for `tracked` (m).
+    pub waypoint_tolerance_m: f64,
     /// World box.
     pub bounds: Option<Bounds>,
     /// Sensor noise.
@@ -510,6 +524,8 @@ impl Default for SimSettings {
             max_time_s: None,
             realtime_factor: 0.0,
             limits: Limits::default(),
+            max_position_error_m: 2.0,
+            waypoint_tolerance_m: 0.1,
             bounds: None,
             noise: None,
             initial_position: None,

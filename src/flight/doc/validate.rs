@@ -449,6 +449,12 @@ impl SimDoc {
             }
             s.realtime_factor = r;
         }
+        if let Some(v) = self.max_position_error_m {
+            s.max_position_error_m = finite_in("sim.max_position_error_m", v, 0.0, 10000.0, true)?;
+        }
+        if let Some(v) = self.waypoint_tolerance_m {
+            s.waypoint_tolerance_m = finite_in("sim.waypoint_tolerance_m", v, 0.0, 100.0, true)?;
+        }
         if let Some(v) = self.max_speed_mps {
             s.limits.max_speed_mps = finite_in("sim.max_speed_mps", v, 0.0, 1000.0, true)?;
         }
