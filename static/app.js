@@ -33,6 +33,7 @@ const probe = {
   done: false,
   planId: null,
   online: true,
+  healthChecks: 0,
 };
 window.__quadflight = probe;
 
@@ -214,6 +215,8 @@ function apiError(res) {
 // ---------------------------------------------------------------- connection banner
 let healthDelay = 1000;
 let healthTimer = null;
+let healthCountdown = null;
+let healthChecking = false;
 let heartbeat = null;
 
 function setConn(kind, text) {
@@ -231,35 +234,50 @@ function goOffline() {
   scheduleHealth();
 }
 
-function scheduleHealth() {
+// A timer id is a plain number: the pending check and its countdown are kept side by side.
+function stopHealthTimers() {
   clearTimeout(healthTimer);
+  clearInterval(healthCountdown);
+  healthTimer = null;
+  healthCountdown = null;
+}
+
+function scheduleHealth() {
+  stopHealthTimers();
   let left = Math.round(healthDelay / 1000);
   const tick = () => {
     $('banner-text').textContent = `The server is unreachable. Reconnecting in ${left} s…`;
   };
   tick();
-  const countdown = setInterval(() => {
+  healthCountdown = setInterval(() => {
     left = Math.max(0, left - 1);
     tick();
   }, 1000);
-  healthTimer = setTimeout(async () => {
-    clearInterval(countdown);
-    await checkHealth();
+  healthTimer = setTimeout(() => {
+    stopHealthTimers();
+    checkHealth();
   }, healthDelay);
-  healthTimer.countdown = countdown;
 }
 
 async function checkHealth() {
+  if (healthChecking) return; // "Retry now" during a check: the check under way answers
+  healthChecking = true;
+  probe.healthChecks += 1;
   $('banner-text').textContent = 'The server is unreachable. Trying to reconnect…';
+  let up = false;
   try {
     const r = await fetch('/healthz', { cache: 'no-store' });
-    if (r.ok) {
-      goOnline();
-      return;
-    }
+    up = r.ok;
   } catch {
     /* still down */
+  } finally {
+    healthChecking = false;
   }
+  if (up) {
+    goOnline();
+    return;
+  }
+  if (state.online) return; // came back by another path meanwhile
   healthDelay = Math.min(healthDelay * 2, 30000) * (0.85 + Math.random() * 0.3);
   scheduleHealth();
 }
@@ -268,10 +286,7 @@ function goOnline() {
   if (state.online) return;
   state.online = true;
   probe.online = true;
-  if (healthTimer) {
-    clearTimeout(healthTimer);
-    clearInterval(healthTimer.countdown);
-  }
+  stopHealthTimers();
   $('banner').hidden = true;
   setConn('online', 'Reconnected');
   setTimeout(() => state.online && setConn('online', 'Connected'), 4000);
@@ -1330,10 +1345,7 @@ function init() {
   $('more-btn').addEventListener('click', () => loadHistory(true));
   $('compare-btn').addEventListener('click', onCompare);
   $('banner-retry').addEventListener('click', () => {
-    if (healthTimer) {
-      clearTimeout(healthTimer);
-      clearInterval(healthTimer.countdown);
-    }
+    stopHealthTimers();
     checkHealth();
   });
   $('scrub').addEventListener('input', (ev) => {

@@ -5,7 +5,10 @@
 
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { mkdirSync } from 'node:fs';
+import { mkdirSync, existsSync, mkdtempSync, rmSync, openSync, closeSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { spawn } from 'node:child_process';
+import { createServer } from 'node:net';
 import { dirname, join } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
@@ -273,6 +276,141 @@ test('screenshots at 1280×800 and 375×800; panels stack at phone width', { tim
   await page.screenshot({ path: join(ART, 'dashboard-375x800-panels.png') });
   await page.screenshot({ path: join(ART, 'dashboard-375x800-full.png'), fullPage: true });
   await page.setViewportSize({ width: 1280, height: 800 });
+});
+
+// ---------------------------------------------------------------- a server of its own
+// The outage test stops and restarts a server, so it runs one of its own (the binary
+// run.sh built, QUADFLIGHT_BIN) on a port of its own, and leaves the shared one alone.
+
+function freePort() {
+  return new Promise((resolve, reject) => {
+    const srv = createServer();
+    srv.once('error', reject);
+    srv.listen(0, '127.0.0.1', () => {
+      const { port } = srv.address();
+      srv.close(() => resolve(port));
+    });
+  });
+}
+
+async function waitHealthy(url, child, timeout = 60000) {
+  const deadline = Date.now() + timeout;
+  while (Date.now() < deadline) {
+    if (child.exitCode !== null) throw new Error(`the server exited (${child.exitCode}) before answering /healthz`);
+    try {
+      const r = await fetch(`${url}/healthz`);
+      if (r.ok) return;
+    } catch {
+      /* not up yet */
+    }
+    await new Promise((r) => setTimeout(r, 200));
+  }
+  throw new Error(`no answer from ${url}/healthz in ${timeout} ms`);
+}
+
+function startOwnServer(bin, port, dir) {
+  const log = openSync(join(dir, 'server.log'), 'a');
+  const child = spawn(bin, ['serve', '--addr', `127.0.0.1:${port}`, '--database-url', `sqlite://${join(dir, 'db')}`], {
+    stdio: ['ignore', log, log],
+  });
+  closeSync(log);
+  return child;
+}
+
+function killServer(child) {
+  return new Promise((resolve) => {
+    if (child.exitCode !== null || child.signalCode !== null) return resolve();
+    child.once('exit', () => resolve());
+    child.kill('SIGKILL'); // the server goes away without a word, as in a crash
+  });
+}
+
+test('a server that goes away mid-flight is reported, and the page recovers when it returns', { timeout: 180000 }, async (t) => {
+  const bin = process.env.QUADFLIGHT_BIN || '';
+  if (!bin || !existsSync(bin)) {
+    console.error(`SKIPPED: the outage test needs the server binary in QUADFLIGHT_BIN (run.sh sets it when it starts the server); got "${bin}"`);
+    t.skip('no server binary to stop and restart');
+    return;
+  }
+  const dir = mkdtempSync(join(tmpdir(), 'quadflight-outage-'));
+  const port = await freePort();
+  const url = `http://127.0.0.1:${port}`;
+  let child = startOwnServer(bin, port, dir);
+  const pageErrors = [];
+  const otherConsole = [];
+  const p2 = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+  try {
+    await waitHealthy(url, child);
+    // count the intervals the page has running, to see that reconnecting leaks none
+    await p2.addInitScript(() => {
+      const live = new Set();
+      const si = window.setInterval.bind(window);
+      const ci = window.clearInterval.bind(window);
+      window.setInterval = (...a) => {
+        const id = si(...a);
+        live.add(id);
+        return id;
+      };
+      window.clearInterval = (id) => {
+        live.delete(id);
+        return ci(id);
+      };
+      window.__liveIntervals = () => live.size;
+    });
+    p2.on('pageerror', (err) => pageErrors.push(err.message));
+    p2.on('console', (msg) => {
+      if (msg.type() !== 'error') return;
+      const text = msg.text();
+      // what Chromium itself logs for requests to a server that is not there
+      if (/ERR_CONNECTION_REFUSED|ERR_CONNECTION_RESET|ERR_EMPTY_RESPONSE|WebSocket connection to .* failed/.test(text)) return;
+      otherConsole.push(text);
+    });
+    await p2.goto(`${url}/`, { waitUntil: 'load' });
+    await p2.waitForFunction(() => window.__quadflight && window.__quadflight.draws > 0);
+    const baseline = await p2.evaluate(() => window.__liveIntervals());
+
+    // a paced flight, then the server dies under it
+    await p2.selectOption('#example', 'square');
+    await p2.fill('#realtime_factor', '1');
+    await p2.click('#fly-btn');
+    await p2.waitForFunction(() => window.__quadflight.mode === 'live' && window.__quadflight.framesDrawn > 20 && !window.__quadflight.done, null, { timeout: 30000 });
+    const flightId = await p2.evaluate(() => window.__quadflight.flightId);
+    await killServer(child);
+
+    await p2.locator('#banner').waitFor({ state: 'visible', timeout: 20000 });
+    assert.match(await p2.textContent('#banner-text'), /server is unreachable/i);
+    assert.equal(await p2.textContent('#conn-text'), 'Disconnected');
+
+    // Fly while it is down: the form says why nothing happened
+    await p2.click('#fly-btn');
+    await p2.waitForFunction(() => /unreachable/i.test(document.querySelector('#err-general').textContent), null, { timeout: 10000 });
+    assert.equal(await p2.locator('#err-general').isVisible(), true, 'the Fly error is visible');
+
+    // several reconnect attempts, each with its countdown, and none of them throws
+    await p2.waitForFunction(() => window.__quadflight.healthChecks >= 3, null, { timeout: 30000 });
+    assert.deepEqual(pageErrors, [], 'no page error while reconnecting');
+    const during = await p2.evaluate(() => window.__liveIntervals());
+    assert.ok(during <= baseline + 1, `one countdown at a time (${during} intervals, ${baseline} before)`);
+    await p2.screenshot({ path: join(ART, 'dashboard-server-gone.png') });
+
+    // the server comes back on the same port and database; "Retry now" is not needed
+    child = startOwnServer(bin, port, dir);
+    await waitHealthy(url, child);
+    await p2.waitForFunction(() => window.__quadflight.online === true, null, { timeout: 45000 });
+    assert.equal(await p2.locator('#banner').isVisible(), false, 'the banner goes away');
+    assert.match(await p2.textContent('#conn-text'), /Reconnected|Connected/);
+    // the service re-runs the unfinished flight; the page follows it to its end
+    await p2.waitForFunction((id) => window.__quadflight.flightId === id && window.__quadflight.done, flightId, { timeout: 60000 });
+    assert.equal(await p2.evaluate(() => window.__quadflight.status), 'completed');
+    assert.match(await p2.textContent('#report-table tbody tr'), /completed/);
+    assert.equal(await p2.evaluate(() => window.__liveIntervals()), baseline, 'no interval left running after recovery');
+    assert.deepEqual(pageErrors, [], 'no page error');
+    assert.deepEqual(otherConsole, [], 'no console errors other than the refused connections');
+  } finally {
+    await p2.close();
+    await killServer(child);
+    rmSync(dir, { recursive: true, force: true });
+  }
 });
 
 test('no console errors, page errors, failed requests or 5xx answers', () => {

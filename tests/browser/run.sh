@@ -23,6 +23,10 @@ fi
 
 # shellcheck source=../support/server.sh
 source "$ROOT/tests/support/server.sh"
+if [ -z "${QUADFLIGHT_URL:-}" ]; then
+  # the server started here is a fresh release build: the outage test may run copies of it
+  export QUADFLIGHT_BIN="${QUADFLIGHT_BIN:-${CARGO_TARGET_DIR:-$ROOT/target}/release/quadflight}"
+fi
 start_server "browser/run.sh"
 
 cd "$HERE"
