@@ -13,6 +13,7 @@ import {
   drawIso,
   drawAttitude,
   drawCompare,
+  drawError,
 } from './plots.js';
 
 const $ = (id) => document.getElementById(id);
@@ -133,6 +134,7 @@ const state = {
   selected: new Set(),
   compare: null, // {items:[{label,color,actual,desired,flight}]}
   busy: false,
+  planStale: false,
   rotorMax: ROTOR_MAX_DEFAULT,
   rotorMin: 0,
 };
@@ -140,6 +142,20 @@ const state = {
 // ---------------------------------------------------------------- formatting
 function fmt(v, digits = 2) {
   return typeof v === 'number' && Number.isFinite(v) ? v.toFixed(digits) : '—';
+}
+
+/** A distance error: mm below 1 cm, cm below 1 m, metres from 1 m on. */
+function fmtErr(m) {
+  if (typeof m !== 'number' || !Number.isFinite(m)) return '—';
+  const a = Math.abs(m);
+  if (a >= 1) return `${m.toFixed(2)} m`;
+  if (a >= 0.01) return `${(m * 100).toFixed(1)} cm`;
+  return `${(m * 1000).toFixed(1)} mm`;
+}
+
+function errorNorm(p, d) {
+  if (!p || !d) return NaN;
+  return Math.hypot(p[0] - d[0], p[1] - d[1], p[2] - d[2]);
 }
 
 function fmtTime(iso) {
@@ -166,6 +182,34 @@ function el(tag, attrs = {}, ...children) {
     e.append(c instanceof Node ? c : document.createTextNode(String(c)));
   }
   return e;
+}
+
+// UUID v7 ids begin with their creation time, so flights made minutes apart share their
+// first digits; the last ones are random and tell them apart.
+function shortId(id) {
+  const s = String(id ?? '');
+  const hex = s.replace(/-/g, '');
+  return hex.length > 8 ? `…${hex.slice(-8)}` : s;
+}
+
+function idCode(id, cls = 'id') {
+  return el('code', { class: cls, title: id, text: shortId(id) });
+}
+
+/** The optional name of a flight (resource or document), trimmed, or null. */
+function nameOf(f) {
+  const n = f && (f.name ?? (f.request && f.request.name));
+  return typeof n === 'string' && n.trim() ? n.trim() : null;
+}
+
+function tagsOf(f) {
+  const t = f && (f.tags ?? (f.request && f.request.tags));
+  return Array.isArray(t) ? t.filter((x) => typeof x === 'string' && x.trim()).map((x) => x.trim()) : [];
+}
+
+/** A flight's name if it has one, else its short id. */
+function flightLabel(id, name) {
+  return name || shortId(id);
 }
 
 // ---------------------------------------------------------------- API access
@@ -210,6 +254,27 @@ function apiError(res) {
   const e = res.data && res.data.error;
   if (e) return { code: e.code, message: e.message, field: e.field || null, status: res.status, retryAfter: res.retryAfter };
   return { code: 'http_' + res.status, message: `The server answered ${res.status}.`, field: null, status: res.status };
+}
+
+// ---------------------------------------------------------------- server features
+// What this server's flight document accepts, from its OpenAPI document: an older server
+// rejects fields it does not know, so the form offers only those it lists.
+const features = { name: false };
+
+async function detectFeatures() {
+  let res;
+  try {
+    res = await api('/openapi.json');
+  } catch {
+    return;
+  }
+  const props = res.ok && res.data && res.data.components && res.data.components.schemas && res.data.components.schemas.FlightDocument && res.data.components.schemas.FlightDocument.properties;
+  const name = props && props.name;
+  features.name = !!name;
+  probe.features = { ...features };
+  $('name-field').hidden = !features.name;
+  const max = name && Number(name.maxLength);
+  if (max > 0) $('flight_name').maxLength = max;
 }
 
 // ---------------------------------------------------------------- connection banner
@@ -317,6 +382,7 @@ const FIELD_CONTROLS = {
   'planner.thrust_margin': 'thrust_margin',
   'planner.remove_redundant': 'remove_redundant',
   'sim.realtime_factor': 'realtime_factor',
+  name: 'flight_name',
 };
 
 /** Parse the waypoint editor. Returns {waypoints, base, lines} or {error}. */
@@ -394,6 +460,8 @@ function readForm() {
   if (base.vehicle != null) planDoc.vehicle = base.vehicle;
   const flightDoc = { ...base, waypoints: parsed.waypoints, planner, sim };
   delete flightDoc.plan_id;
+  const name = $('flight_name').value.trim();
+  if (features.name && name) flightDoc.name = name;
   return { planDoc, flightDoc, lines: parsed.lines, fromDoc: !!parsed.base };
 }
 
@@ -413,6 +481,31 @@ function syncFormFromEditor() {
   if (typeof p.remove_redundant === 'boolean') $('remove_redundant').checked = p.remove_redundant;
   const s = parsed.base.sim || {};
   set('realtime_factor', s.realtime_factor);
+  if (typeof parsed.base.name === 'string') $('flight_name').value = parsed.base.name;
+}
+
+// ---------------------------------------------------------------- stale plan
+// The plan on show belongs to the form as it was when Plan answered. Once the form has
+// changed, or an error was shown for it, the plan is marked stale until the next Plan.
+let planErrorStale = false;
+
+function currentPlanKey() {
+  const f = readForm();
+  return f.errors ? null : JSON.stringify(f.planDoc);
+}
+
+function refreshStale() {
+  const box = $('plan-summary');
+  const shown = !!state.plan && box.dataset.ready === 'true';
+  const stale = shown && (planErrorStale || currentPlanKey() !== state.planKey);
+  box.dataset.stale = String(stale);
+  const note = $('stale-note');
+  if (note) note.hidden = !stale;
+  probe.planStale = stale;
+  if (stale !== state.planStale) {
+    state.planStale = stale;
+    scheduleDraw();
+  }
 }
 
 // ---------------------------------------------------------------- field errors
@@ -422,6 +515,8 @@ function clearErrors() {
 }
 
 function showError(err, ctx = {}) {
+  planErrorStale = true;
+  refreshStale();
   const field = err.field || '';
   let controlId = FIELD_CONTROLS[field] || null;
   let message = err.message || 'Something went wrong.';
@@ -498,7 +593,9 @@ async function requestPlan(form) {
   state.rotorMax = Number(vehicle.rotor_speed_max) > 0 ? Number(vehicle.rotor_speed_max) : ROTOR_MAX_DEFAULT;
   state.rotorMin = Number(vehicle.rotor_speed_min) >= 0 ? Number(vehicle.rotor_speed_min) || 0 : 0;
   probe.planId = plan.id;
+  planErrorStale = false;
   renderPlanSummary(plan, input.length, form);
+  refreshStale();
   return plan;
 }
 
@@ -537,7 +634,7 @@ async function onPlan(ev) {
 
 function renderPlanSummary(plan, inputCount, form) {
   const box = $('plan-summary');
-  box.replaceChildren();
+  box.replaceChildren(el('p', { class: 'stale-note', id: 'stale-note', hidden: true, text: 'Stale: the form changed or has an error. Press Plan to see the plan of the form as it is now.' }));
   const f = plan.feasibility || {};
   const env = plan.envelope || {};
   const stats = el(
@@ -624,9 +721,10 @@ function stat(label, value, cls) {
 }
 
 // ---------------------------------------------------------------- flying
-function newFlight(id, mode, request) {
+function newFlight(id, mode, request, name = null) {
   return {
     id,
+    name: name || nameOf({ request }),
     mode, // 'live' | 'replay'
     request,
     status: 'queued',
@@ -640,6 +738,7 @@ function newFlight(id, mode, request) {
     dvel: new Track(),
     acc: new Track(),
     dacc: new Track(),
+    err: new Track(),
     lastT: -Infinity,
     skipped: 0,
     ws: null,
@@ -672,9 +771,20 @@ async function onFly() {
   if (!form) return;
   setBusy(true);
   try {
-    if (state.planKey !== JSON.stringify(form.planDoc) || !state.plan) {
+    if (state.planKey !== JSON.stringify(form.planDoc) || !state.plan || planErrorStale) {
       const plan = await requestPlan(form);
       if (!plan) return;
+    }
+    const feas = state.plan.feasibility || {};
+    if (feas.feasible === false) {
+      const ask =
+        `This plan is marked Not feasible: it needs a peak thrust of ${fmt(feas.peak_thrust_n, 3)} N ` +
+        `of the vehicle's ${fmt(feas.max_thrust_n, 3)} N (${fmt((feas.thrust_ratio ?? NaN) * 100, 0)} %), ` +
+        'so the vehicle is unlikely to follow it. Fly it anyway?';
+      if (!window.confirm(ask)) {
+        $('err-general').textContent = 'Not flown: the plan is not feasible. Raise the time scale or lower k_t, or press Fly again and confirm.';
+        return;
+      }
     }
     const res = await api('/v1/flights', { method: 'POST', body: form.flightDoc });
     if (!res.ok) {
@@ -682,7 +792,7 @@ async function onFly() {
       return;
     }
     leaveFlight();
-    follow(newFlight(res.data.id, 'live', form.flightDoc));
+    follow(newFlight(res.data.id, 'live', form.flightDoc, nameOf(res.data)));
     loadHistory();
     revealOnNarrow($('flight-h'));
   } catch (e) {
@@ -812,6 +922,7 @@ function resetData(fl) {
     dvel: new Track(),
     acc: new Track(),
     dacc: new Track(),
+    err: new Track(),
     lastT: -Infinity,
   });
 }
@@ -827,6 +938,7 @@ function ingest(fl, f) {
   fl.dpos.push(f.t, d.position || []);
   fl.dvel.push(f.t, d.velocity || []);
   fl.dacc.push(f.t, d.acceleration || []);
+  fl.err.push(f.t, [errorNorm(f.position, d.position)]);
   if (fl.status === 'queued') fl.status = 'running';
   probe.framesReceived = fl.frames.length;
   scheduleDraw();
@@ -866,14 +978,16 @@ function renderFlightStatus() {
     box.textContent = state.plan ? 'Planned, not flown. Press Fly to fly this plan.' : 'No flight yet.';
     return;
   }
-  const key = [fl.id, fl.status, fl.frames.length, fl.skipped, fl.error, fl.note, fl.mode].join('|');
+  const key = [fl.id, fl.name, fl.status, fl.done, fl.frames.length, fl.skipped, fl.error, fl.note, fl.mode].join('|');
   if (key === statusKey) return;
   statusKey = key;
   const parts = [];
-  parts.push(el('span', { class: `badge st-${fl.status}`, text: fl.status }));
+  parts.push(statusBadge(fl.status, fl.report, fl.done || (fl.mode === 'replay' && !!fl.report)));
   parts.push(' ');
-  parts.push(fl.mode === 'replay' ? 'Replay of ' : 'Live: ');
-  parts.push(el('code', { text: fl.id.slice(0, 8), title: fl.id }));
+  // "Live" only while frames may still come
+  parts.push(fl.mode === 'replay' ? 'Replay of ' : fl.done ? 'Finished: ' : 'Live: ');
+  if (fl.name) parts.push(el('strong', { class: 'fname', text: fl.name }), ' ');
+  parts.push(idCode(fl.id, null));
   if (fl.frames.length) parts.push(` · t = ${fmt(fl.lastT)} s · ${fl.frames.length} frames`);
   else if (fl.status === 'queued') parts.push(' · waiting for a worker…');
   if (fl.skipped) parts.push(` · ${fl.skipped} frames skipped (client fell behind)`);
@@ -895,9 +1009,42 @@ function loadRequestIntoEditor(req) {
   $('waypoints').focus();
 }
 
+// ---------------------------------------------------------------- verdict
+// The one-word answer to "did it fly the trajectory?", and the colour it is shown in:
+// good (green) only for a flight the server judged `tracked`; warn (amber) for one that ran
+// to its end without tracking; bad (red) for one that ended early; cancelled (grey).
+// A server that does not send `tracked` gets the older rule: completed is good.
+const BAD_OUTCOMES = new Set(['diverged', 'lost_control', 'collided', 'left_bounds', 'timeout']);
+
+function outcomeText(r) {
+  const detail = r.divergence || r.reason;
+  const word = String(r.outcome).replace(/_/g, ' ');
+  return detail ? `${word} (${String(detail).replace(/_/g, ' ')})` : word;
+}
+
+function verdictOf(status, report) {
+  const r = report;
+  if (status === 'queued' || status === 'running') return { kind: 'pending', text: '—' };
+  if (status === 'cancelled' || (r && r.outcome === 'cancelled')) return { kind: 'cancelled', text: 'cancelled' };
+  if (!r || !r.outcome) return status === 'failed' ? { kind: 'bad', text: 'failed' } : { kind: 'pending', text: '—' };
+  if (BAD_OUTCOMES.has(r.outcome)) return { kind: 'bad', text: outcomeText(r) };
+  if (r.outcome === 'completed') {
+    if (r.tracked === true) return { kind: 'good', text: 'completed · tracked' };
+    if (r.tracked === false) return { kind: 'warn', text: 'completed · not tracked' };
+    return { kind: 'good', text: 'completed' };
+  }
+  return { kind: 'warn', text: outcomeText(r) }; // an outcome this page does not know yet
+}
+
+function statusBadge(status, report, done = true) {
+  const v = done ? verdictOf(status, report) : { kind: 'pending' };
+  const cls = v.kind === 'pending' ? `st-${status}` : `v-${v.kind}`;
+  return el('span', { class: `badge ${cls}`, text: status });
+}
+
 // ---------------------------------------------------------------- report table
 const REPORT_COLS = [
-  ['Outcome', (r) => r.outcome + (r.divergence ? ` (${r.divergence})` : '')],
+  ['Outcome', null], // the verdict, in its colour
   ['Distance (m)', (r) => fmt(r.distance_flown_m)],
   ['Planned distance (m)', (r) => fmt(r.planned_distance_m)],
   ['Time (s)', (r) => fmt(r.flight_time_s)],
@@ -924,11 +1071,12 @@ function fillReportTable(table, rows) {
       const r = row.report;
       const label = el('th', { scope: 'row', title: row.title || null }, row.color ? el('span', { class: 'sw', style: `background:${row.color}`, 'aria-hidden': 'true' }) : null, row.label);
       if (!r) return el('tr', {}, label, el('td', { colspan: String(REPORT_COLS.length), text: row.error || 'no report' }));
+      const v = verdictOf(row.status || 'completed', r);
       return el(
         'tr',
-        { 'data-outcome': r.outcome },
+        { 'data-outcome': r.outcome, 'data-verdict': v.kind },
         label,
-        REPORT_COLS.map(([, f], i) => el('td', { class: i === 0 ? `outcome o-${r.outcome}` : 'num', text: f(r) })),
+        REPORT_COLS.map(([, f]) => (f ? el('td', { class: 'num', text: f(r) }) : el('td', { class: `outcome v-${v.kind}`, text: v.text }))),
       );
     }),
   );
@@ -936,7 +1084,7 @@ function fillReportTable(table, rows) {
 }
 
 function renderReport(fl) {
-  fillReportTable($('report-table'), [{ label: fl.id.slice(0, 8), title: fl.id, report: fl.report, error: fl.error || `flight ${fl.status}` }]);
+  fillReportTable($('report-table'), [{ label: flightLabel(fl.id, fl.name), title: fl.id, status: fl.status, report: fl.report, error: fl.error || `flight ${fl.status}` }]);
   $('report').hidden = false;
 }
 
@@ -973,11 +1121,13 @@ function renderHistory() {
     body.replaceChildren(
       ...state.history.map((f) => {
         const r = f.report || {};
+        const v = verdictOf(f.status, f.report);
         const active = f.status === 'queued' || f.status === 'running';
         const when = fmtTime(f.created_at);
+        const who = `${nameOf(f) ? `“${nameOf(f)}” ` : ''}${shortId(f.id)} of ${when}`;
         const cb = el('input', {
           type: 'checkbox',
-          'aria-label': `Select the flight of ${when} for comparison`,
+          'aria-label': `Select the flight ${who} for comparison`,
           checked: state.selected.has(f.id),
           disabled: active,
           onchange: (ev) => {
@@ -988,16 +1138,24 @@ function renderHistory() {
         });
         return el(
           'tr',
-          { 'data-id': f.id, class: state.flight && state.flight.id === f.id ? 'current' : null },
+          { 'data-id': f.id, 'data-verdict': v.kind, class: state.flight && state.flight.id === f.id ? 'current' : null },
           el('td', {}, cb),
-          el('td', {}, el('time', { datetime: f.created_at, text: when }), el('br'), el('code', { class: 'id', title: f.id, text: f.id.slice(0, 8) })),
-          el('td', {}, el('span', { class: `badge st-${f.status}`, text: f.status })),
-          el('td', { class: r.outcome ? `outcome o-${r.outcome}` : 'muted', text: r.outcome || (f.error ? 'error' : '—') }),
+          el(
+            'td',
+            { class: 'who' },
+            el('time', { datetime: f.created_at, text: when }),
+            el('br'),
+            nameOf(f) ? [el('span', { class: 'fname', text: nameOf(f) }), ' '] : null,
+            idCode(f.id),
+            tagsOf(f).length ? el('span', { class: 'tags' }, tagsOf(f).map((t) => el('span', { class: 'tag', text: t }))) : null,
+          ),
+          el('td', {}, statusBadge(f.status, f.report)),
+          el('td', { class: `outcome v-${v.kind}`, 'data-verdict': v.kind, title: f.error || null, text: v.text }),
           el('td', { class: 'num', text: fmt(r.distance_flown_m) }),
           el('td', { class: 'num', text: fmt(r.flight_time_s) }),
           el('td', { class: 'num', text: fmt(r.average_speed_mps) }),
           el('td', { class: 'num', text: fmt(r.position_rms_error_m, 3) }),
-          el('td', {}, el('button', { type: 'button', class: 'small secondary open-btn', onclick: () => openFlight(f.id), text: active ? 'Watch' : 'Replay', 'aria-label': `${active ? 'Watch' : 'Replay'} the flight of ${when}` })),
+          el('td', {}, el('button', { type: 'button', class: 'small secondary open-btn', onclick: () => openFlight(f.id), text: active ? 'Watch' : 'Replay', 'aria-label': `${active ? 'Watch' : 'Replay'} the flight ${who}` })),
         );
       }),
     );
@@ -1038,10 +1196,14 @@ async function openFlight(id) {
   const summary = $('plan-summary');
   summary.dataset.ready = 'false';
   summary.replaceChildren(
-    el('p', { class: 'muted' }, `Showing stored flight `, el('code', { text: id.slice(0, 8) }), ` (${f.status}). Its desired trajectory is drawn in blue; the waypoints it was given are marked. Press Plan to plan the editor's path instead.`),
+    el('p', { class: 'muted' }, `Showing stored flight `, nameOf(f) ? [el('strong', { text: nameOf(f) }), ' '] : null, idCode(id, null), ` (${f.status}). Its desired trajectory is drawn in blue; the waypoints it was given are marked. Press Plan to plan the editor's path instead.`),
   );
+  refreshStale();
   const active = f.status === 'queued' || f.status === 'running';
-  follow(newFlight(id, active ? 'live' : 'replay', req));
+  const fl = newFlight(id, active ? 'live' : 'replay', req, nameOf(f));
+  fl.report = f.report || null; // coloured by its verdict while the replay loads
+  if (!active) fl.status = f.status;
+  follow(fl);
   renderHistory();
   $('panels').focus({ preventScroll: true });
   $('panels').scrollIntoView({ behavior: 'smooth', block: 'start' });
@@ -1064,14 +1226,20 @@ async function onCompare() {
     }
     const actual = new Track();
     const desired = new Track();
+    const err = new Track();
     if (res.ok) {
       for (const fr of res.data.frames || []) {
+        const d = (fr.desired && fr.desired.position) || [];
         actual.push(fr.t, fr.position);
-        desired.push(fr.t, (fr.desired && fr.desired.position) || []);
+        desired.push(fr.t, d);
+        err.push(fr.t, [errorNorm(fr.position, d)]);
       }
     }
-    $(`cmp-id-${'ab'[i]}`).textContent = ids[i].slice(0, 8);
-    items.push({ label: 'AB'[i], title: ids[i], color: colors[i], report: meta.report, error: meta.error || meta.status, actual, desired });
+    const cap = $(`cmp-id-${'ab'[i]}`);
+    cap.textContent = shortId(ids[i]);
+    cap.title = ids[i];
+    $(`cmp-name-${'ab'[i]}`).textContent = nameOf(meta) || '';
+    items.push({ label: `${'AB'[i]} ${flightLabel(ids[i], nameOf(meta))}`, title: ids[i], color: colors[i], report: meta.report, status: meta.status, error: meta.error || meta.status, actual, desired, err });
   }
   state.compare = { items };
   fillReportTable($('compare-table'), items);
@@ -1135,7 +1303,7 @@ function updateReadout(frame) {
   $('ro-thrust').textContent = frame ? `${fmt(frame.thrust, 3)} N` : '—';
   const p = frame && frame.position;
   const d = frame && frame.desired && frame.desired.position;
-  $('ro-err').textContent = p && d ? `${fmt(Math.hypot(p[0] - d[0], p[1] - d[1], p[2] - d[2]) * 100, 1)} cm` : '—';
+  $('ro-err').textContent = p && d ? fmtErr(errorNorm(p, d)) : '—';
 }
 
 // ---------------------------------------------------------------- drawing
@@ -1171,7 +1339,7 @@ function draw() {
   for (const m of state.markers) box.addPoint(m.p);
 
   $('legend-planned').hidden = !(pt && fl);
-  const planStyle = fl ? { color: COLORS.planned, width: 4 } : { color: COLORS.desired, width: 2 };
+  const planStyle = fl ? { color: COLORS.planned, width: 4 } : { color: state.planStale ? COLORS.stale : COLORS.desired, width: 2 };
   const lines = [];
   if (pt) lines.push({ track: pt.pos, ...planStyle });
   if (fl) {
@@ -1211,6 +1379,14 @@ function draw() {
   drawTime($('c-pos'), { tmax, unit: 'position (m)', series: series('pos', 'dpos', 'pos'), cursor, empty, minSpan: 0.2 });
   drawTime($('c-vel'), { tmax, unit: 'velocity (m/s)', series: series('vel', 'dvel', 'vel'), cursor, empty, minSpan: 0.2 });
   drawTime($('c-acc'), { tmax, unit: 'acceleration (m/s²)', series: series('acc', 'dacc', 'acc'), cursor, empty, minSpan: 0.5 });
+  const rms = fl && fl.report ? fl.report.position_rms_error_m : NaN;
+  drawError($('c-err'), {
+    tmax,
+    series: fl ? [{ track: fl.err, color: COLORS.error, width: 1.8 }] : [],
+    lines: Number.isFinite(rms) ? [{ v: rms, color: COLORS.muted, label: `RMS ${fmtErr(rms)}` }] : [],
+    cursor,
+    empty: fl ? 'Waiting for telemetry' : 'Fly to see the tracking error',
+  });
 
   drawAttitude($('c-att'), frame ? frame.euler : null);
   updateRotors(frame);
@@ -1224,6 +1400,15 @@ function draw() {
     drawCompare($('c-compare'), state.compare.items);
     drawSingle($('c-cmp-a'), a);
     drawSingle($('c-cmp-b'), b);
+    drawError($('c-cmp-err'), {
+      tmax: Math.max(a.err.lastT || 0, b.err.lastT || 0),
+      series: [
+        { track: a.err, color: a.color, width: 1.8 },
+        { track: b.err, color: b.color, width: 1.8 },
+      ],
+      cursor: null,
+      empty: 'No telemetry',
+    });
   }
 
   probe.draws += 1;
@@ -1313,6 +1498,7 @@ function loadExample(id) {
   if (!ex) return;
   $('waypoints').value = rowsText(ex.rows);
   clearErrors();
+  refreshStale();
 }
 
 function init() {
@@ -1323,6 +1509,8 @@ function init() {
   loadExample('square');
 
   $('setup').addEventListener('submit', onPlan);
+  $('setup').addEventListener('input', refreshStale);
+  $('setup').addEventListener('change', refreshStale);
   $('fly-btn').addEventListener('click', onFly);
   $('cancel-btn').addEventListener('click', onCancel);
   $('waypoints').addEventListener('change', syncFormFromEditor);
@@ -1359,6 +1547,7 @@ function init() {
   for (const c of document.querySelectorAll('canvas')) ro.observe(c);
   window.addEventListener('online', () => !state.online && checkHealth());
   startHeartbeat();
+  detectFeatures();
   loadHistory();
   const m = /^#flight=([\w-]+)$/.exec(location.hash);
   if (m) openFlight(m[1]);

@@ -58,6 +58,56 @@ after(async () => {
 
 const probe = () => page.evaluate(() => ({ ...window.__quadflight }));
 
+// What the dashboard shows of an id: its last 8 hex digits (a UUID v7 begins with its time).
+const short = (id) => `…${id.replace(/-/g, '').slice(-8)}`;
+
+/** How many pixels of a canvas are within `tol` of an RGB colour. */
+function countColor(pg, id, rgb, tol = 40) {
+  return pg.evaluate(
+    ([id, rgb, tol]) => {
+      const c = document.getElementById(id);
+      const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+      let n = 0;
+      for (let i = 0; i < d.length; i += 4) {
+        if (d[i + 3] > 200 && Math.abs(d[i] - rgb[0]) + Math.abs(d[i + 1] - rgb[1]) + Math.abs(d[i + 2] - rgb[2]) < tol) n++;
+      }
+      return n;
+    },
+    [id, rgb, tol],
+  );
+}
+const ERROR_RGB = [0x0b, 0x6e, 0x69];
+const A_RGB = [0xe6, 0x61, 0x00];
+const B_RGB = [0x5e, 0x3c, 0x99];
+
+/** The computed text colour of the first element matching a selector. */
+const colorOf = (sel) => page.$eval(sel, (e) => getComputedStyle(e).color);
+const GREEN = 'rgb(29, 122, 58)';
+const AMBER = 'rgb(154, 103, 0)';
+const RED = 'rgb(180, 35, 24)';
+const GREY = 'rgb(93, 104, 120)';
+
+async function telemetryOf(id) {
+  const r = await fetch(`${BASE}/v1/flights/${encodeURIComponent(id)}/telemetry`);
+  assert.equal(r.status, 200);
+  return (await r.json()).frames;
+}
+
+/** Move the time cursor to about t and return the frame the page shows then. */
+async function scrubTo(t, frames) {
+  const v = await page.evaluate((t) => {
+    const s = document.getElementById('scrub');
+    s.value = String(t);
+    s.dispatchEvent(new Event('input', { bubbles: true }));
+    return Number(s.value);
+  }, t);
+  let f = frames[0];
+  for (const fr of frames) if (fr.t <= v) f = fr;
+  return f;
+}
+
+const errOf = (f) => Math.hypot(f.position[0] - f.desired.position[0], f.position[1] - f.desired.position[1], f.position[2] - f.desired.position[2]);
+
 async function waitProbe(fn, arg, timeout = 30000) {
   await page.waitForFunction(fn, arg, { timeout, polling: 100 });
 }
@@ -69,7 +119,8 @@ async function selectExample(id) {
 test('the page loads with the editor, six panels and the vehicle state', { timeout: 30000 }, async () => {
   assert.match(await page.title(), /quadflight/);
   assert.ok((await page.inputValue('#waypoints')).trim().split('\n').length >= 2, 'an example is preloaded');
-  assert.equal(await page.locator('.panels canvas').count(), 6);
+  assert.equal(await page.locator('.panels canvas').count(), 7, 'six panels and the tracking-error strip');
+  assert.equal(await page.locator('#c-err').isVisible(), true);
   assert.equal(await page.locator('#rotor-bars .rotor').count(), 4);
   for (const id of ['waypoints', 'degree', 'continuity', 'k_t', 'time_scale', 'realtime_factor']) {
     const label = await page.locator(`label[for="${id}"]`).count();
@@ -131,6 +182,10 @@ test('Fly follows the paced flight live and ends with the report row', { timeout
   const mid = await probe();
   assert.ok(mid.framesDrawn > a || mid.done, `frames keep arriving (${a} -> ${mid.framesDrawn})`);
   assert.match(await page.textContent('#flight-status'), /running|completed/);
+  if (!(await probe()).done) assert.match(await page.textContent('#flight-status'), /Live: /);
+  assert.match(await page.textContent('#flight-status'), new RegExp(short(flownId)), 'the status names the flight by its distinguishing digits');
+  assert.match(await page.textContent('#ro-err'), /^\d+\.\d (mm|cm)$/, 'a small error in mm or cm');
+  assert.ok((await countColor(page, 'c-err', ERROR_RGB)) > 50, 'the tracking error is drawn while flying');
   assert.notEqual(await page.textContent('#ro-roll'), '—', 'attitude readout filled');
   assert.notEqual(await page.textContent('#rotor-bars .rotor .rv'), '—', 'rotor speed shown');
   await page.screenshot({ path: join(ART, 'dashboard-1280x800-live.png') });
@@ -143,6 +198,13 @@ test('Fly follows the paced flight live and ends with the report row', { timeout
   const done = await probe();
   assert.equal(done.status, 'completed');
   assert.ok(done.framesDrawn > 300, `a ~11 s flight at 100 Hz has many frames (${done.framesDrawn})`);
+  const status = await page.textContent('#flight-status');
+  assert.doesNotMatch(status, /Live/, `the status stops saying Live once the flight has ended: ${status}`);
+  assert.match(status, /Finished: /);
+  // colour by the verdict: this server may or may not send `tracked`
+  const rep = (await (await fetch(`${BASE}/v1/flights/${flownId}`)).json()).report;
+  const want = rep.tracked === false ? AMBER : GREEN;
+  assert.equal(await colorOf('#report-table tbody td.outcome'), want, `report outcome colour (tracked: ${rep.tracked})`);
   assert.equal(await page.locator('#scrub').isEnabled(), true, 'time cursor enabled afterwards');
 });
 
@@ -174,6 +236,15 @@ test('the flight is in the history and replays from it', { timeout: 60000 }, asy
   assert.ok(p.framesDrawn > 300, `replayed frames drawn (${p.framesDrawn})`);
   assert.match(await page.textContent('#flight-status'), /Replay of/);
   assert.match(await page.textContent('#report-table tbody tr'), /completed/);
+  await page.waitForTimeout(100);
+  assert.ok((await countColor(page, 'c-err', ERROR_RGB)) > 100, 'the tracking error is drawn on replay');
+  // the error readout at a chosen instant is the distance between the frame's two positions
+  const frames = await telemetryOf(flownId);
+  const worst = frames.reduce((a, f) => (errOf(f) > errOf(a) ? f : a), frames[0]);
+  const shown = await scrubTo(worst.t, frames);
+  const e = errOf(shown);
+  const expect = e >= 1 ? `${e.toFixed(2)} m` : e >= 0.01 ? `${(e * 100).toFixed(1)} cm` : `${(e * 1000).toFixed(1)} mm`;
+  assert.equal(await page.textContent('#ro-err'), expect, `error readout at t = ${shown.t}`);
 });
 
 test('two flights compare side by side', { timeout: 60000 }, async () => {
@@ -197,7 +268,13 @@ test('two flights compare side by side', { timeout: 60000 }, async () => {
   const titles = await page.$$eval('#compare-table tbody th[scope=row]', (ths) => ths.map((th) => th.title));
   assert.deepEqual(new Set(titles), new Set([flownId, second]), 'rows A and B are the two selected flights');
   const caps = await page.textContent('#compare .compare-panels');
-  assert.ok(caps.includes(flownId.slice(0, 8)) && caps.includes(second.slice(0, 8)), 'both paths drawn, captioned by id');
+  assert.notEqual(short(flownId), short(second), 'the shown parts of the two ids differ');
+  assert.ok(caps.includes(short(flownId)) && caps.includes(short(second)), `both paths drawn, captioned by id: ${caps}`);
+  const labels = await page.$$eval('#compare-table tbody th[scope=row]', (ths) => ths.map((th) => th.textContent));
+  assert.equal(new Set(labels).size, 2, `the two compared rows are labelled apart: ${labels}`);
+  const shownIds = await page.$$eval('#history-body code.id', (cs) => cs.map((c) => c.textContent));
+  assert.equal(new Set(shownIds).size, shownIds.length, `every history row shows a different id: ${shownIds}`);
+  assert.ok((await countColor(page, 'c-cmp-err', A_RGB)) > 30 && (await countColor(page, 'c-cmp-err', B_RGB)) > 30, 'both errors drawn in the comparison');
 });
 
 test('bad input is shown next to the field it concerns', { timeout: 30000 }, async () => {
@@ -239,6 +316,190 @@ test('bad input is shown next to the field it concerns', { timeout: 30000 }, asy
     allow4xx = false;
   }
   assert.ok(expected4xx.length >= 1, 'the browser saw the expected 422 answers');
+});
+
+test('a plan shown after a form error is marked stale until the next Plan', { timeout: 30000 }, async () => {
+  await selectExample('hop');
+  await page.fill('#degree', '5');
+  await page.click('#plan-btn');
+  await page.waitForSelector('#plan-summary[data-ready="true"][data-stale="false"]', { timeout: 15000 });
+  assert.equal(await page.locator('#stale-note').isVisible(), false);
+  allow4xx = true;
+  try {
+    await page.fill('#degree', '4');
+    await page.click('#plan-btn');
+    await page.waitForFunction(() => document.querySelector('#err-degree').textContent.trim() !== '', null, { timeout: 10000 });
+  } finally {
+    allow4xx = false;
+  }
+  assert.equal(await page.getAttribute('#plan-summary', 'data-stale'), 'true');
+  assert.equal(await page.locator('#stale-note').isVisible(), true);
+  assert.match(await page.textContent('#stale-note'), /stale: the form changed or has an error/i);
+  const opacity = await page.$eval('#plan-summary .stats', (e) => Number(getComputedStyle(e).opacity));
+  assert.ok(opacity < 0.6, `the stale plan is greyed (opacity ${opacity})`);
+  await page.evaluate(() => window.scrollTo(0, 0));
+  await page.screenshot({ path: join(ART, 'dashboard-stale-plan.png') });
+  // putting the form back does not vouch for the plan: it stays stale until Plan answers
+  await page.fill('#degree', '5');
+  assert.equal(await page.getAttribute('#plan-summary', 'data-stale'), 'true');
+  await page.click('#plan-btn');
+  await page.waitForSelector('#plan-summary[data-stale="false"]', { timeout: 15000 });
+  assert.equal(await page.locator('#stale-note').count() === 0 || !(await page.locator('#stale-note').isVisible()), true);
+  // a change to the form marks it too, and changing it back clears that
+  await page.fill('#k_t', '0.7');
+  assert.equal(await page.getAttribute('#plan-summary', 'data-stale'), 'true');
+  await page.fill('#k_t', '0.6');
+  assert.equal(await page.getAttribute('#plan-summary', 'data-stale'), 'false');
+});
+
+// The report's own example of a crash (k_t 5 on a climbing square): planned Not feasible.
+const CRASH = '[[0,0,1],[2,0,1],[2,2,1],[2,2,3],[0,2,3],[0,0,3]]';
+let crashId;
+
+test('flying a plan marked Not feasible asks first', { timeout: 90000 }, async () => {
+  await page.fill('#waypoints', CRASH);
+  await page.fill('#k_t', '5');
+  await page.fill('#realtime_factor', '0');
+  await page.click('#plan-btn');
+  await page.waitForSelector('#plan-summary[data-ready="true"][data-stale="false"]', { timeout: 15000 });
+  assert.match(await page.textContent('#plan-summary .thrust-label'), /Not feasible/);
+  const before = (await probe()).flightId;
+  const posts = [];
+  const onReq = (req) => req.method() === 'POST' && /\/v1\/flights$/.test(req.url()) && posts.push(req.postDataJSON());
+  page.on('request', onReq);
+  try {
+    // declined: nothing is flown, and the form says so
+    let asked = '';
+    page.once('dialog', (d) => {
+      asked = d.message();
+      d.dismiss();
+    });
+    await page.click('#fly-btn');
+    await page.waitForFunction(() => /Not flown/.test(document.querySelector('#err-general').textContent), null, { timeout: 10000 });
+    assert.match(asked, /Not feasible.*Fly it anyway\?/s);
+    assert.equal(posts.length, 0, 'no flight submitted after No');
+    assert.equal((await probe()).flightId, before);
+    // accepted: it flies
+    page.once('dialog', (d) => d.accept());
+    await page.click('#fly-btn');
+    await waitProbe((id) => window.__quadflight.flightId && window.__quadflight.flightId !== id && window.__quadflight.done, before, 60000);
+    assert.equal(posts.length, 1);
+    assert.equal('name' in posts[0], false, 'no name is sent when the name field is empty');
+  } finally {
+    page.off('request', onReq);
+  }
+  crashId = (await probe()).flightId;
+  // errors of metres read in metres, wherever the cursor is
+  const frames = await telemetryOf(crashId);
+  const big = frames.find((f) => errOf(f) > 1.5);
+  assert.ok(big, 'this flight has errors over 1 m');
+  const shown = await scrubTo(big.t, frames);
+  assert.ok(errOf(shown) >= 1, `scrubbed to an error over 1 m (${errOf(shown)})`);
+  assert.equal(await page.textContent('#ro-err'), `${errOf(shown).toFixed(2)} m`);
+  await page.evaluate(() => document.querySelector('#flight-h').scrollIntoView({ block: 'start' }));
+  await page.waitForTimeout(100);
+  await page.screenshot({ path: join(ART, 'dashboard-crash.png') });
+  // the verdict of this server, coloured by the rule
+  const r = (await (await fetch(`${BASE}/v1/flights/${crashId}`)).json()).report;
+  const want = r.outcome !== 'completed' ? RED : r.tracked === false ? AMBER : GREEN;
+  assert.equal(await colorOf('#report-table tbody td.outcome'), want, `outcome ${r.outcome}, tracked ${r.tracked}`);
+  await page.fill('#k_t', '0.6');
+});
+
+test('the history colours each flight by its verdict and shows names and tags', { timeout: 30000 }, async () => {
+  // flights as a server with verdicts, names and tags lists them, made from a real one
+  await page.route(/\/v1\/flights\?/, async (route) => {
+    const resp = await route.fetch();
+    const body = await resp.json();
+    const base = body.items.find((f) => f.id === flownId);
+    const fake = (n, report, extra = {}) => ({ ...base, id: base.id.slice(0, -12) + String(n).padStart(12, '0'), report: report && { ...base.report, ...report }, ...extra });
+    body.items = [
+      fake(1, { outcome: 'completed', tracked: true }, { name: 'tracked square', tags: ['fig4', 'demo'] }),
+      fake(2, { outcome: 'completed', tracked: false }, { name: 'sloppy square' }),
+      fake(3, { outcome: 'lost_control', reason: 'flipped', tracked: false }),
+      fake(4, { outcome: 'diverged', divergence: 'speed' }),
+      fake(5, { outcome: 'collided', tracked: false }),
+      fake(6, { outcome: 'cancelled' }, { status: 'cancelled' }),
+      fake(7, { outcome: 'completed' }),
+      ...body.items,
+    ];
+    await route.fulfill({ response: resp, json: body });
+  });
+  try {
+    await page.click('#refresh-btn');
+    await page.locator('#history-body tr[data-id$="000000000007"]').waitFor({ timeout: 10000 });
+    const row = (n) => `#history-body tr[data-id$="${String(n).padStart(12, '0')}"]`;
+    const cases = [
+      [1, 'good', GREEN, /completed · tracked/],
+      [2, 'warn', AMBER, /completed · not tracked/],
+      [3, 'bad', RED, /lost control \(flipped\)/],
+      [4, 'bad', RED, /diverged \(speed\)/],
+      [5, 'bad', RED, /collided/],
+      [6, 'cancelled', GREY, /cancelled/],
+      [7, 'good', GREEN, /^completed$/], // no `tracked`: an older server, the older rule
+    ];
+    for (const [n, kind, color, text] of cases) {
+      assert.equal(await page.getAttribute(row(n), 'data-verdict'), kind, `row ${n}`);
+      assert.match((await page.textContent(`${row(n)} td.outcome`)).trim(), text, `row ${n} text`);
+      assert.equal(await colorOf(`${row(n)} td.outcome`), color, `row ${n} colour`);
+    }
+    assert.match(await page.textContent(row(1)), /tracked square/);
+    assert.deepEqual(await page.$$eval(`${row(1)} .tag`, (ts) => ts.map((t) => t.textContent)), ['fig4', 'demo']);
+    assert.match(await page.textContent(row(2)), /sloppy square/);
+    // their ids differ in the last digits only, and that is what is shown
+    const ids = await page.$$eval('#history-body code.id', (cs) => cs.map((c) => c.textContent));
+    assert.equal(new Set(ids).size, ids.length, `distinct ids shown: ${ids}`);
+    await page.screenshot({ path: join(ART, 'dashboard-history-verdicts.png'), fullPage: true });
+  } finally {
+    await page.unroute(/\/v1\/flights\?/);
+  }
+  await page.click('#refresh-btn');
+  await page.waitForFunction(() => !document.querySelector('#history-body tr[data-id$="000000000007"]'));
+});
+
+test('the Fly form offers a name only to a server that takes one, and sends it when filled', { timeout: 60000 }, async () => {
+  const spec = await (await fetch(`${BASE}/openapi.json`)).json();
+  const served = !!spec.components.schemas.FlightDocument.properties.name;
+  assert.equal(await page.locator('#name-field').isVisible(), served, `name field shown iff the server lists it (${served})`);
+  // a page whose server (as far as it knows) takes names
+  const p3 = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+  const errs = [];
+  p3.on('pageerror', (e) => errs.push(e.message));
+  try {
+    await p3.route('**/openapi.json', async (route) => {
+      const resp = await route.fetch();
+      const doc = await resp.json();
+      doc.components.schemas.FlightDocument.properties.name = { type: 'string', maxLength: 80 };
+      await route.fulfill({ response: resp, json: doc });
+    });
+    let sent = null;
+    await p3.route(/\/v1\/flights$/, async (route) => {
+      if (route.request().method() !== 'POST') return route.continue();
+      sent = route.request().postDataJSON();
+      if (served) return route.continue();
+      const { name: _, ...doc } = sent; // this server does not take it yet
+      return route.continue({ postData: JSON.stringify(doc) });
+    });
+    await p3.goto(`${BASE}/`, { waitUntil: 'load' });
+    await p3.locator('#name-field').waitFor({ state: 'visible', timeout: 10000 });
+    assert.equal(await p3.getAttribute('#flight_name', 'maxlength'), '80');
+    await p3.selectOption('#example', 'hop');
+    await p3.fill('#realtime_factor', '0');
+    await p3.fill('#flight_name', '  quick hop  ');
+    await p3.click('#fly-btn');
+    await p3.waitForFunction(() => window.__quadflight.flightId && window.__quadflight.done, null, { timeout: 30000 });
+    assert.equal(sent && sent.name, 'quick hop', 'the trimmed name is sent in the flight document');
+    assert.match(await p3.textContent('#flight-status'), /quick hop/);
+    if (!served) console.error('SKIPPED: the name is not stored: this server does not take flight names yet');
+    else {
+      const id = await p3.evaluate(() => window.__quadflight.flightId);
+      await p3.click('#refresh-btn');
+      await p3.waitForFunction((id) => /quick hop/.test(document.querySelector(`#history-body tr[data-id="${id}"]`)?.textContent || ''), id, { timeout: 10000 });
+    }
+  } finally {
+    await p3.close();
+  }
+  assert.deepEqual(errs, []);
 });
 
 test('screenshots at 1280×800 and 375×800; panels stack at phone width', { timeout: 60000 }, async () => {
