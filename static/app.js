@@ -297,6 +297,15 @@ function goOffline() {
   $('banner').hidden = false;
   healthDelay = 1000;
   scheduleHealth();
+  waitForServer(state.flight);
+}
+
+/** A flight being followed when the server went away: say what the page waits for. */
+function waitForServer(fl) {
+  if (!fl || fl.done) return;
+  fl.note = 'connection lost, waiting for the server';
+  statusDirty = true;
+  scheduleDraw();
 }
 
 // A timer id is a plain number: the pending check and its countdown are kept side by side.
@@ -859,9 +868,13 @@ function openLive(fl) {
       try {
         const r = await fetch('/healthz', { cache: 'no-store' });
         if (r.ok) openLive(fl);
-        else goOffline();
+        else {
+          goOffline();
+          waitForServer(fl);
+        }
       } catch {
         goOffline();
+        waitForServer(fl);
       }
     }, delay);
   };

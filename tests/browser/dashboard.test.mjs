@@ -641,6 +641,7 @@ test('a server that goes away mid-flight is reported, and the page recovers when
     await p2.locator('#banner').waitFor({ state: 'visible', timeout: 20000 });
     assert.match(await p2.textContent('#banner-text'), /server is unreachable/i);
     assert.equal(await p2.textContent('#conn-text'), 'Disconnected');
+    await p2.waitForFunction(() => /waiting for the server/.test(document.querySelector('#flight-status').textContent), null, { timeout: 10000 });
 
     // Fly while it is down: the form says why nothing happened
     await p2.click('#fly-btn');
