@@ -168,7 +168,13 @@ async fn check_plan(s: &TestServer, plan: &Value, input_count: usize, degree: u6
 }
 
 /// Outcomes a finished flight may report.
-const OUTCOMES: [&str; 4] = ["completed", "diverged", "left_bounds", "timeout"];
+const OUTCOMES: [&str; 5] = [
+    "completed",
+    "lost_control",
+    "diverged",
+    "left_bounds",
+    "timeout",
+];
 
 /// Check a finished flight: completed status, finite report, finite telemetry.
 async fn check_flight(s: &TestServer, id: &str) -> Value {
@@ -621,9 +627,13 @@ async fn tiny_and_extreme_times() {
     check_plan(&s, &plan, 4, 5).await;
     assert!(num(&plan["feasibility"]["time_scale_applied"], "alpha") > 1e6);
     assert!(num(&plan["feasibility"]["thrust_ratio"], "ratio") <= 0.8 + 1e-9);
+    // the stretched plan keeps within the thrust margin, but a 1.7-s square is still more
+    // than the controller can follow: the vehicle tilts past 90° and falls metres
+    // behind, and the flight says so instead of reporting the crash as completed
     let f = s.submit(&doc).await;
     let f = check_flight(&s, &f).await;
-    assert_eq!(f["report"]["outcome"], "completed");
+    assert_eq!(f["report"]["outcome"], "lost_control", "{f}");
+    assert_eq!(f["report"]["tracked"], false);
 
     // rejected, naming what is wrong
     for (planner, sim, field) in [
