@@ -15,8 +15,16 @@ makes sure that nothing else hides behind those statuses.
 
 import schemathesis
 
-# Error codes for rules across fields (or against stored state) that no schema can state.
-RULES_NO_SCHEMA_CAN_STATE = {"invalid_combination", "not_found"}
+# Error codes for rules across fields (or against stored state) that no schema can state:
+# a stored plan of degree 9 or more cannot be exported to the Crazyflie
+# (`unsupported_degree`), nor one whose coefficients float32 cannot hold
+# (`not_representable`).
+RULES_NO_SCHEMA_CAN_STATE = {
+    "invalid_combination",
+    "not_found",
+    "unsupported_degree",
+    "not_representable",
+}
 
 
 @schemathesis.check

@@ -19,7 +19,7 @@ use axum::response::{IntoResponse, Response};
     path = "/v1/flights",
     tag = "flights",
     request_body = FlightDocument,
-    params(("Idempotency-Key" = Option<String>, Header, description = "Makes the submission safe to retry: the same key with the same document answers the flight the first submission made (nothing new is queued); the same key with another document is 422. 1–200 printable characters.")),
+    params(("Idempotency-Key" = Option<String>, Header, description = "Makes the submission safe to retry: the same key with the same document answers the flight the first submission made (nothing new is queued); the same key with another document is 422 (invalid_combination). Any value; an empty one is no key.")),
     responses(
         (status = 202, description = "Accepted and queued (or, for a repeated Idempotency-Key, the flight the first submission made)", body = FlightResource,
             headers(("Location" = String, description = "URL of the flight"))),
@@ -36,18 +36,14 @@ pub async fn create_flight(
     request_headers: HeaderMap,
     ApiJson(doc): ApiJson<FlightDocument>,
 ) -> ApiResult<Response> {
-    let key = match request_headers.get("idempotency-key") {
-        Some(v) => Some(v.to_str().map_err(|_| {
-            ApiError::new(
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "invalid_value",
-                "the Idempotency-Key header must be printable ASCII",
-            )
-            .field("Idempotency-Key")
-        })?),
-        None => None,
-    };
-    let rec = state.service.submit_flight(&doc, key).await?.record;
+    let key = request_headers
+        .get("idempotency-key")
+        .map(|v| String::from_utf8_lossy(v.as_bytes()).into_owned());
+    let rec = state
+        .service
+        .submit_flight(&doc, key.as_deref())
+        .await?
+        .record;
     let id = &rec.id;
     let mut headers = HeaderMap::new();
     if let Ok(v) = HeaderValue::from_str(&format!("/v1/flights/{id}")) {

@@ -32,27 +32,19 @@ pub struct SubmittedFlight {
     pub replayed: bool,
 }
 
-/// Longest idempotency key (characters).
-pub const MAX_IDEMPOTENCY_KEY_CHARS: usize = 200;
-
-fn check_key(key: &str) -> ServiceResult<&str> {
-    let n = key.chars().count();
-    if n == 0 || n > MAX_IDEMPOTENCY_KEY_CHARS || key.chars().any(char::is_control) {
-        return Err(SpecError::new(
-            "Idempotency-Key",
-            format!("must be 1 to {MAX_IDEMPOTENCY_KEY_CHARS} printable characters"),
-        )
-        .into());
-    }
-    Ok(key)
-}
-
 /// SHA-256 of the document as stored (its canonical JSON), hex.
 fn body_hash(request: &serde_json::Value) -> ServiceResult<String> {
-    use sha2::Digest;
     let bytes = serde_json::to_vec(request).map_err(|e| ServiceError::internal("encoding", e))?;
-    let digest = sha2::Sha256::digest(&bytes);
-    Ok(digest.iter().map(|b| format!("{b:02x}")).collect())
+    Ok(sha256_hex(&bytes))
+}
+
+/// SHA-256 of `bytes`, hex.
+fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 impl Service {
@@ -139,8 +131,9 @@ impl Service {
     ) -> ServiceResult<SubmittedFlight> {
         let request =
             serde_json::to_value(doc).map_err(|e| ServiceError::internal("encoding", e))?;
-        let key = match idempotency_key {
-            Some(k) => Some((check_key(k)?, body_hash(&request)?)),
+        // keys are stored by their hash: any key a client sends is fine, at one length
+        let key = match idempotency_key.filter(|k| !k.is_empty()) {
+            Some(k) => Some((sha256_hex(k.as_bytes()), body_hash(&request)?)),
             None => None,
         };
         if let Some((k, hash)) = &key

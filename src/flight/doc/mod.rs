@@ -457,7 +457,11 @@ pub struct FlightDocument {
     /// A name for the flight, shown by the dashboard and usable as a filter of
     /// `GET /v1/flights` (1–100 characters, no control characters).
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(min_length = 1, max_length = 100)]
+    #[schema(
+        min_length = 1,
+        max_length = 100,
+        pattern = r"^[^\u0000-\u001F\u007F-\u009F]+$"
+    )]
     pub name: Option<String>,
     /// Labels for the flight, each usable as a filter of `GET /v1/flights` (at most 20,
     /// each 1–50 characters, no control characters).

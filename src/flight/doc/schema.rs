@@ -145,6 +145,10 @@ impl utoipa::ToSchema for WaypointRow {}
 
 /// One tag of a flight, 1–50 characters.
 #[derive(utoipa::ToSchema)]
-#[schema(min_length = 1, max_length = 50)]
+#[schema(
+    min_length = 1,
+    max_length = 50,
+    pattern = r"^[^\u0000-\u001F\u007F-\u009F]+$"
+)]
 #[allow(dead_code)]
 pub struct Tag(String);
