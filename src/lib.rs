@@ -10,7 +10,8 @@
 //! Dependencies point one way (a module imports only those to its left; `tests/architecture.rs`
 //! checks it on the source):
 //!
-//! `math → model → {sim, control, planner} → flight → jobs → service → http → config/app → main`,
+//! `math → model → {sim, control, planner, world} → flight → jobs → service → http → config/app → main`
+//! (`world` also reads `planner`'s polynomials),
 //! with `store` a leaf that imports nothing of the crate, which `jobs`, `service` and
 //! `http` use through its trait.
 //!
@@ -21,6 +22,7 @@
 //! | [`sim`] | rigid-body and rotor dynamics (eqs. 2–8), fixed-step RK4, seeded sensor noise, the checks that end a flight; [`sim::battery`] (a draining 1S LiPo whose voltage caps the rotors) and [`sim::wind`] (mean wind, gusts, Dryden turbulence) |
 //! | [`control`] | the geometric controller (eqs. 9–27) and the rotor mixer; [`control::time_scaling`], a governor for a reference that waits for the vehicle |
 //! | [`planner`] | waypoint clean-up, time allocation (eq. 28), piecewise polynomials solved with a banded (block-tridiagonal) system, feasibility and envelope |
+//! | [`world`] | obstacle maps: exact point/segment/box distances, a block tree, the occupancy grid of a ball's configuration space, 26-connected A* and Dijkstra route search with budgets, line-of-sight shortening, certified Bernstein clearance of polynomial trajectories and their repair (not yet reachable from the documents) |
 //! | [`flight`] | the boundary: the JSON documents (`flight::doc`: types, schema, validation) in, a validated [`flight::FlightSpec`], [`flight::fly`] (the loop, its metrics accumulated in `flight::metrics`) with a caller-supplied telemetry sink that can cancel, [`flight::FlightReport`] with a typed [`flight::Outcome`] out; the telemetry codec, Foxglove channels and MCAP export ([`flight::foxglove`]), and the Crazyflie export ([`flight::crazyflie`]) |
 //! | [`store`] | run results behind the [`store::RunStore`] trait, with one contract test suite: SQLite (the embedded default; one writing connection, group commit on a thread of its own), PostgreSQL, and an in-memory store; [`store::connect`] picks one by URL |
 //! | [`jobs`] | the worker pool: a bounded queue and simulation threads of their own (nice +10 on Linux) that fly jobs and store their results, never on the async executor's threads; the live hub that fans frames out to streams |
@@ -40,7 +42,7 @@
 //!
 //! ## Invariants
 //!
-//! - The numerical core (`math`, `model`, `sim`, `control`, `planner`) is pure: no async,
+//! - The numerical core (`math`, `model`, `sim`, `control`, `planner`, `world`) is pure: no async,
 //!   no I/O, no serde, no wall clock, no global state. Time comes in as `t` and `dt`;
 //!   randomness from a seed. The same spec gives bit-identical output.
 //! - Which CPU path runs never changes a result: [`flight::fly`] and the planner's
