@@ -420,7 +420,8 @@ test('the history colours each flight by its verdict and shows names and tags', 
       fake(4, { outcome: 'diverged', divergence: 'speed' }),
       fake(5, { outcome: 'collided', tracked: false }),
       fake(6, { outcome: 'cancelled' }, { status: 'cancelled' }),
-      fake(7, { outcome: 'completed' }),
+      // an older server's report has no `tracked` (undefined keys leave the JSON)
+      fake(7, { outcome: 'completed', tracked: undefined }),
       ...body.items,
     ];
     await route.fulfill({ response: resp, json: body });
