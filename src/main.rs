@@ -148,12 +148,7 @@ fn read_document(path: &Path) -> Result<flight::FlightDocument, Failure> {
 fn plan_as_the_service_does(
     doc: &flight::FlightDocument,
 ) -> Result<quadflight::planner::Plan, Failure> {
-    let pd = flight::PlanDocument {
-        waypoints: doc.waypoints.clone().unwrap_or_default(),
-        planner: doc.planner.clone(),
-        vehicle: doc.vehicle.clone(),
-    };
-    Ok(quadflight::service::plan_document(&pd, &Caps::default())?.0)
+    Ok(quadflight::service::plan_document(&doc.plan_document(), &Caps::default())?.0)
 }
 
 fn to_json<T: serde::Serialize>(v: &T) -> Result<String, Failure> {

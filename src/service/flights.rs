@@ -92,12 +92,7 @@ impl Service {
         let resolved = self.resolve_document(doc).await?;
         let spec = resolved.to_spec(&self.caps)?;
         let wanted = spec.sim.settle_time_s;
-        let pd = PlanDocument {
-            waypoints: resolved.waypoints.clone().unwrap_or_default(),
-            planner: resolved.planner.clone(),
-            vehicle: resolved.vehicle.clone(),
-        };
-        let (plan, _) = self.plan(pd).await?;
+        let (plan, _) = self.plan(resolved.plan_document()).await?;
         let total = plan.trajectory.duration() + wanted;
         let budget = spec.sim.max_time_s.unwrap_or(f64::INFINITY);
         if total.min(budget) > self.caps.max_sim_time_s {
@@ -304,12 +299,7 @@ impl Service {
         let doc: FlightDocument = serde_json::from_value(rec.request.clone())
             .map_err(|e| ServiceError::internal("stored flight request unreadable", e))?;
         let resolved = self.resolve_document(&doc).await?;
-        let pd = PlanDocument {
-            waypoints: resolved.waypoints.unwrap_or_default(),
-            planner: resolved.planner,
-            vehicle: resolved.vehicle,
-        };
-        let (plan, _) = self.plan(pd).await?;
+        let (plan, _) = self.plan(resolved.plan_document()).await?;
         Ok(Arc::new(plan))
     }
 }

@@ -49,6 +49,16 @@ fn check_label(field: String, text: &str, max: usize) -> Result<(), SpecError> {
 }
 
 impl FlightDocument {
+    /// The part of the flight document that planning reads: its waypoints, planner
+    /// options and vehicle.
+    pub fn plan_document(&self) -> PlanDocument {
+        PlanDocument {
+            waypoints: self.waypoints.clone().unwrap_or_default(),
+            planner: self.planner.clone(),
+            vehicle: self.vehicle.clone(),
+        }
+    }
+
     /// The flight's `name` and `tags` are within their limits.
     pub fn check_labels(&self) -> Result<(), SpecError> {
         if let Some(name) = &self.name {
