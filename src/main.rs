@@ -25,8 +25,12 @@ enum Command {
     Serve(Box<quadflight::app::ServeArgs>),
     /// Plan a trajectory and print it as JSON.
     Plan {
-        /// Flight document (JSON) or plain `x y z [yaw]` rows; `-` reads standard input.
+        /// Flight document (JSON), a world map with `start` and `goal` (the MEAM 620 and
+        /// RotorPy format), or plain `x y z [yaw]` rows; `-` reads standard input.
         file: PathBuf,
+        /// A world map (JSON) to plan in, beside the waypoints of `file`.
+        #[arg(long)]
+        world: Option<PathBuf>,
         /// Leave the coefficient table out of the output.
         #[arg(long)]
         no_coefficients: bool,
@@ -40,8 +44,12 @@ enum Command {
     },
     /// Fly a trajectory and print the report.
     Fly {
-        /// Flight document (JSON) or plain `x y z [yaw]` rows; `-` reads standard input.
+        /// Flight document (JSON), a world map with `start` and `goal` (the MEAM 620 and
+        /// RotorPy format), or plain `x y z [yaw]` rows; `-` reads standard input.
         file: PathBuf,
+        /// A world map (JSON) to fly in, beside the waypoints of `file`.
+        #[arg(long)]
+        world: Option<PathBuf>,
         /// Write every telemetry frame here: `.csv`, `.json` or `.mcap` (Foxglove: pose,
         /// transform, planned path, scene and scalar telemetry on simulated time) by
         /// extension.
@@ -130,9 +138,9 @@ fn out(text: &str) -> Result<(), Failure> {
     }
 }
 
-/// A flight document from a file or standard input; a key given twice is an input error
-/// naming it, as the HTTP API answers.
-fn read_document(path: &Path) -> Result<flight::FlightDocument, Failure> {
+/// Text with no key given twice: a key given twice is an input error naming it, as the
+/// HTTP API answers.
+fn read_checked(path: &Path) -> Result<String, Failure> {
     let text = read_input(path)?;
     if let Some(key) = flight::duplicate_key(text.as_bytes()) {
         return Err(Failure::Input(SpecError::new(
@@ -140,14 +148,50 @@ fn read_document(path: &Path) -> Result<flight::FlightDocument, Failure> {
             format!("the key {key:?} is given more than once"),
         )));
     }
-    Ok(flight_document_from_text(&text)?)
+    Ok(text)
+}
+
+/// Whether JSON text is a world map (its top level has `bounds`) rather than a flight
+/// document.
+fn is_world_map(text: &str) -> bool {
+    text.trim_start().starts_with('{')
+        && serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(text)
+            .is_ok_and(|m| m.contains_key("bounds"))
+}
+
+/// A flight document from a file or standard input: a flight document, a world map
+/// flown from its own start to its own goal, or waypoint rows; `world` adds a map.
+fn read_document(path: &Path, world: Option<&Path>) -> Result<flight::FlightDocument, Failure> {
+    let text = read_checked(path)?;
+    let mut doc = if is_world_map(&text) {
+        flight::FlightDocument {
+            world: Some(flight::from_json(&text)?),
+            ..flight::FlightDocument::default()
+        }
+    } else {
+        flight_document_from_text(&text)?
+    };
+    if let Some(w) = world {
+        if doc.world.is_some() || doc.world_id.is_some() {
+            return Err(Failure::Input(SpecError::combination(
+                "--world",
+                "the document already names a world",
+            )));
+        }
+        let map = read_checked(w)?;
+        doc.world = Some(flight::from_json(&map).map_err(|e| {
+            Failure::Input(SpecError {
+                field: format!("--world {}", e.field).trim_end().to_string(),
+                ..e
+            })
+        })?);
+    }
+    Ok(doc)
 }
 
 /// Plan a document with the service's own validation and limits, so the CLI accepts and
 /// answers exactly what `POST /v1/plans` does.
-fn plan_as_the_service_does(
-    doc: &flight::FlightDocument,
-) -> Result<quadflight::planner::Plan, Failure> {
+fn plan_as_the_service_does(doc: &flight::FlightDocument) -> Result<flight::Planned, Failure> {
     Ok(quadflight::service::plan_document(&doc.plan_document(), &Caps::default())?.0)
 }
 
@@ -221,7 +265,13 @@ fn table(r: &FlightReport) -> String {
         ("envelope excess [m]", format!("{:.4}", r.envelope_excess_m)),
         ("plan feasible", r.plan_feasible.to_string()),
     ];
-    rows.iter().map(|(k, v)| format!("{k:<26} {v}\n")).collect()
+    let mut text: String = rows.iter().map(|(k, v)| format!("{k:<26} {v}\n")).collect();
+    if let Some(c) = r.min_clearance_m {
+        text += &format!("{:<26} {}\n", "collided", r.collided);
+        text += &format!("{:<26} {c:.4}\n", "min clearance [m]");
+    }
+    text += &format!("{:<26} {}\n", "stopped at goal", r.stopped_at_goal);
+    text
 }
 
 fn run(cli: Cli) -> Result<(), Failure> {
@@ -231,13 +281,15 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Plan {
             file,
+            world,
             no_coefficients,
             export,
             out: out_file,
         } => {
-            let doc = read_document(&file)?;
+            let doc = read_document(&file, world.as_deref())?;
             let spec = doc.to_spec(&Caps::default())?;
-            let plan = plan_as_the_service_does(&doc)?;
+            let planned = plan_as_the_service_does(&doc)?;
+            let plan = &planned.plan;
             if let (Some(format), Some(path)) = (export, out_file) {
                 use flight::crazyflie::ExportFormat;
                 let format = match format {
@@ -252,22 +304,23 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 return std::fs::write(&path, &export.body)
                     .map_err(|e| Failure::Other(format!("cannot write {}: {e}", path.display())));
             }
-            let view = PlanView::new(&plan, spec.planner.continuity, !no_coefficients);
+            let view = PlanView::of_planned(&planned, spec.planner.continuity, !no_coefficients);
             out(&format!("{}\n", to_json(&view)?))?;
             Ok(())
         }
         Command::Fly {
             file,
+            world,
             telemetry,
             format,
         } => {
-            let doc = read_document(&file)?;
+            let doc = read_document(&file, world.as_deref())?;
             let spec = doc.to_spec(&Caps::default())?;
             if let Some(path) = &telemetry {
                 // a wrong extension is an input error before any work is done
                 check_telemetry_path(path)?;
             }
-            let plan = plan_as_the_service_does(&doc)?;
+            let plan = plan_as_the_service_does(&doc)?.plan;
             let mut frames: Vec<Frame> = Vec::new();
             let report = flight::fly(&spec, &plan, &mut frames)?;
             if let Some(path) = telemetry {

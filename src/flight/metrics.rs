@@ -211,9 +211,20 @@ impl Metrics {
             peak_thrust_n: finite(self.peak_thrust),
             planned_peak_thrust_n: plan.feasibility.peak_thrust_n,
             plan_feasible: plan.feasibility.feasible,
+            collided: false,
+            collision: None,
+            min_clearance_m: None,
+            stopped_at_goal: final_err <= GOAL_TOLERANCE_M
+                && state.velocity.norm() < GOAL_SPEED_MPS,
         }
     }
 }
+
+/// How close to the goal (the last planned waypoint) a flight must end for
+/// `stopped_at_goal` (m).
+pub const GOAL_TOLERANCE_M: f64 = 0.05;
+/// How slow it must be then (m/s).
+pub const GOAL_SPEED_MPS: f64 = 0.1;
 
 /// JSON cannot carry NaN or ∞; a diverged flight reports the largest finite value.
 fn finite(x: f64) -> f64 {

@@ -13,21 +13,26 @@ pub mod foxglove;
 mod json;
 mod metrics;
 mod report;
+mod routing;
 mod runner;
 mod telemetry;
 
 pub use codec::{TelemetryDecodeError, decode_frames, encode_frames};
 pub use doc::{
-    BoundsDoc, Caps, ContinuityDoc, ControllerDoc, FlightDocument, FlightSpec, InitialStateDoc,
-    LayoutDoc, NoiseDoc, PlanDocument, PlannerDoc, SimDoc, SimSettings, SpecError, SpecErrorKind,
-    TimeAllocationDoc, VehicleDoc, WaypointRow, flight_document_from_text, from_json,
-    parse_waypoint_text, waypoints_from_rows,
+    AlgorithmDoc, BlockDoc, BoundsDoc, Caps, ContinuityDoc, ControllerDoc,
+    DEFAULT_COLLISION_RADIUS_M, DEFAULT_MARGIN_M, DEFAULT_RESOLUTION_M, FlightDocument,
+    FlightSpec, FlightWorld, InitialStateDoc, LayoutDoc, NoiseDoc, PlanDocument, PlanInput,
+    PlanParts, PlannerDoc, ResolutionDoc, RouteDoc, SimDoc, SimSettings, SpecError,
+    SpecErrorKind, TimeAllocationDoc, VehicleDoc, WaypointRow, WorldBoundsDoc, WorldDocument,
+    WorldSpec, flight_document_from_text, from_json, parse_waypoint_text, waypoints_from_rows,
+    world_spec,
 };
 pub use json::duplicate_key;
 pub use report::{
-    COEFFICIENT_CONVENTION, Divergence, EnvelopeView, FeasibilityView, FlightReport, LossReason,
+    COEFFICIENT_CONVENTION, Collision, Divergence, EnvelopeView, FeasibilityView, FlightReport, LossReason,
     Outcome, PlanView, RemovedWaypoint,
 };
+pub use routing::{Planned, RouteView, UnsafeSegmentView, WorldPlanView, plan_parts};
 pub use runner::{fly, plan_flight, plan_waypoints, thrust_limit};
 pub use telemetry::{
     CSV_HEADER, Desired, Discard, FRAME_VALUES, Frame, TelemetrySink, frames_to_csv,

@@ -90,6 +90,26 @@ pub struct PlanView {
     pub feasibility: FeasibilityView,
     /// Envelope excess.
     pub envelope: EnvelopeView,
+    /// For a plan from `start` to `goal` in a world: the route searched.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub route: Option<super::routing::RouteView>,
+    /// In a world: the smallest clearance of the trajectory from any block or the
+    /// bounds (m), certified to within 1 mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_clearance_m: Option<f64>,
+    /// In a world: the margin the trajectory was held to (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub margin_m: Option<f64>,
+    /// In a world: true when every point of the trajectory keeps the margin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub safe: Option<bool>,
+    /// In a world: waypoints added to make the trajectory safe.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub repairs: Option<usize>,
+    /// In a world, when not safe (`route.allow_unsafe`): the first segment that breaks
+    /// the margin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unsafe_segment: Option<super::routing::UnsafeSegmentView>,
 }
 
 /// The text of [`PlanView::coefficient_convention`].
@@ -166,7 +186,32 @@ impl PlanView {
                 excess_above: arr3(&e.excess_above),
                 excess_below: arr3(&e.excess_below),
             },
+            route: None,
+            min_clearance_m: None,
+            margin_m: None,
+            safe: None,
+            repairs: None,
+            unsafe_segment: None,
         }
+    }
+
+    /// The view of a plan made in a world: [`PlanView::new`] with the route, clearance
+    /// and repairs.
+    pub fn of_planned(
+        planned: &super::routing::Planned,
+        continuity: Continuity,
+        with_coefficients: bool,
+    ) -> Self {
+        let mut v = PlanView::new(&planned.plan, continuity, with_coefficients);
+        if let Some(w) = &planned.world {
+            v.route = w.route.clone();
+            v.min_clearance_m = Some(w.min_clearance_m);
+            v.margin_m = Some(w.margin_m);
+            v.safe = Some(w.safe);
+            v.repairs = Some(w.repairs);
+            v.unsafe_segment = w.unsafe_segment.clone();
+        }
+        v
     }
 }
 
@@ -189,6 +234,9 @@ pub enum Outcome {
     /// The vehicle stopped flying the trajectory (see [`FlightReport::reason`]); the
     /// flight ended there.
     LostControl,
+    /// The vehicle's collision sphere touched a block or left the world's bounds (see
+    /// [`FlightReport::collision`]); the flight ended there.
+    Collided,
 }
 
 /// Why a flight lost control ([`sim::LossOfControl`]).
@@ -223,6 +271,7 @@ impl Outcome {
             sim::Outcome::Timeout => (Outcome::Timeout, None),
             sim::Outcome::Cancelled => (Outcome::Cancelled, None),
             sim::Outcome::LostControl(_) => (Outcome::LostControl, None),
+            sim::Outcome::Collided => (Outcome::Collided, None),
         }
     }
 
@@ -244,6 +293,7 @@ impl Outcome {
             Outcome::Timeout => "timeout",
             Outcome::Cancelled => "cancelled",
             Outcome::LostControl => "lost_control",
+            Outcome::Collided => "collided",
         }
     }
 }
@@ -262,7 +312,7 @@ impl From<sim::Divergence> for Divergence {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct FlightReport {
     /// `completed` (the vehicle flew the trajectory and the settle time under control),
-    /// `lost_control`, `diverged`, `left_bounds`, `timeout` or `cancelled`.
+    /// `lost_control`, `collided`, `diverged`, `left_bounds`, `timeout` or `cancelled`.
     #[schema(value_type = String)]
     pub outcome: Outcome,
     /// For `diverged`: `non_finite`, `speed` or `body_rate`.
@@ -325,4 +375,32 @@ pub struct FlightReport {
     pub planned_peak_thrust_n: f64,
     /// Whether the plan was within the thrust limit.
     pub plan_feasible: bool,
+    /// In a world: whether the vehicle's collision sphere touched a block or left the
+    /// bounds (the flight then ended `collided`). False without a world.
+    #[serde(default)]
+    pub collided: bool,
+    /// The first contact, or null.
+    #[serde(default)]
+    pub collision: Option<Collision>,
+    /// In a world: the smallest distance from the vehicle's centre to any block or to
+    /// the bounds over the flown path (m), to within 5 mm above the true one; null
+    /// without a world.
+    #[serde(default)]
+    pub min_clearance_m: Option<f64>,
+    /// The vehicle ended within 0.05 m of the last planned waypoint (the goal) at under
+    /// 0.1 m/s.
+    #[serde(default)]
+    pub stopped_at_goal: bool,
+}
+
+/// Where and when a flight first touched something.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Collision {
+    /// Simulated time of the contact (s).
+    pub time_s: f64,
+    /// The vehicle's centre then `[x, y, z]` (m).
+    #[schema(value_type = super::doc::schema::Vector3)]
+    pub point: [f64; 3],
+    /// Index of the block touched (into the world's `blocks`), or null for the bounds.
+    pub block: Option<usize>,
 }

@@ -295,6 +295,7 @@ fn fly_impl<L: Lanes>(
     };
     let mut outcome = Outcome::Completed;
     let mut watch = ControlWatch::new(sim.max_position_error_m);
+    let mut world = spec.world.as_ref().map(WorldWatch::new);
     let mut k = 0u64;
     while k < steps {
         // k < 2⁵³, so the signed conversion (one instruction) is exact
@@ -339,6 +340,12 @@ fn fly_impl<L: Lanes>(
             outcome = o;
             break;
         }
+        if let Some(w) = world.as_mut()
+            && w.touches(k as i64 as f64 * dt, &state.position)
+        {
+            outcome = Outcome::Collided;
+            break;
+        }
     }
     let t_end = k as f64 * dt;
     if outcome == Outcome::Completed && budget < wanted {
@@ -349,7 +356,7 @@ fn fly_impl<L: Lanes>(
         r = references.full_at(traj, t_end);
         let _ = recorder.frame(k, t_end, &state, &dynamics, &r, command.saturated);
     }
-    Ok(metrics.finish(
+    let mut report = metrics.finish(
         outcome,
         &state,
         plan,
@@ -357,7 +364,79 @@ fn fly_impl<L: Lanes>(
         t_end,
         recorder.frames,
         sim.waypoint_tolerance_m,
-    ))
+    );
+    if let Some(w) = world {
+        report.collided = w.contact.is_some();
+        report.collision = w.contact;
+        report.min_clearance_m = w.min_clearance.is_finite().then_some(w.min_clearance);
+    }
+    Ok(report)
+}
+
+/// The flown path's clearance is reported to within this much above the true minimum
+/// (m); contacts are found exactly, at every physics step.
+pub const CLEARANCE_TOLERANCE_M: f64 = 0.005;
+
+/// Checks the vehicle against a world after every physics step.
+///
+/// Distance to the obstacles changes by at most the distance moved, so after an exact
+/// query at `p₀` with clearance `c₀`, any later point `p` has clearance at least
+/// `c₀ − ‖p − p₀‖`. While that bound shows neither a contact nor a new minimum (within
+/// [`CLEARANCE_TOLERANCE_M`]), no query is needed: in open space one query covers many
+/// steps.
+struct WorldWatch {
+    obstacles: crate::world::Obstacles,
+    radius: f64,
+    min_clearance: f64,
+    last_point: Vec3,
+    last_clearance: f64,
+    contact: Option<super::report::Collision>,
+}
+
+impl WorldWatch {
+    fn new(w: &super::doc::FlightWorld) -> Self {
+        WorldWatch {
+            obstacles: crate::world::Obstacles::new(&w.world),
+            radius: w.collision_radius_m,
+            min_clearance: f64::INFINITY,
+            last_point: Vec3::zeros(),
+            last_clearance: f64::NEG_INFINITY,
+            contact: None,
+        }
+    }
+
+    /// Whether the vehicle at `p` at time `t` touches anything (recorded as the contact).
+    #[inline(always)]
+    fn touches(&mut self, t: f64, p: &Vec3) -> bool {
+        let lower = self.last_clearance - (p - self.last_point).norm();
+        if lower >= self.radius && lower >= self.min_clearance - CLEARANCE_TOLERANCE_M {
+            return false;
+        }
+        self.query(t, p)
+    }
+
+    #[inline(never)]
+    fn query(&mut self, t: f64, p: &Vec3) -> bool {
+        if !p.iter().all(|v| v.is_finite()) {
+            return false;
+        }
+        let (c, obstacle) = self.obstacles.point_clearance(p);
+        self.last_point = *p;
+        self.last_clearance = c;
+        self.min_clearance = self.min_clearance.min(c);
+        if c < self.radius {
+            self.contact = Some(super::report::Collision {
+                time_s: t,
+                point: [p.x, p.y, p.z],
+                block: match obstacle {
+                    crate::world::Obstacle::Block(i) => Some(i),
+                    crate::world::Obstacle::Bounds => None,
+                },
+            });
+            return true;
+        }
+        false
+    }
 }
 
 /// How long the body z axis may point below the horizon before the vehicle counts as

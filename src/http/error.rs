@@ -152,13 +152,17 @@ impl From<ServiceError> for ApiError {
 
 impl From<SpecError> for ApiError {
     /// 422 in every case; the code tells a value outside its documented range
-    /// (`invalid_value`) from values that do not work together (`invalid_combination`)
-    /// and from a reference to nothing (`not_found`).
+    /// (`invalid_value`) from values that do not work together (`invalid_combination`),
+    /// from a reference to nothing (`not_found`), from a world with no route between
+    /// the start and the goal (`no_route`) and from a trajectory that cannot be made
+    /// to keep the margin (`unsafe_trajectory`).
     fn from(e: SpecError) -> Self {
         let code = match e.kind {
             SpecErrorKind::Value => "invalid_value",
             SpecErrorKind::Combination => "invalid_combination",
             SpecErrorKind::NotFound => "not_found",
+            SpecErrorKind::NoRoute => "no_route",
+            SpecErrorKind::UnsafeTrajectory => "unsafe_trajectory",
         };
         ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, code, e.message).field(e.field)
     }

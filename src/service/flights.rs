@@ -9,7 +9,7 @@ use crate::jobs::{Job, decode_telemetry};
 use crate::planner::Plan;
 use crate::store::{
     DeleteOutcome, FlightFilter, FlightPage, FlightRecord, FlightStatus, InsertOutcome, NewFlight,
-    SCOPE_FLIGHTS,
+    SCOPE_FLIGHTS, StoreError,
 };
 use std::sync::Arc;
 use time::OffsetDateTime;
@@ -48,8 +48,24 @@ fn sha256_hex(bytes: &[u8]) -> String {
 }
 
 impl Service {
-    /// Resolve `plan_id` into the stored plan's waypoints and planner options.
+    /// Resolve `plan_id` into the stored plan's waypoints, planner options and world,
+    /// and `world_id` into the stored world.
     pub async fn resolve_document(&self, doc: &FlightDocument) -> ServiceResult<FlightDocument> {
+        let mut resolved = self.resolve_plan_id(doc).await?;
+        if let Some(id) = resolved.world_id.take() {
+            if resolved.world.is_some() {
+                return Err(SpecError::combination(
+                    "world_id",
+                    "give either world or world_id, not both",
+                )
+                .into());
+            }
+            resolved.world = Some(self.world_document(&id, "world_id").await?);
+        }
+        Ok(resolved)
+    }
+
+    async fn resolve_plan_id(&self, doc: &FlightDocument) -> ServiceResult<FlightDocument> {
         let Some(plan_id) = &doc.plan_id else {
             return Ok(doc.clone());
         };
@@ -75,8 +91,23 @@ impl Service {
         })?;
         let pd: PlanDocument = serde_json::from_str(&rec.request)
             .map_err(|e| ServiceError::internal("stored plan request unreadable", e))?;
+        for (field, given) in [
+            ("world", doc.world.is_some()),
+            ("world_id", doc.world_id.is_some()),
+            ("start", doc.start.is_some()),
+            ("goal", doc.goal.is_some()),
+            ("route", doc.route.is_some()),
+        ] {
+            if given {
+                return Err(SpecError::combination(
+                    field,
+                    "a flight of a stored plan flies in that plan's world; leave it out",
+                )
+                .into());
+            }
+        }
         Ok(FlightDocument {
-            waypoints: Some(pd.waypoints),
+            waypoints: (!pd.waypoints.is_empty()).then_some(pd.waypoints),
             plan_id: None,
             planner: pd.planner,
             vehicle: doc.vehicle.clone().or(pd.vehicle),
@@ -84,6 +115,11 @@ impl Service {
             sim: doc.sim.clone(),
             name: doc.name.clone(),
             tags: doc.tags.clone(),
+            world: pd.world,
+            world_id: pd.world_id,
+            start: pd.start,
+            goal: pd.goal,
+            route: pd.route,
         })
     }
 
@@ -92,7 +128,8 @@ impl Service {
         let resolved = self.resolve_document(doc).await?;
         let spec = resolved.to_spec(&self.caps)?;
         let wanted = spec.sim.settle_time_s;
-        let (plan, _) = self.plan(resolved.plan_document()).await?;
+        let (planned, _) = self.plan(resolved.plan_document()).await?;
+        let plan = planned.plan;
         let total = plan.trajectory.duration() + wanted;
         let budget = spec.sim.max_time_s.unwrap_or(f64::INFINITY);
         if total.min(budget) > self.caps.max_sim_time_s {
@@ -150,13 +187,26 @@ impl Service {
             id,
             created_at: OffsetDateTime::now_utc(),
             request,
-            world_id: None,
+            world_id: doc.world_id.clone(),
             name: doc.name.clone(),
             tags: doc.tags.clone().unwrap_or_default(),
         };
+        // a world deleted between resolving it and storing the flight
+        let gone = |e: StoreError| match e {
+            StoreError::Missing { id, .. } => ServiceError::from(SpecError::not_found(
+                "world_id",
+                format!("no world with id {id:?}"),
+            )),
+            other => other.into(),
+        };
         let record = match &key {
-            None => self.store.insert_flight(&new).await?,
-            Some((k, hash)) => match self.store.insert_flight_idempotent(&new, k, hash).await? {
+            None => self.store.insert_flight(&new).await.map_err(gone)?,
+            Some((k, hash)) => match self
+                .store
+                .insert_flight_idempotent(&new, k, hash)
+                .await
+                .map_err(gone)?
+            {
                 InsertOutcome::Inserted(record) => record,
                 InsertOutcome::Existing {
                     body_sha256_hex,
@@ -299,7 +349,7 @@ impl Service {
         let doc: FlightDocument = serde_json::from_value(rec.request.clone())
             .map_err(|e| ServiceError::internal("stored flight request unreadable", e))?;
         let resolved = self.resolve_document(&doc).await?;
-        let (plan, _) = self.plan(resolved.plan_document()).await?;
-        Ok(Arc::new(plan))
+        let (planned, _) = self.plan(resolved.plan_document()).await?;
+        Ok(Arc::new(planned.plan))
     }
 }

@@ -1,7 +1,8 @@
 //! The application logic that HTTP, the command line and start-up recovery share:
 //! validate a document, resolve a `plan_id`, plan (inline or on the blocking pool),
 //! reserve a queue place, store and submit a flight, cancel and delete it, read its
-//! frames and plan back, and re-queue what a previous process left unfinished.
+//! frames and plan back, store the worlds plans and flights fly in, and re-queue what a
+//! previous process left unfinished.
 //!
 //! A [`Service`] owns the store, the worker pool and the request ceilings. Its errors
 //! ([`ServiceError`]) say what went wrong in the application's terms; mapping them to
@@ -11,11 +12,13 @@ mod error;
 mod flights;
 mod plans;
 mod recover;
+mod worlds;
 
 pub use error::ServiceError;
 pub use flights::{Cancelled, SubmittedFlight};
 pub use plans::{INLINE_WAYPOINTS, MAX_SAMPLES, plan_document};
 pub use recover::Recovered;
+pub use worlds::MAX_WORLD_NAME_CHARS;
 
 use crate::flight::Caps;
 use crate::jobs::JobPool;

@@ -3,8 +3,9 @@
 
 use super::error::{ServiceError, ServiceResult};
 use super::{Service, new_id};
-use crate::flight::{Caps, PlanDocument, PlanView, SpecError, plan_waypoints};
+use crate::flight::{Caps, PlanDocument, PlanView, Planned, SpecError, plan_parts};
 use crate::planner::{Continuity, Plan};
+use std::time::{Duration, Instant};
 use crate::store::PlanRecord;
 use time::OffsetDateTime;
 
@@ -17,16 +18,25 @@ pub const INLINE_WAYPOINTS: usize = 16;
 /// Most samples one request for a plan's samples may return.
 pub const MAX_SAMPLES: f64 = 200_000.0;
 
-/// Whether a document is small enough to plan on the async thread.
+/// Whether a document is small enough to plan on the async thread: a few waypoints and
+/// no world (a route search and its clearance checks take milliseconds).
 fn plan_inline(doc: &PlanDocument) -> bool {
-    doc.waypoints.len() <= INLINE_WAYPOINTS
+    doc.waypoints.len() <= INLINE_WAYPOINTS && doc.world.is_none() && doc.world_id.is_none()
 }
 
-/// Plan a document within the service's limits (on the calling thread).
-pub fn plan_document(doc: &PlanDocument, caps: &Caps) -> Result<(Plan, Continuity), SpecError> {
-    let (wps, opts, vehicle) = doc.to_parts(caps)?;
-    let plan = plan_waypoints(&wps, &opts, &vehicle)?;
-    check_figures(&plan)?;
+/// Plan a document within the service's limits (on the calling thread). A route search
+/// stops at `caps.max_route_search_s` of wall-clock time.
+pub fn plan_document(
+    doc: &PlanDocument,
+    caps: &Caps,
+) -> Result<(Planned, Continuity), SpecError> {
+    let parts = doc.to_parts(caps)?;
+    let continuity = parts.options.continuity;
+    let deadline = Instant::now() + Duration::from_secs_f64(caps.max_route_search_s.max(0.0));
+    let mut past_deadline = || Instant::now() >= deadline;
+    let planned = plan_parts(&parts, caps, &mut past_deadline)?;
+    let plan = &planned.plan;
+    check_figures(plan)?;
     if plan.trajectory.duration() > caps.max_duration_s {
         return Err(SpecError::combination(
             "planner",
@@ -37,7 +47,7 @@ pub fn plan_document(doc: &PlanDocument, caps: &Caps) -> Result<(Plan, Continuit
             ),
         ));
     }
-    Ok((plan, opts.continuity))
+    Ok((planned, continuity))
 }
 
 /// A plan's figures must be numbers: JSON has no infinity (serde writes `null`), and the
@@ -93,7 +103,8 @@ impl Service {
 
     /// Plan a document: on the async thread when it is small, on the blocking pool
     /// otherwise.
-    pub async fn plan(&self, doc: PlanDocument) -> ServiceResult<(Plan, Continuity)> {
+    pub async fn plan(&self, doc: PlanDocument) -> ServiceResult<(Planned, Continuity)> {
+        let doc = self.resolve_world(doc).await?;
         let caps = self.caps;
         let inline = plan_inline(&doc);
         self.compute(inline, move || Ok(plan_document(&doc, &caps)?))
@@ -112,16 +123,19 @@ impl Service {
         R: Send + 'static,
         F: FnOnce(&str, OffsetDateTime, &str) -> Result<R, serde_json::Error> + Send + 'static,
     {
+        // a stored world is put inline, so that the plan stays plannable after the world
+        // is deleted
+        let doc = self.resolve_world(doc).await?;
         let caps = self.caps;
         let id = new_id();
         let created_at = OffsetDateTime::now_utc();
         let inline = plan_inline(&doc);
         let (record, rendered) = self
             .compute(inline, move || {
-                let (plan, continuity) = plan_document(&doc, &caps)?;
+                let (planned, continuity) = plan_document(&doc, &caps)?;
                 let encoding = |e| ServiceError::internal("encoding the plan failed", e);
                 let request = serde_json::to_string(&doc).map_err(encoding)?;
-                let view = PlanView::new(&plan, continuity, true);
+                let view = PlanView::of_planned(&planned, continuity, true);
                 let plan = serde_json::to_string(&view).map_err(encoding)?;
                 let rendered = render(&id, created_at, &plan).map_err(encoding)?;
                 let record = PlanRecord {
@@ -175,6 +189,6 @@ impl Service {
         let rec = self.plan_record(id).await?;
         let doc: PlanDocument = serde_json::from_str(&rec.request)
             .map_err(|e| ServiceError::internal("stored plan request unreadable", e))?;
-        Ok(self.plan(doc).await?.0)
+        Ok(self.plan(doc).await?.0.plan)
     }
 }

@@ -505,6 +505,8 @@ pub enum Outcome {
     Cancelled,
     /// The vehicle no longer flew the trajectory: it turned over, or fell too far behind.
     LostControl(LossOfControl),
+    /// The vehicle touched an obstacle or a world's bounds.
+    Collided,
 }
 
 /// How a vehicle lost control.
@@ -526,6 +528,7 @@ impl Outcome {
             Outcome::LeftBounds => "left_bounds",
             Outcome::Timeout => "timeout",
             Outcome::Cancelled => "cancelled",
+            Outcome::Collided => "collided",
         }
     }
 }

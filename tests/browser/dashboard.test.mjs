@@ -101,6 +101,8 @@ async function scrubTo(t, frames) {
     s.dispatchEvent(new Event('input', { bubbles: true }));
     return Number(s.value);
   }, t);
+  // the page redraws on the next animation frame; read it after that one has run
+  await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
   let f = frames[0];
   for (const fr of frames) if (fr.t <= v) f = fr;
   return f;

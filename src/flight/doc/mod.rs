@@ -18,9 +18,15 @@ use utoipa::ToSchema;
 
 pub(crate) mod schema;
 mod validate;
+mod world;
 
 pub use validate::{
-    Caps, flight_document_from_text, from_json, parse_waypoint_text, waypoints_from_rows,
+    Caps, PlanInput, PlanParts, flight_document_from_text, from_json, parse_waypoint_text,
+    waypoints_from_rows,
+};
+pub use world::{
+    AlgorithmDoc, BlockDoc, DEFAULT_COLLISION_RADIUS_M, DEFAULT_MARGIN_M, DEFAULT_RESOLUTION_M,
+    ResolutionDoc, RouteDoc, WorldBoundsDoc, WorldDocument, WorldSpec, world_spec,
 };
 
 /// A problem with an input document, naming the field as a JSON path.
@@ -48,6 +54,12 @@ pub enum SpecErrorKind {
     Combination,
     /// A reference to something that does not exist (a `plan_id` no plan has).
     NotFound,
+    /// No route joins the start to the goal in the world (the field says `start`,
+    /// `goal` or `route`).
+    NoRoute,
+    /// The trajectory could not be made to keep the margin (the field names the
+    /// segment or the waypoint).
+    UnsafeTrajectory,
 }
 
 impl SpecError {
@@ -72,6 +84,18 @@ impl SpecError {
     pub fn not_found(field: impl Into<String>, message: impl Into<String>) -> Self {
         SpecError {
             kind: SpecErrorKind::NotFound,
+            ..SpecError::new(field, message)
+        }
+    }
+
+    /// A new error of another kind.
+    pub fn of_kind(
+        kind: SpecErrorKind,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        SpecError {
+            kind,
             ..SpecError::new(field, message)
         }
     }
@@ -231,6 +255,12 @@ pub struct VehicleDoc {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 0.0)]
     pub k_z: Option<f64>,
+    /// Radius of the sphere that must not touch a block or leave a world's bounds (m),
+    /// at most 10. Default 0.1 (the Crazyflie 2.0 with propellers spans about 0.07 m
+    /// from its centre).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 10.0)]
+    pub collision_radius_m: Option<f64>,
 }
 
 /// Rotor layout.
@@ -413,8 +443,9 @@ pub struct InitialStateDoc {
 pub struct PlanDocument {
     /// Waypoints as `[x, y, z]` or `[x, y, z, yaw]` rows (m, rad), at least two distinct
     /// ones; at most the service's `QUADFLIGHT_MAX_WAYPOINTS` (default 10 000, the maximum
-    /// stated here).
-    #[schema(value_type = Vec<schema::WaypointRow>, min_items = 2, max_items = 10000)]
+    /// stated here). Required unless a world gives `start` and `goal`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[schema(value_type = Vec<schema::WaypointRow>, max_items = 10000)]
     pub waypoints: Vec<WaypointRow>,
     /// Planner options.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -422,6 +453,25 @@ pub struct PlanDocument {
     /// Vehicle for the feasibility check.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vehicle: Option<VehicleDoc>,
+    /// A world to plan in (inline). Give `world` or `world_id`, not both.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub world: Option<WorldDocument>,
+    /// Id of a world stored with `POST /v1/worlds` (service only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub world_id: Option<String>,
+    /// With a world and instead of `waypoints`: where the route starts [x, y, z] (m).
+    /// Default the world's own `start`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Coordinate; 3]>, inline, min_items = 3, max_items = 3)]
+    pub start: Option<[f64; 3]>,
+    /// With a world and instead of `waypoints`: where the route ends [x, y, z] (m).
+    /// Default the world's own `goal`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Coordinate; 3]>, inline, min_items = 3, max_items = 3)]
+    pub goal: Option<[f64; 3]>,
+    /// Route search and clearance options (with a world).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub route: Option<RouteDoc>,
 }
 
 /// The flight document: what to fly and how. Give `waypoints` or a stored plan's
@@ -435,7 +485,8 @@ pub struct PlanDocument {
 pub struct FlightDocument {
     /// Waypoints as `[x, y, z]` or `[x, y, z, yaw]` rows (m, rad), at least two distinct
     /// ones; at most the service's `QUADFLIGHT_MAX_WAYPOINTS` (default 10 000, the maximum
-    /// stated here). Required unless `plan_id` is given.
+    /// stated here). Required unless `plan_id` is given, or a world with `start` and
+    /// `goal`.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Option<Vec<schema::WaypointRow>>, min_items = 2, max_items = 10000)]
     pub waypoints: Option<Vec<WaypointRow>>,
@@ -468,6 +519,25 @@ pub struct FlightDocument {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(max_items = 20, value_type = Option<Vec<schema::Tag>>)]
     pub tags: Option<Vec<String>>,
+    /// A world to plan in (inline). Give `world` or `world_id`, not both.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub world: Option<WorldDocument>,
+    /// Id of a world stored with `POST /v1/worlds` (service only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub world_id: Option<String>,
+    /// With a world and instead of `waypoints`: where the route starts [x, y, z] (m).
+    /// Default the world's own `start`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Coordinate; 3]>, inline, min_items = 3, max_items = 3)]
+    pub start: Option<[f64; 3]>,
+    /// With a world and instead of `waypoints`: where the route ends [x, y, z] (m).
+    /// Default the world's own `goal`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::Coordinate; 3]>, inline, min_items = 3, max_items = 3)]
+    pub goal: Option<[f64; 3]>,
+    /// Route search and clearance options (with a world).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub route: Option<RouteDoc>,
 }
 
 /// Everything the numerical core needs for a flight, validated.
@@ -483,6 +553,17 @@ pub struct FlightSpec {
     pub gains: Gains,
     /// Simulation settings.
     pub sim: SimSettings,
+    /// The world the flight is checked against, if it flies in one.
+    pub world: Option<FlightWorld>,
+}
+
+/// What a flight in a world is checked against at every physics step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlightWorld {
+    /// The bounds and blocks.
+    pub world: crate::world::World,
+    /// Radius of the vehicle's collision sphere (m).
+    pub collision_radius_m: f64,
 }
 
 /// Validated simulation settings.

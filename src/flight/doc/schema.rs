@@ -115,6 +115,24 @@ impl utoipa::PartialSchema for Vector4 {
 }
 impl utoipa::ToSchema for Vector4 {}
 
+/// `[x, y, z]` in a plan or report (m).
+pub(crate) struct Vector3;
+impl utoipa::PartialSchema for Vector3 {
+    fn schema() -> RefOr<Schema> {
+        ArrayBuilder::new()
+            .items(
+                ObjectBuilder::new()
+                    .schema_type(Type::Number)
+                    .format(Some(SchemaFormat::KnownFormat(KnownFormat::Double))),
+            )
+            .min_items(Some(3))
+            .max_items(Some(3))
+            .build()
+            .into()
+    }
+}
+impl utoipa::ToSchema for Vector3 {}
+
 /// `[x, y, z]` or `[x, y, z, yaw]`.
 pub(super) struct WaypointRow;
 impl utoipa::PartialSchema for WaypointRow {
@@ -152,3 +170,11 @@ impl utoipa::ToSchema for WaypointRow {}
 )]
 #[allow(dead_code)]
 pub struct Tag(String);
+schema_type!(
+    /// A colour component, 0–1.
+    Unit = number(0.0, 1.0, false).build()
+);
+schema_type!(
+    /// A route voxel size (m).
+    Resolution = number(super::world::MIN_RESOLUTION_M, super::world::MAX_RESOLUTION_M, false).build()
+);

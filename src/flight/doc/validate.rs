@@ -2,9 +2,11 @@
 //! value against its documented range, then the rules across fields, within the service's
 //! [`Caps`].
 
+use super::world::{RouteDoc, WorldDocument, WorldSpec, route_point, world_spec};
 use super::{
-    BoundsDoc, ContinuityDoc, ControllerDoc, FlightDocument, FlightSpec, LayoutDoc, PlanDocument,
-    PlannerDoc, SimDoc, SimSettings, SpecError, TimeAllocationDoc, VehicleDoc, WaypointRow,
+    BoundsDoc, ContinuityDoc, ControllerDoc, DEFAULT_COLLISION_RADIUS_M, FlightDocument,
+    FlightSpec, FlightWorld, LayoutDoc, PlanDocument, PlannerDoc, SimDoc, SimSettings, SpecError,
+    TimeAllocationDoc, VehicleDoc, WaypointRow,
 };
 use crate::control::Gains;
 use crate::math::Vec3;
@@ -24,6 +26,12 @@ pub struct Caps {
     pub max_duration_s: f64,
     /// Longest simulated flight, trajectory plus settle (s).
     pub max_sim_time_s: f64,
+    /// Most voxels of one route search's occupancy grid.
+    pub max_voxels: usize,
+    /// Most voxels one route search expands.
+    pub max_expanded: usize,
+    /// Longest one route search may take (s of wall-clock time).
+    pub max_route_search_s: f64,
 }
 
 /// Longest flight name (characters).
@@ -56,6 +64,11 @@ impl FlightDocument {
             waypoints: self.waypoints.clone().unwrap_or_default(),
             planner: self.planner.clone(),
             vehicle: self.vehicle.clone(),
+            world: self.world.clone(),
+            world_id: self.world_id.clone(),
+            start: self.start,
+            goal: self.goal,
+            route: self.route.clone(),
         }
     }
 
@@ -86,6 +99,9 @@ impl Caps {
         max_coordinate_m: 10_000.0,
         max_duration_s: 3_600.0,
         max_sim_time_s: 600.0,
+        max_voxels: 20_000_000,
+        max_expanded: 20_000_000,
+        max_route_search_s: 10.0,
     };
 }
 
@@ -547,22 +563,148 @@ impl BoundsDoc {
     }
 }
 
+/// What a plan is made from: waypoints to pass through, or a start and goal to search
+/// a route between.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PlanInput {
+    /// The user's waypoints.
+    Waypoints(Vec<Waypoint>),
+    /// A route to search in the world.
+    Route {
+        /// Where it starts (m).
+        start: Vec3,
+        /// Where it ends (m).
+        goal: Vec3,
+    },
+}
+
+/// A plan document, validated.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanParts {
+    /// Waypoints, or start and goal.
+    pub input: PlanInput,
+    /// Planner options.
+    pub options: PlannerOptions,
+    /// Vehicle for the thrust check.
+    pub vehicle: VehicleParams,
+    /// The world and route settings, if the plan is made in one.
+    pub world: Option<WorldSpec>,
+}
+
+/// The world-related fields of a plan or flight document.
+struct WorldFields<'a> {
+    waypoints: &'a [WaypointRow],
+    world: Option<&'a WorldDocument>,
+    world_id: Option<&'a str>,
+    start: Option<[f64; 3]>,
+    goal: Option<[f64; 3]>,
+    route: Option<&'a RouteDoc>,
+}
+
+impl WorldFields<'_> {
+    /// The plan's input and world: waypoints without a world; with one, the waypoints
+    /// if given, else a route between `start` and `goal` (each defaulting to the
+    /// world's own).
+    fn resolve(&self, caps: &Caps) -> Result<(PlanInput, Option<WorldSpec>), SpecError> {
+        if self.world.is_some() && self.world_id.is_some() {
+            return Err(SpecError::combination(
+                "world_id",
+                "give either world or world_id, not both",
+            ));
+        }
+        if self.world_id.is_some() {
+            return Err(SpecError::combination(
+                "world_id",
+                "stored worlds can only be used through the service",
+            ));
+        }
+        let Some(world) = self.world else {
+            for (field, v) in [("start", self.start), ("goal", self.goal)] {
+                if v.is_some() {
+                    return Err(SpecError::combination(
+                        field,
+                        "start and goal need a world (world or world_id) to search a route in",
+                    ));
+                }
+            }
+            if self.route.is_some() {
+                return Err(SpecError::combination(
+                    "route",
+                    "route options need a world (world or world_id)",
+                ));
+            }
+            return Ok((
+                PlanInput::Waypoints(waypoints_from_rows(self.waypoints, caps)?),
+                None,
+            ));
+        };
+        let spec = world_spec(world, self.route)?;
+        if !self.waypoints.is_empty() {
+            for field in ["start", "goal"] {
+                let given = if field == "start" {
+                    self.start
+                } else {
+                    self.goal
+                };
+                if given.is_some() {
+                    return Err(SpecError::combination(
+                        field,
+                        "give either waypoints or start and goal, not both",
+                    ));
+                }
+            }
+            return Ok((
+                PlanInput::Waypoints(waypoints_from_rows(self.waypoints, caps)?),
+                Some(spec),
+            ));
+        }
+        let point = |field: &str, own: Option<[f64; 3]>, world_own: Option<[f64; 3]>| {
+            match (own, world_own) {
+                (Some(p), _) => route_point(field, p),
+                (None, Some(p)) => route_point(&format!("world.{field}"), p),
+                (None, None) => Err(SpecError::new(
+                    field,
+                    format!("is required: give waypoints, or {field} (here or in the world)"),
+                )),
+            }
+        };
+        let start = point("start", self.start, world.start)?;
+        let goal = point("goal", self.goal, world.goal)?;
+        Ok((PlanInput::Route { start, goal }, Some(spec)))
+    }
+}
+
 impl PlanDocument {
-    /// Waypoints, planner options and vehicle, validated.
-    pub fn to_parts(
-        &self,
-        caps: &Caps,
-    ) -> Result<(Vec<Waypoint>, PlannerOptions, VehicleParams), SpecError> {
-        let wps = waypoints_from_rows(&self.waypoints, caps)?;
-        let opts = self.planner.clone().unwrap_or_default().to_options()?;
+    fn world_fields(&self) -> WorldFields<'_> {
+        WorldFields {
+            waypoints: &self.waypoints,
+            world: self.world.as_ref(),
+            world_id: self.world_id.as_deref(),
+            start: self.start,
+            goal: self.goal,
+            route: self.route.as_ref(),
+        }
+    }
+
+    /// Waypoints (or start and goal), planner options, vehicle and world, validated.
+    /// A `world_id` must have been resolved into `world` by the caller.
+    pub fn to_parts(&self, caps: &Caps) -> Result<PlanParts, SpecError> {
+        let (input, world) = self.world_fields().resolve(caps)?;
+        let options = self.planner.clone().unwrap_or_default().to_options()?;
         let vehicle = self.vehicle.clone().unwrap_or_default().to_params()?;
-        Ok((wps, opts, vehicle))
+        Ok(PlanParts {
+            input,
+            options,
+            vehicle,
+            world,
+        })
     }
 }
 
 impl FlightDocument {
-    /// Validate into a flight spec. `plan_id` must already have been resolved into
-    /// `waypoints` (and `planner`) by the caller; here it is an error.
+    /// Validate into a flight spec. `plan_id` and `world_id` must already have been
+    /// resolved into `waypoints` (and `planner`) and `world` by the caller; here they
+    /// are errors.
     pub fn to_spec(&self, caps: &Caps) -> Result<FlightSpec, SpecError> {
         self.check_labels()?;
         if self.plan_id.is_some() && self.waypoints.is_some() {
@@ -571,28 +713,47 @@ impl FlightDocument {
                 "give either waypoints or plan_id, not both",
             ));
         }
-        let rows = match (&self.waypoints, &self.plan_id) {
-            (Some(w), _) => w,
-            (None, Some(_)) => {
-                return Err(SpecError::combination(
-                    "plan_id",
-                    "stored plans can only be flown through the service",
-                ));
-            }
-            (None, None) => {
-                return Err(SpecError::combination(
-                    "waypoints",
-                    "is required (or plan_id)",
-                ));
-            }
+        if self.plan_id.is_some() {
+            return Err(SpecError::combination(
+                "plan_id",
+                "stored plans can only be flown through the service",
+            ));
+        }
+        if self.waypoints.is_none() && self.world.is_none() && self.world_id.is_none() {
+            return Err(SpecError::combination(
+                "waypoints",
+                "is required (or plan_id, or a world with start and goal)",
+            ));
+        }
+        let rows = self.waypoints.as_deref().unwrap_or_default();
+        let fields = WorldFields {
+            waypoints: rows,
+            world: self.world.as_ref(),
+            world_id: self.world_id.as_deref(),
+            start: self.start,
+            goal: self.goal,
+            route: self.route.as_ref(),
         };
-        let waypoints = waypoints_from_rows(rows, caps)?;
+        let (input, world) = fields.resolve(caps)?;
+        let vehicle_doc = self.vehicle.clone().unwrap_or_default();
+        let radius = vehicle_doc
+            .collision_radius_m
+            .map(|r| finite_in("vehicle.collision_radius_m", r, 0.0, 10.0, true))
+            .transpose()?
+            .unwrap_or(DEFAULT_COLLISION_RADIUS_M);
         Ok(FlightSpec {
-            waypoints,
+            waypoints: match input {
+                PlanInput::Waypoints(w) => w,
+                PlanInput::Route { .. } => Vec::new(),
+            },
             planner: self.planner.clone().unwrap_or_default().to_options()?,
-            vehicle: self.vehicle.clone().unwrap_or_default().to_params()?,
+            vehicle: vehicle_doc.to_params()?,
             gains: self.controller.clone().unwrap_or_default().to_gains()?,
             sim: self.sim.clone().unwrap_or_default().to_settings(caps)?,
+            world: world.map(|w| FlightWorld {
+                world: w.world,
+                collision_radius_m: radius,
+            }),
         })
     }
 }

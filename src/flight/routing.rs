@@ -1,0 +1,328 @@
+//! Planning in a world: search a route from start to goal (or take the user's
+//! waypoints), plan through it, and repair the trajectory until every point keeps the
+//! margin, or say why it cannot.
+//!
+//! Pure like the numerical core: the only outside input is `interrupt`, which the
+//! caller ties to a deadline.
+
+use super::doc::{
+    Caps, PlanInput, PlanParts, SpecError, SpecErrorKind, WorldSpec,
+};
+use super::runner::plan_waypoints;
+use crate::math::Vec3;
+use crate::planner::{Plan, PlannerOptions, Waypoint};
+use crate::world::{
+    GridError, Obstacle, Obstacles, OccupancyGrid, RepairOptions, SearchOptions, SearchScratch,
+    Verdict, find_route, polyline_length, repair,
+};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// A trajectory is safe when it keeps the margin less this (m): a point exactly at the
+/// margin (a start on the margin's edge, a segment that grazes it) cannot be certified
+/// by bounds that converge towards it, and a millimetre is far below what any vehicle
+/// tracks.
+pub const CERTIFY_SLACK_M: f64 = 1e-3;
+
+/// The searched route of a plan made from a start and a goal.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct RouteView {
+    /// The searched path before simplification: the start, voxel centres, the goal
+    /// `[x, y, z]` (m); just the two ends when the straight line keeps the margin.
+    #[schema(value_type = Vec<super::doc::schema::Vector3>)]
+    pub points: Vec<[f64; 3]>,
+    /// Its length (m).
+    pub length_m: f64,
+    /// The points kept by line-of-sight shortening, which the planner was given
+    /// (before any repair).
+    #[schema(value_type = Vec<super::doc::schema::Vector3>)]
+    pub waypoints: Vec<[f64; 3]>,
+    /// Length of the shortened path (m), never more than `length_m`.
+    pub shortened_length_m: f64,
+    /// Voxels the search expanded (0 when the straight line was clear).
+    pub expanded: usize,
+    /// Voxels of the occupancy grid (0 when none was needed).
+    pub voxels: usize,
+}
+
+/// A trajectory segment that does not keep the margin.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct UnsafeSegmentView {
+    /// Index of the segment in the plan.
+    pub segment: usize,
+    /// Trajectory time of its closest approach (s).
+    pub time_s: f64,
+    /// Where that is `[x, y, z]` (m).
+    #[schema(value_type = super::doc::schema::Vector3)]
+    pub point: [f64; 3],
+    /// Its clearance there (m).
+    pub clearance_m: f64,
+    /// Index of the block it comes near, or null for the bounds.
+    pub block: Option<usize>,
+}
+
+/// What planning in a world adds to a plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct WorldPlanView {
+    /// The route searched, for a plan from start to goal.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub route: Option<RouteView>,
+    /// Smallest clearance of the trajectory from any block or the bounds (m), certified
+    /// to within 1 mm.
+    pub min_clearance_m: f64,
+    /// The margin the trajectory was held to (m).
+    pub margin_m: f64,
+    /// True when every point of the trajectory keeps the margin (less 1 mm, the
+    /// certification's slack).
+    pub safe: bool,
+    /// Waypoints added to make it safe.
+    pub repairs: usize,
+    /// When not safe, the first segment that breaks the margin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unsafe_segment: Option<UnsafeSegmentView>,
+}
+
+/// A plan, and what planning it in a world found.
+#[derive(Clone, Debug)]
+pub struct Planned {
+    /// The plan.
+    pub plan: Plan,
+    /// With a world: route, clearance and repairs.
+    pub world: Option<WorldPlanView>,
+}
+
+fn a3(v: &Vec3) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+fn block_of(o: Obstacle) -> Option<usize> {
+    match o {
+        Obstacle::Block(i) => Some(i),
+        Obstacle::Bounds => None,
+    }
+}
+
+fn describe(o: Obstacle) -> String {
+    match o {
+        Obstacle::Block(i) => format!("world.blocks[{i}]"),
+        Obstacle::Bounds => "the bounds".to_string(),
+    }
+}
+
+/// Plan validated parts: without a world as the planner does; with one, through a
+/// searched route or the user's waypoints, repaired until safe. `interrupt` is asked
+/// now and then during a route search and stops it when it answers true.
+pub fn plan_parts(
+    parts: &PlanParts,
+    caps: &Caps,
+    interrupt: &mut dyn FnMut() -> bool,
+) -> Result<Planned, SpecError> {
+    let Some(world) = &parts.world else {
+        let PlanInput::Waypoints(w) = &parts.input else {
+            return Err(SpecError::combination(
+                "start",
+                "start and goal need a world to search a route in",
+            ));
+        };
+        return Ok(Planned {
+            plan: plan_waypoints(w, &parts.options, &parts.vehicle)?,
+            world: None,
+        });
+    };
+    let obstacles = Obstacles::new(&world.world);
+    let margin = world.margin;
+    let certified = margin - CERTIFY_SLACK_M;
+    // Repairs add points on the straight pieces between route points, which the
+    // seed's clean-up would take out again as redundant.
+    let repair_options = PlannerOptions {
+        remove_redundant: false,
+        ..parts.options.clone()
+    };
+    // a route's view, or the plan of the user's waypoints with the seed's clean-up
+    let (route_points, kept, yaws, route_or_first) = match &parts.input {
+        PlanInput::Route { start, goal } => {
+            let (points, kept, view) = search(world, &obstacles, start, goal, caps, interrupt)?;
+            let yaws = vec![0.0; points.len()];
+            (points, kept, yaws, Ok(view))
+        }
+        PlanInput::Waypoints(wps) => {
+            if !world.allow_unsafe {
+                for (i, w) in wps.iter().enumerate() {
+                    let (c, o) = obstacles.point_clearance(&w.position);
+                    if c < certified {
+                        return Err(SpecError::of_kind(
+                            SpecErrorKind::UnsafeTrajectory,
+                            format!("waypoints[{i}]"),
+                            format!(
+                                "is {c:.3} m from {}, less than the margin {margin} m",
+                                describe(o)
+                            ),
+                        ));
+                    }
+                }
+            }
+            // the seed's clean-up applies to the user's waypoints once
+            let first = plan_waypoints(wps, &parts.options, &parts.vehicle)?;
+            let points: Vec<Vec3> = wps.iter().map(|w| w.position).collect();
+            let yaws: Vec<f64> = wps.iter().map(|w| w.yaw).collect();
+            (points, first.kept.clone(), yaws, Err(first))
+        }
+    };
+    let planner = |points: &[Vec3]| -> Result<Plan, SpecError> {
+        let wps = with_yaws(points, &route_points, &yaws);
+        plan_waypoints(&wps, &repair_options, &parts.vehicle)
+    };
+    let repaired = repair(
+        &obstacles,
+        &route_points,
+        &kept,
+        &RepairOptions::new(certified),
+        planner,
+    )?;
+    let unsafe_segment = repaired.offending.map(|o| {
+        let c = o.clearance;
+        let (time_s, point, clearance_m, block) = match c.verdict {
+            Verdict::Violation {
+                t,
+                point,
+                obstacle,
+                clearance,
+                ..
+            } => (t, a3(&point), clearance, block_of(obstacle)),
+            Verdict::Safe => (c.t_min, [0.0; 3], c.min_clearance, block_of(c.nearest)),
+        };
+        UnsafeSegmentView {
+            segment: c.segment,
+            time_s,
+            point,
+            clearance_m,
+            block,
+        }
+    });
+    if !repaired.safe && !world.allow_unsafe {
+        let (field, detail) = match &unsafe_segment {
+            Some(u) => (
+                format!("segments[{}]", u.segment),
+                format!(
+                    "segment {} of the trajectory comes within {:.3} m of {} at t = {:.2} s, \
+                     less than the margin {margin} m, after {} repairs; add waypoints, lower \
+                     the margin, or set route.allow_unsafe",
+                    u.segment,
+                    u.clearance_m,
+                    u.block
+                        .map_or("the bounds".to_string(), |b| format!("world.blocks[{b}]")),
+                    u.time_s,
+                    repaired.repairs
+                ),
+            ),
+            None => (
+                "route".to_string(),
+                "the trajectory could not be certified to keep the margin".to_string(),
+            ),
+        };
+        return Err(SpecError::of_kind(
+            SpecErrorKind::UnsafeTrajectory,
+            field,
+            detail,
+        ));
+    }
+    let min_clearance_m = if repaired.min_clearance.is_finite() {
+        repaired.min_clearance
+    } else {
+        f64::MAX
+    };
+    let (plan, route) = match route_or_first {
+        Ok(view) => (repaired.plan, Some(view)),
+        // unrepaired, the first plan is the same trajectory and keeps the clean-up's
+        // indices into the user's waypoints
+        Err(first) if repaired.repairs == 0 => (first, None),
+        Err(_) => (repaired.plan, None),
+    };
+    Ok(Planned {
+        plan,
+        world: Some(WorldPlanView {
+            route,
+            min_clearance_m,
+            margin_m: margin,
+            safe: repaired.safe,
+            repairs: repaired.repairs,
+            unsafe_segment,
+        }),
+    })
+}
+
+/// Waypoints at `points`, each with the yaw of the route point it is (a point added
+/// between two route points takes the yaw of the one before it).
+fn with_yaws(points: &[Vec3], route: &[Vec3], yaws: &[f64]) -> Vec<Waypoint> {
+    let mut j = 0;
+    let mut yaw = yaws.first().copied().unwrap_or(0.0);
+    points
+        .iter()
+        .map(|p| {
+            if let Some(k) = route[j..].iter().position(|r| r == p) {
+                j += k;
+                yaw = yaws[j];
+            }
+            Waypoint {
+                position: *p,
+                yaw,
+            }
+        })
+        .collect()
+}
+
+/// Route search: the straight line when it keeps the margin, else the occupancy grid
+/// and A* (or Dijkstra), shortened by line of sight.
+fn search(
+    world: &WorldSpec,
+    obstacles: &Obstacles,
+    start: &Vec3,
+    goal: &Vec3,
+    caps: &Caps,
+    interrupt: &mut dyn FnMut() -> bool,
+) -> Result<(Vec<Vec3>, Vec<usize>, RouteView), SpecError> {
+    let no_route = |e: crate::world::RouteError| {
+        SpecError::of_kind(SpecErrorKind::NoRoute, e.field(), e.to_string())
+    };
+    let (route, voxels) = if obstacles.segment_clear(start, goal, world.margin) {
+        let points = vec![*start, *goal];
+        let length = polyline_length(&points);
+        (
+            crate::world::Route {
+                points: points.clone(),
+                points_length: length,
+                kept: vec![0, 1],
+                waypoints: points,
+                length,
+                expanded: 0,
+            },
+            0,
+        )
+    } else {
+        let grid =
+            OccupancyGrid::build(obstacles, world.resolution, world.margin, caps.max_voxels)
+                .map_err(|e| match e {
+                    GridError::TooManyVoxels { .. } => {
+                        SpecError::combination("route.resolution", e.to_string())
+                    }
+                    other => SpecError::new(format!("route.{}", other.field()), other.to_string()),
+                })?;
+        let options = SearchOptions {
+            algorithm: world.algorithm,
+            max_expanded: caps.max_expanded,
+        };
+        let mut scratch = SearchScratch::new();
+        let route = find_route(&grid, obstacles, start, goal, &options, &mut scratch, interrupt)
+            .map_err(no_route)?;
+        (route, grid.voxel_count())
+    };
+    let view = RouteView {
+        points: route.points.iter().map(a3).collect(),
+        length_m: route.points_length,
+        waypoints: route.waypoints.iter().map(a3).collect(),
+        shortened_length_m: route.length,
+        expanded: route.expanded,
+        voxels,
+    };
+    Ok((route.points, route.kept, view))
+}
