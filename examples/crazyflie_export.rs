@@ -16,7 +16,7 @@
 //! Exits 2 when the document cannot be planned or exported (the message names the field).
 
 use quadflight::flight::crazyflie::{self, ExportFormat};
-use quadflight::flight::{Caps, PlanDocument, SpecError, from_json, plan_waypoints};
+use quadflight::flight::{Caps, PlanDocument, SpecError, from_json, plan_parts};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -39,8 +39,9 @@ fn run(input: &Path, out: &Path) -> Result<(), Failure> {
     let text = std::fs::read_to_string(input)
         .map_err(|e| Failure::Io(format!("{}: {e}", input.display())))?;
     let doc: PlanDocument = from_json(&text)?;
-    let (waypoints, options, vehicle) = doc.to_parts(&Caps::default())?;
-    let plan = plan_waypoints(&waypoints, &options, &vehicle)?;
+    // a world's route search and repair included
+    let parts = doc.to_parts(&Caps::default())?;
+    let plan = plan_parts(&parts, &Caps::default(), &mut || false)?.plan;
     let trajectory = &plan.trajectory;
     std::fs::create_dir_all(out).map_err(|e| Failure::Io(format!("{}: {e}", out.display())))?;
 

@@ -30,9 +30,17 @@ enum Answer {
     Rejected { field: String, message: String },
 }
 
+/// Fields that are null when they do not apply: a flight in no world has no contact
+/// and no clearance.
+const NULL_MEANS_NONE: [&str; 2] = ["collision", "min_clearance_m"];
+
 /// Every `null` in `v` (serde_json writes NaN and infinity as null), as JSON paths.
 fn nulls(v: &Value, path: &str, out: &mut Vec<String>) {
     match v {
+        Value::Null
+            if NULL_MEANS_NONE
+                .iter()
+                .any(|k| path.ends_with(&format!(".{k}"))) => {}
         Value::Null => out.push(path.to_string()),
         Value::Array(a) => {
             for (i, x) in a.iter().enumerate() {

@@ -832,7 +832,14 @@ fn the_documented_ranges_are_the_enforced_ones() {
         parse_json::<PlanDocument>(text.as_bytes())
             .and_then(|d| d.to_parts(&caps).map(|_| ()).map_err(ApiError::from))
     };
-    let base = json!({"waypoints": [[0, 0, 0], [1, 0, 0]]});
+    // with a world, so that the world's fields are probed inside a whole one
+    let base = json!({
+        "waypoints": [[0, 0, 0], [1, 0, 0]],
+        "world": {
+            "bounds": {"extents": [-10000, 10000, -10000, 10000, -10000, 10000]},
+            "blocks": [{"extents": [5, 6, 5, 6, 5, 6], "color": [0.5, 0.5, 0.5]}]
+        }
+    });
     let mut checked = 0;
     let mut wrong = Vec::new();
     for (schema, judge) in [

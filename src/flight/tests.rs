@@ -328,8 +328,10 @@ fn a_non_finite_divergence_reports_finite_numbers() {
         assert_eq!(r.outcome, Outcome::Diverged, "{vehicle}");
         assert_eq!(r.divergence, Some(Divergence::NonFinite));
         let v = serde_json::to_value(&r).expect("json");
+        // null only where it means "none": no world, so no contact and no clearance
         for (k, x) in v.as_object().expect("object") {
-            assert!(!x.is_null(), "{vehicle}: {k} is not finite: {r:?}");
+            let by_design = ["collision", "min_clearance_m"].contains(&k.as_str());
+            assert!(by_design || !x.is_null(), "{vehicle}: {k} is not finite: {r:?}");
         }
         assert!(r.distance_flown_m.is_finite() && r.average_speed_mps.is_finite());
         assert!(

@@ -15,6 +15,7 @@ pub mod metrics;
 pub mod ops;
 pub mod plans;
 pub mod resources;
+pub mod worlds;
 
 use crate::service::Service;
 use axum::Router;
@@ -106,6 +107,7 @@ positions and velocities are in the world frame with z up, angular velocity in t
     tags(
         (name = "plans", description = "Trajectory planning"),
         (name = "flights", description = "Simulated flights, their telemetry and live stream"),
+        (name = "worlds", description = "Obstacle maps that plans and flights are made in"),
         (name = "operations", description = "Health, readiness, metrics and this document"),
         (name = "dashboard", description = "The browser dashboard, embedded in the binary"),
     ),
@@ -129,6 +131,8 @@ pub fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(plans::export_plan))
         .routes(routes!(plans::get_plan))
         .routes(routes!(plans::plan_samples))
+        .routes(routes!(worlds::create_world, worlds::list_worlds))
+        .routes(routes!(worlds::get_world, worlds::delete_world))
         .routes(routes!(flights::create_flight, flights::list_flights))
         .routes(routes!(flights::get_flight, flights::delete_flight))
         .routes(routes!(flights::cancel_flight))

@@ -236,7 +236,7 @@ mod tests {
         }))
         .expect("document");
         let (plan, continuity) = plan_document(&doc, &Caps::default()).expect("plan");
-        let view = PlanView::new(&plan, continuity, true);
+        let view = PlanView::of_planned(&plan, continuity, true);
         let text = serde_json::to_string(&view).expect("plan JSON");
         let (id, at) = ("p-\"1\"", "2026-12-17T00:00:00.5Z");
         let body = resource_body(id, at, &text).expect("body");

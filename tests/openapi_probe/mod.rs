@@ -61,6 +61,9 @@ fn resolve<'a>(spec: &'a Value, mut s: &'a Value) -> &'a Value {
 
 /// Whether the number schema `s` (an enum, or bounds) allows `v`.
 fn number_allows(s: &Value, v: f64) -> bool {
+    if s.get("type").is_some() && !has_type(s, "number") && !has_type(s, "integer") {
+        return false;
+    }
     if let Some(values) = s["enum"].as_array() {
         return values.iter().any(|x| x.as_f64() == Some(v));
     }
@@ -211,6 +214,15 @@ fn valid(spec: &Value, s: &Value) -> String {
         };
         return format!("[{}]", vec![element; n].join(","));
     }
+    if has_type(s, "object") {
+        let required = s["required"].as_array().cloned().unwrap_or_default();
+        let fields: Vec<String> = required
+            .iter()
+            .filter_map(Value::as_str)
+            .map(|k| format!("{}:{}", json!(k), valid(spec, &s["properties"][k])))
+            .collect();
+        return format!("{{{}}}", fields.join(","));
+    }
     if has_type(s, "string") {
         let n = s["minLength"].as_u64().unwrap_or(1).max(1) as usize;
         return serde_json::to_string(&"a".repeat(n)).unwrap_or_default();
@@ -227,19 +239,26 @@ pub fn document(base: &Value, probe: &Probe) -> String {
             return inner.clone();
         };
         match first {
+            // inside what the base already has there, so that the probed value sits in
+            // an otherwise whole object
             Seg::Key(k) => {
                 let mut obj = at.and_then(Value::as_object).cloned().unwrap_or_default();
-                obj.insert(k.clone(), build(rest, inner, None));
+                obj.insert(k.clone(), build(rest, inner, at.and_then(|a| a.get(k))));
                 Value::Object(obj)
             }
-            Seg::Each(n) => Value::Array(vec![build(rest, inner, None); *n]),
+            Seg::Each(n) => Value::Array(
+                (0..*n)
+                    .map(|i| build(rest, inner, at.and_then(|a| a.get(i))))
+                    .collect(),
+            ),
             Seg::At(j, n) => Value::Array(
                 (0..*n)
                     .map(|i| {
+                        let here = at.and_then(|a| a.get(i));
                         if i == *j {
-                            build(rest, inner, None)
+                            build(rest, inner, here)
                         } else {
-                            json!(0)
+                            here.cloned().unwrap_or(json!(0))
                         }
                     })
                     .collect(),

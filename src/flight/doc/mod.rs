@@ -445,7 +445,7 @@ pub struct PlanDocument {
     /// ones; at most the service's `QUADFLIGHT_MAX_WAYPOINTS` (default 10 000, the maximum
     /// stated here). Required unless a world gives `start` and `goal`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    #[schema(value_type = Vec<schema::WaypointRow>, max_items = 10000)]
+    #[schema(value_type = Vec<schema::WaypointRow>, min_items = 2, max_items = 10000)]
     pub waypoints: Vec<WaypointRow>,
     /// Planner options.
     #[serde(skip_serializing_if = "Option::is_none")]

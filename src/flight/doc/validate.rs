@@ -312,6 +312,8 @@ impl VehicleDoc {
         let speed_min = check("rotor_speed_min", self.rotor_speed_min, 0.0, 1e5, false)?;
         let speed_max = check("rotor_speed_max", self.rotor_speed_max, 0.0, 1e5, true)?;
         let gravity = check("gravity", self.gravity, 0.0, 100.0, true)?;
+        // used by flights in a world; checked wherever a vehicle is given
+        check("collision_radius_m", self.collision_radius_m, 0.0, 10.0, true)?;
         let tau = check(
             "motor_time_constant_s",
             self.motor_time_constant_s,
@@ -606,6 +608,27 @@ impl WorldFields<'_> {
     /// if given, else a route between `start` and `goal` (each defaulting to the
     /// world's own).
     fn resolve(&self, caps: &Caps) -> Result<(PlanInput, Option<WorldSpec>), SpecError> {
+        // each value against its range first, then the rules across fields
+        for (field, v) in [("start", self.start), ("goal", self.goal)] {
+            if let Some(p) = v {
+                route_point(field, p)?;
+            }
+        }
+        let world = self.world.map(|w| world_spec(w, self.route)).transpose()?;
+        if let (None, Some(r)) = (&world, self.route) {
+            // the options alone, against an empty world
+            let empty = WorldDocument {
+                bounds: super::WorldBoundsDoc {
+                    extents: [0.0, 1.0, 0.0, 1.0, 0.0, 1.0],
+                },
+                blocks: Vec::new(),
+                start: None,
+                goal: None,
+                resolution: None,
+                margin: None,
+            };
+            world_spec(&empty, Some(r))?;
+        }
         if self.world.is_some() && self.world_id.is_some() {
             return Err(SpecError::combination(
                 "world_id",
@@ -618,7 +641,7 @@ impl WorldFields<'_> {
                 "stored worlds can only be used through the service",
             ));
         }
-        let Some(world) = self.world else {
+        let (Some(world), Some(spec)) = (self.world, world) else {
             for (field, v) in [("start", self.start), ("goal", self.goal)] {
                 if v.is_some() {
                     return Err(SpecError::combination(
@@ -638,7 +661,6 @@ impl WorldFields<'_> {
                 None,
             ));
         };
-        let spec = world_spec(world, self.route)?;
         if !self.waypoints.is_empty() {
             for field in ["start", "goal"] {
                 let given = if field == "start" {

@@ -164,7 +164,10 @@ pub struct WorldSpec {
 fn world_error(e: WorldError, prefix: &str) -> SpecError {
     let field = format!("{prefix}{}", e.field());
     match e {
-        WorldError::Inverted { .. } => SpecError::combination(field, e.to_string()),
+        // min against max: a rule across values
+        WorldError::Inverted { .. } | WorldError::EmptyBounds { .. } => {
+            SpecError::combination(field, e.to_string())
+        }
         _ => SpecError::new(field, e.to_string()),
     }
 }
@@ -182,14 +185,15 @@ fn margin_in(field: &str, v: f64) -> Result<f64, SpecError> {
 
 /// A point of a route (start or goal): finite and within the coordinate limit.
 pub fn route_point(field: &str, p: [f64; 3]) -> Result<Vec3, SpecError> {
-    if p.iter().all(|v| v.is_finite() && v.abs() <= MAX_EXTENT_M) {
-        Ok(Vec3::from(p))
-    } else {
-        Err(SpecError::new(
-            field,
-            format!("must be three finite numbers within ±{MAX_EXTENT_M} m"),
-        ))
+    for (i, v) in p.iter().enumerate() {
+        if !(v.is_finite() && v.abs() <= MAX_EXTENT_M) {
+            return Err(SpecError::new(
+                format!("{field}[{i}]"),
+                format!("must be a finite coordinate within ±{MAX_EXTENT_M} m, got {v}"),
+            ));
+        }
     }
+    Ok(Vec3::from(p))
 }
 
 impl WorldDocument {
@@ -202,6 +206,34 @@ impl WorldDocument {
                 },
                 prefix,
             ));
+        }
+        // each number against its range, named by its index
+        let extents = std::iter::once((format!("{prefix}bounds.extents"), &self.bounds.extents))
+            .chain(
+                self.blocks
+                    .iter()
+                    .enumerate()
+                    .map(|(i, b)| (format!("{prefix}blocks[{i}].extents"), &b.extents)),
+            );
+        for (field, e) in extents {
+            for (j, v) in e.iter().enumerate() {
+                if !(v.is_finite() && v.abs() <= MAX_EXTENT_M) {
+                    return Err(SpecError::new(
+                        format!("{field}[{j}]"),
+                        format!("must be a finite coordinate within ±{MAX_EXTENT_M} m, got {v}"),
+                    ));
+                }
+            }
+        }
+        for (i, b) in self.blocks.iter().enumerate() {
+            for (j, v) in b.color.iter().flatten().enumerate() {
+                if !(0.0..=1.0).contains(v) {
+                    return Err(SpecError::new(
+                        format!("{prefix}blocks[{i}].color[{j}]"),
+                        format!("must be from 0 to 1, got {v}"),
+                    ));
+                }
+            }
         }
         let world = World {
             bounds: Aabb::from_extents(self.bounds.extents),
@@ -310,7 +342,7 @@ mod tests {
         let flat = r#"{"bounds": {"extents": [0, 10, 0, 0, 0, 3]}}"#;
         let e = world_spec(&from_json(flat).unwrap(), None).unwrap_err();
         assert_eq!(e.field, "world.bounds.extents");
-        assert_eq!(e.kind, SpecErrorKind::Value);
+        assert_eq!(e.kind, SpecErrorKind::Combination);
     }
 
     #[test]
@@ -334,7 +366,7 @@ mod tests {
             from_json(r#"{"bounds": {"extents": [0, 1, 0, 1, 0, 20000]}}"#).unwrap();
         assert_eq!(
             world_spec(&far, None).unwrap_err().field,
-            "world.bounds.extents"
+            "world.bounds.extents[5]"
         );
         let colour: WorldDocument = from_json(
             r#"{"bounds": {"extents": [0, 1, 0, 1, 0, 1]}, "blocks": [{"extents": [0, 1, 0, 1, 0, 1], "color": [2, 0, 0]}]}"#,
@@ -342,7 +374,7 @@ mod tests {
         .unwrap();
         assert_eq!(
             world_spec(&colour, None).unwrap_err().field,
-            "world.blocks[0].color"
+            "world.blocks[0].color[0]"
         );
     }
 }
