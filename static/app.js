@@ -14,6 +14,7 @@ import {
   drawAttitude,
   drawCompare,
   drawError,
+  addWorld,
 } from './plots.js';
 
 const $ = (id) => document.getElementById(id);
@@ -119,6 +120,14 @@ const EXAMPLES = [
   },
 ];
 
+// The project's example worlds (examples/worlds/*.json), embedded: the page cannot read the repo.
+const WORLD_EXAMPLES = [
+  { id: 'maze', name: 'Maze (4 walls, start and goal)', world: {"bounds":{"extents":[0,10,0,6,0,3]},"blocks":[{"extents":[2,2.3,0,4.2,0,3],"color":[0.55,0.55,0.6]},{"extents":[4.5,4.8,1.8,6,0,3],"color":[0.55,0.55,0.6]},{"extents":[7,7.3,0,4.2,0,3],"color":[0.55,0.55,0.6]},{"extents":[7.3,9.2,2.5,2.8,0,3],"color":[0.55,0.55,0.6]}],"start":[0.7,0.7,1.2],"goal":[9.3,0.7,1.2],"resolution":[0.1,0.1,0.1],"margin":0.25} },
+  { id: 'forest', name: 'Forest (24 trees)', world: {"bounds":{"extents":[0,8,0,8,0,3]},"blocks":[{"extents":[1.125,1.425,2.236,2.536,0,3],"color":[0.35,0.6,0.3]},{"extents":[1.068,1.368,3.783,4.083,0,3],"color":[0.35,0.6,0.3]},{"extents":[0.829,1.129,5.254,5.554,0,3],"color":[0.35,0.6,0.3]},{"extents":[0.819,1.119,6.617,6.917,0,3],"color":[0.35,0.6,0.3]},{"extents":[2.235,2.535,0.845,1.145,0,3],"color":[0.35,0.6,0.3]},{"extents":[2.412,2.712,2.613,2.913,0,3],"color":[0.35,0.6,0.3]},{"extents":[2.262,2.562,3.712,4.012,0,3],"color":[0.35,0.6,0.3]},{"extents":[2.514,2.814,5.474,5.774,0,3],"color":[0.35,0.6,0.3]},{"extents":[2.489,2.789,6.598,6.898,0,3],"color":[0.35,0.6,0.3]},{"extents":[4.088,4.388,0.823,1.123,0,3],"color":[0.35,0.6,0.3]},{"extents":[4.029,4.329,2.345,2.645,0,3],"color":[0.35,0.6,0.3]},{"extents":[3.672,3.972,3.659,3.959,0,3],"color":[0.35,0.6,0.3]},{"extents":[3.754,4.054,5.408,5.708,0,3],"color":[0.35,0.6,0.3]},{"extents":[3.69,3.99,6.691,6.991,0,3],"color":[0.35,0.6,0.3]},{"extents":[5.319,5.619,0.986,1.286,0,3],"color":[0.35,0.6,0.3]},{"extents":[5.274,5.574,2.231,2.531,0,3],"color":[0.35,0.6,0.3]},{"extents":[5.03,5.33,3.703,4.003,0,3],"color":[0.35,0.6,0.3]},{"extents":[5.34,5.64,5.214,5.514,0,3],"color":[0.35,0.6,0.3]},{"extents":[5.157,5.457,6.693,6.993,0,3],"color":[0.35,0.6,0.3]},{"extents":[6.627,6.927,0.95,1.25,0,3],"color":[0.35,0.6,0.3]},{"extents":[6.797,7.097,2.549,2.849,0,3],"color":[0.35,0.6,0.3]},{"extents":[6.522,6.822,3.887,4.187,0,3],"color":[0.35,0.6,0.3]},{"extents":[6.663,6.963,5.438,5.738,0,3],"color":[0.35,0.6,0.3]},{"extents":[6.765,7.065,6.544,6.844,0,3],"color":[0.35,0.6,0.3]}],"start":[0.5,0.5,1.0],"goal":[7.5,7.5,1.5],"resolution":0.1,"margin":0.25} },
+  { id: 'window', name: 'Window in a wall', world: {"bounds":{"extents":[0,6,0,4,0,3]},"blocks":[{"extents":[2.9,3.1,0,1.4,0,3],"color":[0.7,0.5,0.3]},{"extents":[2.9,3.1,2.6,4,0,3],"color":[0.7,0.5,0.3]},{"extents":[2.9,3.1,1.4,2.6,0,0.9],"color":[0.7,0.5,0.3]},{"extents":[2.9,3.1,1.4,2.6,2.1,3],"color":[0.7,0.5,0.3]}],"start":[0.8,0.6,2.4],"goal":[5.2,0.6,0.6],"resolution":0.1,"margin":0.2} },
+  { id: 'ceiling', name: 'Low ceiling', world: {"bounds":{"extents":[-0.5,4.5,-0.5,4.5,0,1.6]},"blocks":[{"extents":[-0.5,4.5,-0.5,4.5,1.2,1.6],"color":[0.6,0.6,0.8]}],"start":[0,0,0.4],"goal":[4,4,0.8],"resolution":0.1,"margin":0.3} },
+];
+
 // ---------------------------------------------------------------- state
 const state = {
   online: true,
@@ -137,6 +146,7 @@ const state = {
   planStale: false,
   rotorMax: ROTOR_MAX_DEFAULT,
   rotorMin: 0,
+  planWorld: null, // the world document the plan on show was made in, or null
 };
 
 // ---------------------------------------------------------------- formatting
@@ -433,6 +443,45 @@ function parseEditor(text) {
   return { waypoints, base: null, lines };
 }
 
+/** Parse the map-file box. Returns {world} (null when empty) or {error}. */
+function parseWorld(text) {
+  const src = text.trim();
+  if (!src) return { world: null };
+  let v;
+  try {
+    v = JSON.parse(src);
+  } catch (e) {
+    return { error: `The map file is not valid JSON: ${e.message}` };
+  }
+  if (!v || typeof v !== 'object' || Array.isArray(v)) return { error: 'A map file is a JSON object with "bounds" and "blocks" (and optionally "start", "goal", "margin").' };
+  // a flight document with a world inside: its world
+  if (v.world && typeof v.world === 'object' && !('bounds' in v) && !('blocks' in v)) v = v.world;
+  return { world: v };
+}
+
+const hasStartGoal = (w) => !!w && Array.isArray(w.start) && Array.isArray(w.goal);
+
+/** What the views draw of a world document: extents, colours, start, goal, margin. */
+function worldView(w) {
+  if (!w || typeof w !== 'object') return null;
+  const bounds = w.bounds && Array.isArray(w.bounds.extents) ? w.bounds.extents : Array.isArray(w.bounds) ? w.bounds : null;
+  const blocks = (Array.isArray(w.blocks) ? w.blocks : []).filter((b) => b && Array.isArray(b.extents)).map((b) => ({ extents: b.extents.map(Number), color: Array.isArray(b.color) ? b.color.map(Number) : null }));
+  const pt = (p) => (Array.isArray(p) && p.length >= 3 && p.slice(0, 3).every((v) => Number.isFinite(Number(v))) ? p.slice(0, 3).map(Number) : null);
+  return { bounds: bounds && bounds.map(Number), blocks, start: pt(w.start), goal: pt(w.goal), margin: Number(w.margin) > 0 ? Number(w.margin) : 0 };
+}
+
+function worldSummaryText(w) {
+  const v = worldView(w);
+  if (!v) return 'No world: the flight is free of obstacles.';
+  const parts = [`${v.blocks.length} block${v.blocks.length === 1 ? '' : 's'}`];
+  const b = v.bounds;
+  if (b && b.length === 6) parts.push(`bounds ${fmtN(b[1] - b[0])} × ${fmtN(b[3] - b[2])} × ${fmtN(b[5] - b[4])} m`);
+  if (v.start && v.goal) parts.push(`start (${v.start.map(fmtN).join(', ')}) → goal (${v.goal.map(fmtN).join(', ')})`);
+  else parts.push('no start and goal: give waypoints');
+  if (v.margin) parts.push(`margin ${fmtN(v.margin)} m`);
+  return parts.join(' · ');
+}
+
 function numberControl(id, { optional = false } = {}) {
   const input = $(id);
   if (input.validity && input.validity.badInput) return { error: 'Enter a number.' };
@@ -447,8 +496,15 @@ function numberControl(id, { optional = false } = {}) {
 function readForm() {
   const parsed = parseEditor($('waypoints').value);
   const errors = [];
-  if (parsed.error) errors.push({ field: 'waypoints', message: parsed.error, local: true });
   const base = parsed.base || {};
+  const wres = parseWorld($('world').value);
+  if (wres.error) errors.push({ field: 'world', message: wres.error, local: true });
+  // the map-file box wins over a world inside a pasted flight document
+  const world = wres.world || (base.world && typeof base.world === 'object' ? base.world : null);
+  const editorEmpty = !$('waypoints').value.trim();
+  // with a start and a goal, no waypoints (or the toggle) means: search the route
+  const route = hasStartGoal(world) && ($('world-route').checked || editorEmpty);
+  if (parsed.error && !route) errors.push({ field: 'waypoints', message: parsed.error, local: true });
   const planner = { ...(base.planner || {}) };
   const sim = { ...(base.sim || {}) };
   const take = (id, target, key, opts) => {
@@ -465,13 +521,20 @@ function readForm() {
   planner.remove_redundant = $('remove_redundant').checked;
   take('realtime_factor', sim, 'realtime_factor');
   if (errors.length) return { errors };
-  const planDoc = { waypoints: parsed.waypoints, planner };
+  const planDoc = route ? { planner } : { waypoints: parsed.waypoints, planner };
   if (base.vehicle != null) planDoc.vehicle = base.vehicle;
   const flightDoc = { ...base, waypoints: parsed.waypoints, planner, sim };
+  if (route) delete flightDoc.waypoints;
+  if (world) {
+    planDoc.world = world;
+    flightDoc.world = world;
+    delete flightDoc.world_id;
+  } else if (base.world_id != null) planDoc.world_id = base.world_id;
+  if (base.route != null && (world || base.world_id != null)) planDoc.route = base.route;
   delete flightDoc.plan_id;
   const name = $('flight_name').value.trim();
   if (features.name && name) flightDoc.name = name;
-  return { planDoc, flightDoc, lines: parsed.lines, fromDoc: !!parsed.base };
+  return { planDoc, flightDoc, lines: route ? null : parsed.lines, fromDoc: !!parsed.base, world, route, worldInBox: !!wres.world };
 }
 
 /** Copy a pasted flight document's planner/sim options into the form controls. */
@@ -523,12 +586,32 @@ function clearErrors() {
   for (const e of document.querySelectorAll('[aria-invalid="true"]')) e.removeAttribute('aria-invalid');
 }
 
+const CODE_WORDS = { no_route: 'No route', unsafe_trajectory: 'Unsafe trajectory' };
+
+/** A server error field that belongs to the world: its document, start, goal or route. */
+function isWorldField(field) {
+  return field === 'world' || field.startsWith('world.') || field.startsWith('world[') || field === 'world_id' || field === 'start' || field === 'goal' || field === 'route' || field.startsWith('route.');
+}
+
 function showError(err, ctx = {}) {
   planErrorStale = true;
   refreshStale();
   const field = err.field || '';
   let controlId = FIELD_CONTROLS[field] || null;
   let message = err.message || 'Something went wrong.';
+  const word = CODE_WORDS[err.code];
+  if (word) message = `${word}: ${message}`;
+  probe.lastError = { code: err.code || null, field: field || null, message: err.message || '' };
+  if (!controlId && isWorldField(field) && (ctx.worldInBox || !ctx.fromDoc || err.local)) {
+    controlId = 'world';
+    if (!err.local) {
+      // the server's message often begins with the field inside the world (blocks[1].extents: …)
+      const inner = field.replace(/^world\./, '');
+      if (word) message = `${word} (${field}): ${err.message}`;
+      else if (inner !== field && message.startsWith(inner)) message = `world.${message}`;
+      else message = `${field}: ${message}`;
+    }
+  }
   if (!controlId && field.startsWith('waypoints')) {
     controlId = 'waypoints';
     const m = /^waypoints\[(\d+)\]/.exec(field);
@@ -592,18 +675,20 @@ async function requestPlan(form) {
     vel: Track.fromArrays(s.t, s.velocity),
     acc: Track.fromArrays(s.t, s.acceleration),
   };
-  // markers: kept filled, removed hollow
-  const input = form.planDoc.waypoints;
+  // markers: kept filled, removed hollow; a searched route has no input waypoints (its
+  // own are drawn as dots with it)
+  const input = form.planDoc.waypoints || [];
   const removed = new Set((plan.removed || []).map((r) => r.index));
   state.markers = input
     .map((row, i) => ({ p: row.slice(0, 3).map(Number), kind: removed.has(i) ? 'removed' : 'kept' }))
     .filter((m) => m.p.length === 3 && m.p.every(Number.isFinite));
+  state.planWorld = form.world || null;
   const vehicle = form.planDoc.vehicle || {};
   state.rotorMax = Number(vehicle.rotor_speed_max) > 0 ? Number(vehicle.rotor_speed_max) : ROTOR_MAX_DEFAULT;
   state.rotorMin = Number(vehicle.rotor_speed_min) >= 0 ? Number(vehicle.rotor_speed_min) || 0 : 0;
   probe.planId = plan.id;
   planErrorStale = false;
-  renderPlanSummary(plan, input.length, form);
+  renderPlanSummary(plan, form.planDoc.waypoints ? input.length : plan.input_count ?? plan.waypoints?.length ?? 0, form);
   refreshStale();
   return plan;
 }
@@ -646,6 +731,8 @@ function renderPlanSummary(plan, inputCount, form) {
   box.replaceChildren(el('p', { class: 'stale-note', id: 'stale-note', hidden: true, text: 'Stale: the form changed or has an error. Press Plan to see the plan of the form as it is now.' }));
   const f = plan.feasibility || {};
   const env = plan.envelope || {};
+  if (typeof plan.safe === 'boolean') box.append(clearanceLine(plan));
+  if (plan.route) box.append(routeLine(plan.route));
   const stats = el(
     'dl',
     { class: 'stats' },
@@ -725,6 +812,30 @@ function renderPlanSummary(plan, inputCount, form) {
   box.dataset.planId = plan.id;
 }
 
+/** "clearance 0.27 m (margin 0.25 m) · safe · 4 repairs", red when not safe. */
+function clearanceLine(plan) {
+  const parts = [`clearance ${fmt(plan.min_clearance_m)} m`];
+  if (Number.isFinite(plan.margin_m)) parts[0] += ` (margin ${fmt(plan.margin_m)} m)`;
+  parts.push(plan.safe ? 'safe' : 'NOT safe');
+  const n = Number(plan.repairs) || 0;
+  parts.push(`${n} repair${n === 1 ? '' : 's'}`);
+  const us = plan.unsafe_segment;
+  if (us && typeof us === 'object') {
+    parts.push(`segment ${us.segment} comes within ${fmt(us.clearance_m, 3)} m of ${us.block == null ? 'the bounds' : `block ${us.block}`} at t = ${fmt(us.time_s)} s`);
+  }
+  return el('p', { class: 'clearance', id: 'plan-clearance', 'data-safe': String(!!plan.safe) }, el('span', { class: 'lbl', text: 'World: ' }), parts.join(' · '));
+}
+
+function routeLine(r) {
+  const pts = Array.isArray(r.points) ? r.points.length : 0;
+  const wps = Array.isArray(r.waypoints) ? r.waypoints.length : 0;
+  const bits = [`${pts} points`, `${fmt(r.length_m)} m`];
+  if (Number.isFinite(r.shortened_length_m)) bits.push(`shortened ${fmt(r.shortened_length_m)} m`);
+  bits.push(`${wps} waypoints`);
+  if (Number.isFinite(r.expanded)) bits.push(`${r.expanded} of ${r.voxels ?? '?'} voxels expanded`);
+  return el('p', { class: 'route-info', id: 'plan-route' }, el('span', { class: 'lbl', text: 'Route searched from start to goal: ' }), bits.join(' · '));
+}
+
 function stat(label, value, cls) {
   return el('div', { class: cls || null }, el('dt', { text: label }), el('dd', { text: value }));
 }
@@ -783,6 +894,13 @@ async function onFly() {
     if (state.planKey !== JSON.stringify(form.planDoc) || !state.plan || planErrorStale) {
       const plan = await requestPlan(form);
       if (!plan) return;
+    }
+    if (state.plan.safe === false) {
+      const ask = `This plan is marked NOT safe: it comes within ${fmt(state.plan.min_clearance_m, 3)} m of an obstacle, less than the margin ${fmt(state.plan.margin_m)} m. Fly it anyway?`;
+      if (!window.confirm(ask)) {
+        $('err-general').textContent = 'Not flown: the plan is not safe. Add waypoints or lower the margin, or press Fly again and confirm.';
+        return;
+      }
     }
     const feas = state.plan.feasibility || {};
     if (feas.feasible === false) {
@@ -1008,7 +1126,10 @@ function renderFlightStatus() {
   if (fl.note) parts.push(` · ${fl.note}`);
   if (fl.mode === 'replay' && fl.request && Array.isArray(fl.request.waypoints)) {
     parts.push(' ');
-    parts.push(el('button', { type: 'button', class: 'linkish', onclick: () => loadRequestIntoEditor(fl.request), text: 'Load its waypoints into the editor' }));
+    parts.push(el('button', { type: 'button', class: 'linkish', onclick: () => loadRequestIntoEditor(fl.request), text: fl.request.world ? 'Load its waypoints and world into the editor' : 'Load its waypoints into the editor' }));
+  } else if (fl.mode === 'replay' && fl.request && fl.request.world) {
+    parts.push(' ');
+    parts.push(el('button', { type: 'button', class: 'linkish', onclick: () => loadRequestIntoEditor(fl.request), text: 'Load its world into the editor' }));
   }
   box.replaceChildren(...parts);
 }
@@ -1016,6 +1137,11 @@ function renderFlightStatus() {
 function loadRequestIntoEditor(req) {
   const doc = { ...req };
   delete doc.plan_id;
+  if (doc.world && typeof doc.world === 'object') {
+    setWorldText(JSON.stringify(doc.world, null, 1), '');
+    $('world-route').checked = !Array.isArray(doc.waypoints);
+    delete doc.world;
+  }
   $('waypoints').value = JSON.stringify(doc, null, 1);
   $('example').value = '';
   syncFormFromEditor();
@@ -1074,8 +1200,18 @@ const REPORT_COLS = [
   ['Feasible plan', (r) => (r.plan_feasible ? 'yes' : 'no')],
 ];
 
+// Shown when a world was used: the server then reports contact and clearance.
+const WORLD_COLS = [
+  ['Collided', (r) => (r.collided ? `yes${r.collision && Number.isFinite(r.collision.time_s) ? ` at t = ${fmt(r.collision.time_s)} s${r.collision.block != null ? `, block ${r.collision.block}` : ''}` : ''}` : 'no'), (r) => (r.collided ? 'bad' : null)],
+  ['Min clearance (m)', (r) => fmt(r.min_clearance_m, 3)],
+  ['Stopped at goal', (r) => (r.stopped_at_goal ? 'yes' : 'no')],
+];
+
+const usedWorld = (r) => !!r && (typeof r.min_clearance_m === 'number' || r.collided === true || (r.collision != null && typeof r.collision === 'object'));
+
 function fillReportTable(table, rows) {
-  const head = el('thead', {}, el('tr', {}, el('th', { scope: 'col', text: 'Flight' }), REPORT_COLS.map(([h]) => el('th', { scope: 'col', text: h }))));
+  const cols = rows.some((row) => usedWorld(row.report)) ? REPORT_COLS.concat(WORLD_COLS) : REPORT_COLS;
+  const head = el('thead', {}, el('tr', {}, el('th', { scope: 'col', text: 'Flight' }), cols.map(([h]) => el('th', { scope: 'col', text: h }))));
   // the flight column stays (it names the row for screen readers) but is kept narrow
   const body = el(
     'tbody',
@@ -1083,13 +1219,17 @@ function fillReportTable(table, rows) {
     rows.map((row) => {
       const r = row.report;
       const label = el('th', { scope: 'row', title: row.title || null }, row.color ? el('span', { class: 'sw', style: `background:${row.color}`, 'aria-hidden': 'true' }) : null, row.label);
-      if (!r) return el('tr', {}, label, el('td', { colspan: String(REPORT_COLS.length), text: row.error || 'no report' }));
+      if (!r) return el('tr', {}, label, el('td', { colspan: String(cols.length), text: row.error || 'no report' }));
       const v = verdictOf(row.status || 'completed', r);
       return el(
         'tr',
-        { 'data-outcome': r.outcome, 'data-verdict': v.kind },
+        { 'data-outcome': r.outcome, 'data-verdict': v.kind, 'data-collided': typeof r.collided === 'boolean' ? String(r.collided) : null },
         label,
-        REPORT_COLS.map(([, f]) => (f ? el('td', { class: 'num', text: f(r) }) : el('td', { class: `outcome v-${v.kind}`, text: v.text }))),
+        cols.map(([h, f, cls]) => {
+          if (!f) return el('td', { class: `outcome v-${v.kind}`, text: v.text });
+          const bad = cls && cls(r);
+          return el('td', { class: `num${bad ? ` v-${bad}` : ''}`, 'data-col': h, text: f(r) });
+        }),
       );
     }),
   );
@@ -1201,6 +1341,7 @@ async function openFlight(id) {
   state.plan = null;
   state.planKey = null;
   state.planTracks = null;
+  state.planWorld = null;
   state.markers = (Array.isArray(req.waypoints) ? req.waypoints : [])
     .map((row) => ({ p: row.slice(0, 3).map(Number), kind: 'kept' }))
     .filter((m) => m.p.every(Number.isFinite));
@@ -1350,6 +1491,10 @@ function draw() {
     box.addTrack(fl.dpos);
   }
   for (const m of state.markers) box.addPoint(m.p);
+  const world = currentWorldSpec();
+  if (world) addWorld(box, world);
+  for (const li of document.querySelectorAll('.legend-world')) li.hidden = !world;
+  $('legend-collision').hidden = !(world && world.collision);
 
   $('legend-planned').hidden = !(pt && fl);
   const planStyle = fl ? { color: COLORS.planned, width: 4 } : { color: state.planStale ? COLORS.stale : COLORS.desired, width: 2 };
@@ -1362,9 +1507,11 @@ function draw() {
   }
   const dots = frame ? [{ p: frame.position }] : [];
   const empty = 'Press Plan or Fly';
-  drawPath($('c-xy'), { ia: 0, ib: 1, xlabel: 'x (m)', ylabel: 'y (m)', box, lines, markers: state.markers, dots, empty });
-  drawPath($('c-xz'), { ia: 0, ib: 2, xlabel: 'x (m)', ylabel: 'z (m)', box, lines, markers: state.markers, dots, empty });
-  drawIso($('c-iso'), state.view, {
+  const drawn = {};
+  drawn.xy = drawPath($('c-xy'), { ia: 0, ib: 1, xlabel: 'x (m)', ylabel: 'y (m)', box, lines, markers: state.markers, dots, empty, world });
+  drawn.xz = drawPath($('c-xz'), { ia: 0, ib: 2, xlabel: 'x (m)', ylabel: 'z (m)', box, lines, markers: state.markers, dots, empty, world });
+  drawn.iso = drawIso($('c-iso'), state.view, {
+    world,
     box,
     lines,
     markers: state.markers,
@@ -1401,6 +1548,10 @@ function draw() {
     empty: fl ? 'Waiting for telemetry' : 'Fly to see the tracking error',
   });
 
+  probe.world = world
+    ? { blocks: world.blocks.length, routePoints: (world.route || []).length, margin: world.margin, collision: world.collision || null, drawn }
+    : null;
+
   drawAttitude($('c-att'), frame ? frame.euler : null);
   updateRotors(frame);
   updateReadout(frame);
@@ -1427,6 +1578,34 @@ function draw() {
   probe.draws += 1;
   probe.framesDrawn = fl ? fl.frames.length : 0;
   document.body.dataset.framesDrawn = String(probe.framesDrawn);
+}
+
+/**
+ * The world the three path views show, or null: a flight's own (from its request), else the
+ * map-file box as it is now (so a loaded world shows before planning), else the plan's. The
+ * route and the margin come from the plan on show, the collision from the flight's report.
+ */
+function currentWorldSpec() {
+  const fl = state.flight;
+  let doc = null;
+  if (fl) doc = fl.request && typeof fl.request.world === 'object' ? fl.request.world : null;
+  else {
+    const w = parseWorld($('world').value);
+    doc = w.world || state.planWorld;
+  }
+  const v = worldView(doc);
+  if (!v) return null;
+  const plan = !fl || fl.mode === 'live' ? state.plan : null;
+  const route = plan && plan.route && Array.isArray(plan.route.points) ? plan.route.points : [];
+  const showRoute = plan && !state.planStale;
+  v.route = showRoute || fl ? route : [];
+  v.routeWaypoints = (showRoute || fl) && plan && plan.route && Array.isArray(plan.route.waypoints) ? plan.route.waypoints : [];
+  const margin = plan && Number.isFinite(plan.margin_m) ? plan.margin_m : v.margin;
+  v.margin = $('show-margin').checked ? margin : 0;
+  const r = fl && fl.report;
+  if (r && r.collision && Array.isArray(r.collision.point)) v.collision = r.collision.point;
+  else if (!fl && plan && plan.safe === false && plan.unsafe_segment && Array.isArray(plan.unsafe_segment.point)) v.collision = plan.unsafe_segment.point;
+  return v;
 }
 
 /** One compared flight's top view: desired blue, actual red, as the main panels. */
@@ -1514,7 +1693,148 @@ function loadExample(id) {
   refreshStale();
 }
 
+/** Put a map file in the box (from an example, an upload or a stored flight). */
+function setWorldText(text, exampleId = '') {
+  $('world').value = text;
+  $('world-example').value = exampleId;
+  onWorldInput();
+}
+
+function onWorldInput() {
+  const w = parseWorld($('world').value);
+  $('err-world').textContent = '';
+  $('world').removeAttribute('aria-invalid');
+  if (w.error) {
+    $('world-info').textContent = 'The map file cannot be read yet.';
+  } else {
+    $('world-info').textContent = worldSummaryText(w.world);
+  }
+  probe.worldLoaded = !!w.world;
+  refreshStale();
+  scheduleDraw();
+}
+
+// ---------------------------------------------------------------- stored worlds
+// GET/POST /v1/worlds: the picker lists the stored ones under the examples; a stored world
+// is loaded into the box and sent inline like any other.
+async function loadSavedWorlds() {
+  let res;
+  try {
+    res = await api('/v1/worlds?limit=50');
+  } catch {
+    return;
+  }
+  const group = $('saved-worlds');
+  if (!res.ok) {
+    // an older server without stored worlds
+    group.hidden = true;
+    $('world-save').hidden = res.status === 404 || res.status === 405;
+    return;
+  }
+  const items = (res.data && res.data.items) || [];
+  group.replaceChildren(
+    ...items.map((w) => {
+      const n = w.summary && Number.isFinite(w.summary.blocks) ? ` (${w.summary.blocks} block${w.summary.blocks === 1 ? '' : 's'})` : '';
+      return el('option', { value: `saved:${w.id}`, title: w.id, text: `${w.name || shortId(w.id)}${n}` });
+    }),
+  );
+  group.hidden = !items.length;
+  probe.savedWorlds = items.map((w) => w.id);
+}
+
+async function loadSavedWorld(id) {
+  let res;
+  try {
+    res = await api(`/v1/worlds/${encodeURIComponent(id)}`);
+  } catch {
+    return;
+  }
+  if (!res.ok) {
+    showError({ ...apiError(res), field: 'world' });
+    return;
+  }
+  const w = res.data.world || {};
+  setWorldText(JSON.stringify(w, null, 1), `saved:${id}`);
+  $('world-route').checked = hasStartGoal(w);
+  refreshStale();
+}
+
+async function onWorldSave() {
+  const w = parseWorld($('world').value);
+  clearErrors();
+  if (w.error || !w.world) {
+    showError({ field: 'world', message: w.error || 'Load or paste a world first.', local: true });
+    return;
+  }
+  const ex = WORLD_EXAMPLES.find((e) => e.id === $('world-example').value);
+  const q = ex ? `?name=${encodeURIComponent(ex.id)}` : '';
+  let res;
+  try {
+    res = await api(`/v1/worlds${q}`, { method: 'POST', body: w.world });
+  } catch {
+    return;
+  }
+  if (!res.ok) {
+    const err = apiError(res);
+    // the stored document is the world itself: its fields are the world's
+    if (err.field && !isWorldField(err.field)) err.field = `world.${err.field}`;
+    showError(err, { worldInBox: true });
+    return;
+  }
+  await loadSavedWorlds();
+  $('world-example').value = `saved:${res.data.id}`;
+  $('world-info').textContent = `Saved as ${res.data.name || shortId(res.data.id)}. ${worldSummaryText(w.world)}`;
+}
+
+function loadWorldExample(id) {
+  if (id.startsWith('saved:')) {
+    loadSavedWorld(id.slice(6));
+    return;
+  }
+  const ex = WORLD_EXAMPLES.find((e) => e.id === id);
+  if (!ex) {
+    setWorldText('', '');
+    return;
+  }
+  setWorldText(JSON.stringify(ex.world, null, 1), id);
+  // an example world comes with a start and a goal: search the route between them
+  $('world-route').checked = hasStartGoal(ex.world);
+  refreshStale();
+}
+
+async function onWorldFile(ev) {
+  const file = ev.target.files && ev.target.files[0];
+  if (!file) return;
+  try {
+    const text = await file.text();
+    setWorldText(text, '');
+    const w = parseWorld(text);
+    if (w.error) showError({ field: 'world', message: `${file.name}: ${w.error}`, local: true });
+    else if (hasStartGoal(w.world) && !$('waypoints').value.trim()) $('world-route').checked = true;
+  } catch (e) {
+    showError({ field: 'world', message: `Could not read ${file.name}: ${e.message}`, local: true });
+  } finally {
+    ev.target.value = '';
+  }
+}
+
 function init() {
+  const wsel = $('world-example');
+  for (const ex of WORLD_EXAMPLES) wsel.insertBefore(el('option', { value: ex.id, text: ex.name }), $('saved-worlds'));
+  $('world-save').addEventListener('click', onWorldSave);
+  loadSavedWorlds();
+  wsel.addEventListener('change', () => loadWorldExample(wsel.value));
+  $('world').addEventListener('input', () => {
+    if (wsel.value) wsel.value = '';
+    onWorldInput();
+  });
+  $('world-file').addEventListener('change', onWorldFile);
+  $('world-clear').addEventListener('click', () => {
+    setWorldText('', '');
+    $('world-route').checked = false;
+    refreshStale();
+  });
+  $('show-margin').addEventListener('change', () => scheduleDraw());
   const sel = $('example');
   for (const ex of EXAMPLES) sel.append(el('option', { value: ex.id, text: ex.name }));
   sel.addEventListener('change', () => loadExample(sel.value));

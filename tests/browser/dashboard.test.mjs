@@ -542,6 +542,193 @@ test('screenshots at 1280×800 and 375×800; panels stack at phone width', { tim
   await page.setViewportSize({ width: 1280, height: 800 });
 });
 
+// ---------------------------------------------------------------- worlds
+// Obstacle maps: loaded from the embedded examples or pasted, sent inline as `world`.
+const MAZE_BLOCK_RGB = [192, 192, 199]; // the maze's grey [0.55, 0.55, 0.6] at 55 % on white
+
+/** Collect the JSON bodies POSTed to a path (regex) while fn runs. */
+async function posted(re, fn) {
+  const bodies = [];
+  const onReq = (req) => req.method() === 'POST' && re.test(new URL(req.url()).pathname) && bodies.push(req.postDataJSON());
+  page.on('request', onReq);
+  try {
+    await fn();
+  } finally {
+    page.off('request', onReq);
+  }
+  return bodies;
+}
+
+test('picking the maze example world and pressing Plan shows the clearance summary and the route is drawn', { timeout: 60000 }, async () => {
+  // a plan without a world on show (a flight on show is drawn in its own world, here none)
+  await selectExample('hop');
+  await page.click('#plan-btn');
+  await page.waitForFunction(() => window.__quadflight.flightId === null && window.__quadflight.world === null);
+  await page.selectOption('#world-example', 'maze');
+  assert.equal(await page.isChecked('#world-route'), true, 'an example world with start and goal searches the route');
+  assert.match(await page.textContent('#world-info'), /4 blocks · bounds 10 × 6 × 3 m · start \(0\.7, 0\.7, 1\.2\) → goal \(9\.3, 0\.7, 1\.2\)/);
+  // the world shows before planning; the stale plan has no route to draw
+  await waitProbe(() => window.__quadflight.world && window.__quadflight.world.drawn.xy.blocks === 4, null, 5000);
+  assert.equal((await probe()).world.routePoints, 0);
+  await page.fill('#realtime_factor', '0');
+  const bodies = await posted(/^\/v1\/plans$/, async () => {
+    await page.click('#plan-btn');
+    await page.waitForSelector('#plan-summary[data-ready="true"][data-stale="false"] #plan-clearance', { timeout: 30000 });
+  });
+  assert.equal(bodies.length, 1);
+  assert.equal('waypoints' in bodies[0], false, 'a start/goal plan sends no waypoints');
+  assert.deepEqual(bodies[0].world.goal, [9.3, 0.7, 1.2], 'the world is sent inline');
+  const clearance = await page.textContent('#plan-clearance');
+  assert.match(clearance, /clearance \d+\.\d\d m \(margin 0\.25 m\) · safe · \d+ repairs?/);
+  assert.equal(await page.getAttribute('#plan-clearance', 'data-safe'), 'true');
+  assert.notEqual(await colorOf('#plan-clearance'), RED);
+  assert.match(await page.textContent('#plan-route'), /\d+ points · [\d.]+ m/);
+  await page.waitForFunction(() => window.__quadflight.world && window.__quadflight.world.routePoints > 0);
+  const w = (await probe()).world;
+  for (const view of ['xy', 'xz', 'iso']) {
+    const d = w.drawn[view];
+    assert.equal(d.blocks, 4, `${view}: the four walls drawn`);
+    assert.equal(d.routePoints, w.routePoints, `${view}: the whole route drawn`);
+    assert.ok(d.routeWaypoints >= 2 && d.start && d.goal && d.bounds, `${view}: route waypoints, start, goal and bounds drawn`);
+    assert.equal(d.margins, 0, `${view}: no margin unless asked`);
+  }
+  assert.ok(w.routePoints > 10, `a searched route has many points (${w.routePoints})`);
+  assert.ok((await countColor(page, 'c-xy', MAZE_BLOCK_RGB, 24)) > 200, 'the walls are filled in their colour');
+  await page.check('#show-margin');
+  await waitProbe(() => window.__quadflight.world.drawn.xy.margins === 4 && window.__quadflight.world.drawn.iso.margins === 4, null, 5000);
+  assert.equal((await probe()).world.margin, 0.25, "the plan's margin_m");
+  await page.evaluate(() => document.querySelector('#plan-h').scrollIntoView({ block: 'start' }));
+  await page.screenshot({ path: join(ART, 'dashboard-world-maze-plan.png') });
+  await page.uncheck('#show-margin');
+});
+
+let mazeFlightId;
+
+test('flying the maze world ends completed with collided false', { timeout: 90000 }, async () => {
+  const bodies = await posted(/^\/v1\/flights$/, async () => {
+    await page.click('#fly-btn');
+    await waitProbe(() => window.__quadflight.flightId && window.__quadflight.mode === 'live', null, 15000);
+  });
+  assert.equal(bodies.length, 1);
+  assert.equal('waypoints' in bodies[0], false);
+  assert.equal(bodies[0].world.blocks.length, 4);
+  mazeFlightId = (await probe()).flightId;
+  await waitProbe(() => window.__quadflight.done, null, 60000);
+  assert.equal((await probe()).status, 'completed');
+  await page.waitForSelector('#report:not([hidden]) #report-table tbody tr', { timeout: 5000 });
+  const head = await page.textContent('#report-table thead');
+  for (const col of ['Collided', 'Min clearance (m)', 'Stopped at goal']) assert.ok(head.includes(col), col);
+  const row = '#report-table tbody tr';
+  assert.match(await page.textContent(`${row} td.outcome`), /completed/);
+  assert.equal(await page.getAttribute(row, 'data-collided'), 'false');
+  assert.equal((await page.textContent(`${row} td[data-col="Collided"]`)).trim(), 'no');
+  assert.equal((await page.textContent(`${row} td[data-col="Stopped at goal"]`)).trim(), 'yes');
+  const rep = (await (await fetch(`${BASE}/v1/flights/${mazeFlightId}`)).json()).report;
+  assert.equal(rep.collided, false);
+  assert.equal((await page.textContent(`${row} td[data-col="Min clearance (m)"]`)).trim(), rep.min_clearance_m.toFixed(3));
+  const w = (await probe()).world;
+  assert.equal(w.drawn.xy.blocks, 4, 'the flight is drawn in its world');
+  assert.equal(w.collision, null, 'no collision marked');
+  await page.evaluate(() => document.querySelector('#flight-h').scrollIntoView({ block: 'start' }));
+  await page.screenshot({ path: join(ART, 'dashboard-world-maze-flown.png') });
+});
+
+test('waypoints given with a world are sent with it, and a collision is marked', { timeout: 90000 }, async () => {
+  // straight through the first wall, planned with route.allow_unsafe: not safe, and it collides
+  await page.uncheck('#world-route');
+  await page.fill('#waypoints', '{"waypoints": [[0.7, 0.7, 1.2], [3.5, 0.7, 1.2]], "route": {"allow_unsafe": true}}');
+  const plans = await posted(/^\/v1\/plans$/, async () => {
+    await page.click('#plan-btn');
+    await page.waitForSelector('#plan-summary[data-ready="true"][data-stale="false"] #plan-clearance', { timeout: 30000 });
+  });
+  assert.deepEqual(plans[0].waypoints, [[0.7, 0.7, 1.2], [3.5, 0.7, 1.2]], 'the waypoints go with the world');
+  assert.equal(plans[0].world.blocks.length, 4);
+  assert.equal(await page.getAttribute('#plan-clearance', 'data-safe'), 'false');
+  assert.match(await page.textContent('#plan-clearance'), /NOT safe/);
+  assert.equal(await colorOf('#plan-clearance'), RED, 'an unsafe plan is marked red');
+  assert.equal(await page.locator('#plan-route').count(), 0, 'no route was searched');
+  let asked = '';
+  page.once('dialog', (d) => {
+    asked = d.message();
+    d.accept();
+  });
+  const before = (await probe()).flightId;
+  await page.click('#fly-btn');
+  await waitProbe((id) => window.__quadflight.flightId && window.__quadflight.flightId !== id && window.__quadflight.done, before, 60000);
+  assert.match(asked, /NOT safe.*Fly it anyway\?/s);
+  const row = '#report-table tbody tr';
+  await page.waitForSelector(row);
+  assert.match(await page.textContent(`${row} td.outcome`), /collided/);
+  assert.equal(await colorOf(`${row} td.outcome`), RED);
+  assert.equal(await page.getAttribute(row, 'data-collided'), 'true');
+  assert.match(await page.textContent(`${row} td[data-col="Collided"]`), /^yes at t = [\d.]+ s, block 0$/);
+  await waitProbe(() => window.__quadflight.world && window.__quadflight.world.drawn.xy.collision && window.__quadflight.world.drawn.iso.collision, null, 5000);
+  assert.equal(await page.locator('#legend-collision').isVisible(), true);
+  await page.screenshot({ path: join(ART, 'dashboard-world-collision.png') });
+});
+
+test('a world saved on the server is listed in the picker and loads back', { timeout: 30000 }, async () => {
+  await page.selectOption('#world-example', 'maze');
+  const saved = [];
+  const onResp = (r) => r.request().method() === 'POST' && new URL(r.url()).pathname === '/v1/worlds' && saved.push(r.status());
+  page.on('response', onResp);
+  try {
+    await page.click('#world-save');
+    await page.waitForFunction(() => document.querySelector('#world-example').value.startsWith('saved:'), null, { timeout: 10000 });
+  } finally {
+    page.off('response', onResp);
+  }
+  assert.deepEqual(saved, [201]);
+  const value = await page.inputValue('#world-example');
+  const id = value.slice('saved:'.length);
+  assert.ok((await probe()).savedWorlds.includes(id), 'listed from GET /v1/worlds');
+  assert.match(await page.textContent(`#saved-worlds option[value="${value}"]`), /maze \(4 blocks\)/);
+  // load it back from the server
+  await page.fill('#world', '');
+  await page.selectOption('#world-example', value);
+  await page.waitForFunction(() => document.querySelector('#world').value.includes('"blocks"'), null, { timeout: 10000 });
+  const w = JSON.parse(await page.inputValue('#world'));
+  assert.equal(w.blocks.length, 4);
+  assert.deepEqual(w.goal, [9.3, 0.7, 1.2]);
+  assert.equal(await page.isChecked('#world-route'), true);
+});
+
+test('a world whose goal is inside a block shows the no_route error naming goal', { timeout: 30000 }, async () => {
+  const maze = JSON.parse(await page.evaluate(() => JSON.stringify(JSON.parse(document.querySelector('#world').value))));
+  await page.fill('#waypoints', '');
+  allow4xx = true;
+  try {
+    await page.fill('#world', JSON.stringify({ ...maze, goal: [2.15, 1, 1.2] }));
+    assert.equal(await page.inputValue('#world-example'), '', 'editing the map leaves the example');
+    await page.click('#plan-btn');
+    await page.waitForFunction(() => document.querySelector('#err-world').textContent.trim() !== '', null, { timeout: 15000 });
+    const msg = await page.textContent('#err-world');
+    assert.match(msg, /No route \(goal\): goal/);
+    assert.equal(await page.getAttribute('#world', 'aria-invalid'), 'true');
+    assert.deepEqual({ ...(await probe()).lastError, message: undefined }, { code: 'no_route', field: 'goal', message: undefined });
+    assert.equal(await page.getAttribute('#plan-summary', 'data-stale'), 'true', 'the plan on show is stale');
+    // a field of the world document is named as the server names it
+    const bad = { ...maze, blocks: maze.blocks.map((b, i) => (i === 1 ? { ...b, extents: [4.8, 4.5, 1.8, 6, 0, 3] } : b)) };
+    await page.fill('#world', JSON.stringify(bad));
+    await page.click('#plan-btn');
+    await page.waitForFunction(() => /world\.blocks\[1\]\.extents/.test(document.querySelector('#err-world').textContent), null, { timeout: 15000 });
+    // not JSON: caught before sending
+    await page.fill('#world', '{"bounds": ');
+    await page.click('#plan-btn');
+    await page.waitForFunction(() => /not valid JSON/.test(document.querySelector('#err-world').textContent), null, { timeout: 5000 });
+  } finally {
+    allow4xx = false;
+  }
+  await page.click('#world-clear');
+  assert.equal(await page.inputValue('#world'), '');
+  assert.equal(await page.isChecked('#world-route'), false);
+  await selectExample('square');
+  await page.click('#plan-btn');
+  await page.waitForSelector('#plan-summary[data-ready="true"][data-stale="false"]', { timeout: 15000 });
+  assert.equal(await page.locator('#plan-clearance').count(), 0, 'no clearance without a world');
+  assert.equal((await probe()).world, null, 'no world drawn');
+});
+
 // ---------------------------------------------------------------- a server of its own
 // The outage test stops and restarts a server, so it runs one of its own (the binary
 // run.sh built, QUADFLIGHT_BIN) on a port of its own, and leaves the shared one alone.
