@@ -93,6 +93,36 @@ pub struct FlightFigure {
     pub telemetry_encode_ms: f64,
 }
 
+/// One route-search measurement on the benchmark maze.
+#[derive(Debug, Serialize)]
+pub struct RouteFigure {
+    /// Voxel size (m).
+    pub resolution_m: f64,
+    /// Voxels of the occupancy grid.
+    pub voxels: usize,
+    /// Voxels relative to the 0.1 m grid.
+    pub voxels_vs_base: f64,
+    /// Median time of grid, search, shortening, planning and certified repair (ms).
+    pub median_ms: f64,
+    /// That time relative to the 0.1 m grid's.
+    pub time_vs_base: f64,
+    /// Length of the route found (m).
+    pub route_length_m: f64,
+}
+
+/// The cost of checking a flight against a world.
+#[derive(Debug, Serialize)]
+pub struct WorldFlightFigure {
+    /// Blocks in the world.
+    pub blocks: usize,
+    /// Median time of the built-in flight without a world (ms).
+    pub without_world_ms: f64,
+    /// Median time of the same flight in the world (ms).
+    pub with_world_ms: f64,
+    /// with / without, measured alternately in the same minute.
+    pub ratio: f64,
+}
+
 /// Everything `quadflight bench` measures.
 #[derive(Debug, Serialize)]
 pub struct BenchReport {
@@ -100,6 +130,96 @@ pub struct BenchReport {
     pub planning: Vec<PlanFigure>,
     /// Flight figures.
     pub flight: FlightFigure,
+    /// Route search plus planning on the 20 × 10 × 3 m maze at 0.1 m and finer.
+    pub routes: Vec<RouteFigure>,
+    /// A flight checked against 100 blocks.
+    pub world_flight: WorldFlightFigure,
+}
+
+/// Route search and planning on the benchmark maze, `refine` times finer than 0.1 m:
+/// the median time (s), the voxel count and the route length.
+fn route_figure(refine: u32, reps: usize) -> (f64, usize, f64) {
+    use crate::flight::{PlanInput, PlanParts, WorldSpec, plan_parts};
+    let case = crate::world::bench_maze(refine);
+    let voxels = crate::world::Obstacles::new(&case.world);
+    let voxels = crate::world::OccupancyGrid::build(
+        &voxels,
+        case.resolution,
+        case.margin,
+        crate::world::DEFAULT_MAX_VOXELS,
+    )
+    .map_or(0, |g| g.voxel_count());
+    let parts = PlanParts {
+        input: PlanInput::Route {
+            start: case.start,
+            goal: case.goal,
+        },
+        options: PlannerOptions::default(),
+        vehicle: VehicleParams::crazyflie(),
+        world: Some(WorldSpec {
+            world: case.world.clone(),
+            resolution: case.resolution,
+            margin: case.margin,
+            algorithm: crate::world::Algorithm::AStar,
+            allow_unsafe: true,
+        }),
+    };
+    let caps = crate::flight::Caps {
+        max_voxels: crate::world::DEFAULT_MAX_VOXELS,
+        max_expanded: usize::MAX,
+        ..crate::flight::Caps::default()
+    };
+    let mut length = 0.0;
+    let secs = median_secs(reps, || {
+        let p = plan_parts(&parts, &caps, &mut || false);
+        if let Ok(Some(r)) = p.as_ref().map(|p| p.world.as_ref().and_then(|w| w.route.as_ref())) {
+            length = r.shortened_length_m;
+        }
+        std::hint::black_box(&p);
+    });
+    (secs, voxels, length)
+}
+
+/// The built-in flight's world: 100 small cubes scattered around its path, none
+/// closer to the waypoints' polyline than 0.4 m, so the check runs but nothing is hit.
+pub fn hundred_block_world(spec: &FlightSpec) -> crate::world::World {
+    use crate::world::{Aabb, Block, World};
+    let path: Vec<crate::math::Vec3> = spec.waypoints.iter().map(|w| w.position).collect();
+    let near_path = |p: &crate::math::Vec3| {
+        path.windows(2).any(|w| {
+            let d = w[1] - w[0];
+            let t = ((p - w[0]).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
+            (p - (w[0] + d * t)).norm() < 0.4 + 0.05 * 3f64.sqrt()
+        })
+    };
+    let mut state = 0x2545_F491_4F6C_DD1Du64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut blocks = Vec::with_capacity(100);
+    while blocks.len() < 100 {
+        let c = crate::math::Vec3::new(
+            -0.8 + 3.6 * next(),
+            -0.8 + 3.6 * next(),
+            -0.8 + 3.6 * next(),
+        );
+        if !near_path(&c) {
+            blocks.push(Block {
+                aabb: Aabb::new(c.add_scalar(-0.05), c.add_scalar(0.05)),
+                color: None,
+            });
+        }
+    }
+    World {
+        bounds: Aabb::new(
+            crate::math::Vec3::new(-1.0, -1.0, -1.0),
+            crate::math::Vec3::new(3.0, 3.0, 3.0),
+        ),
+        blocks,
+    }
 }
 
 /// Run the standard workloads. `quick` uses fewer repetitions.
@@ -176,7 +296,59 @@ pub fn run(quick: bool) -> BenchReport {
         }
     });
     let all = t0.elapsed().as_secs_f64();
+
+    let mut routes = Vec::new();
+    let refines: &[u32] = if quick { &[1, 2] } else { &[1, 2, 4] };
+    let mut base: Option<(f64, usize)> = None;
+    for &refine in refines {
+        let reps = match (quick, refine) {
+            (_, 4) => 1,
+            (true, _) => 3,
+            (false, 1) => 11,
+            (false, _) => 3,
+        };
+        let (t, voxels, length) = route_figure(refine, reps);
+        let (t0, v0) = *base.get_or_insert((t, voxels));
+        routes.push(RouteFigure {
+            resolution_m: 0.1 / f64::from(refine),
+            voxels,
+            voxels_vs_base: voxels as f64 / v0.max(1) as f64,
+            median_ms: t * 1e3,
+            time_vs_base: t / t0,
+            route_length_m: length,
+        });
+    }
+
+    // with and without the world, alternately, so both see the same machine
+    let mut in_world = spec.clone();
+    let world = hundred_block_world(&spec);
+    in_world.world = Some(crate::flight::FlightWorld {
+        world,
+        collision_radius_m: crate::flight::DEFAULT_COLLISION_RADIUS_M,
+    });
+    let (mut with, mut without) = (Vec::new(), Vec::new());
+    for _ in 0..reps {
+        for (spec, out) in [(&spec, &mut without), (&in_world, &mut with)] {
+            let t = Instant::now();
+            let mut frames: Vec<Frame> = Vec::with_capacity(1300);
+            let r = fly(spec, &plan, &mut frames);
+            std::hint::black_box((&r, &frames));
+            out.push(t.elapsed().as_secs_f64());
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (w, wo) = (median(&mut with), median(&mut without));
     BenchReport {
+        routes,
+        world_flight: WorldFlightFigure {
+            blocks: 100,
+            without_world_ms: wo * 1e3,
+            with_world_ms: w * 1e3,
+            ratio: w / wo,
+        },
         planning,
         flight: FlightFigure {
             sim_time_s: sim_time,
@@ -216,6 +388,20 @@ pub fn render(r: &BenchReport) -> String {
     s.push_str(&format!(
         "telemetry: {} frames stored in {} bytes ({} as JSON), encoded in {:.3} ms\n",
         f.frames, f.telemetry_bytes, f.telemetry_json_bytes, f.telemetry_encode_ms
+    ));
+    s.push_str(
+        "route search + planning, 20 x 10 x 3 m maze (grid, A*, shortening, plan, certified repair)\n resolution [m]     voxels  x base   time [ms]  x base   route [m]\n",
+    );
+    for r in &r.routes {
+        s.push_str(&format!(
+            " {:>14}  {:>9}  {:>6.0}  {:>10.1}  {:>6.1}  {:>9.2}\n",
+            r.resolution_m, r.voxels, r.voxels_vs_base, r.median_ms, r.time_vs_base, r.route_length_m
+        ));
+    }
+    let w = &r.world_flight;
+    s.push_str(&format!(
+        "flight in a world of {} blocks: {:.3} ms vs {:.3} ms without ({:.2}x)\n",
+        w.blocks, w.with_world_ms, w.without_world_ms, w.ratio
     ));
     s
 }
