@@ -218,6 +218,8 @@ fn write_telemetry(
     path: &Path,
     frames: &[Frame],
     plan: &quadflight::planner::Plan,
+    spec: &flight::FlightSpec,
+    report: &FlightReport,
 ) -> Result<(), Failure> {
     check_telemetry_path(path)?;
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
@@ -226,9 +228,18 @@ fn write_telemetry(
         "json" => serde_json::to_vec(frames)
             .map_err(|e| Failure::Other(format!("cannot encode telemetry: {e}")))?,
         _ => {
-            // simulated time from 0: the same flight gives the same file
-            flight::foxglove::to_mcap(CLI_FLIGHT_ID, plan, frames, 0, &Default::default())
-                .map_err(|e| Failure::Other(e.to_string()))?
+            // simulated time from 0: the same flight gives the same file; the scene shows
+            // the world it flew in and where it collided
+            let extras = flight::foxglove::SceneExtras::of_flight(spec, Some(report));
+            flight::foxglove::to_mcap_with(
+                CLI_FLIGHT_ID,
+                plan,
+                frames,
+                0,
+                &Default::default(),
+                &extras,
+            )
+            .map_err(|e| Failure::Other(e.to_string()))?
         }
     };
     std::fs::write(path, body)
@@ -324,7 +335,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let mut frames: Vec<Frame> = Vec::new();
             let report = flight::fly(&spec, &plan, &mut frames)?;
             if let Some(path) = telemetry {
-                write_telemetry(&path, &frames, &plan)?;
+                write_telemetry(&path, &frames, &plan, &spec, &report)?;
             }
             match format {
                 Format::Json => out(&format!("{}\n", to_json(&report)?))?,

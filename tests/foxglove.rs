@@ -365,3 +365,115 @@ async fn mcap_export_holds_the_flight() {
     assert_eq!(code, 404, "{body}");
     s.server.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_live_scene_of_a_flight_in_a_world_shows_the_world() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let s = serve(args(&dir.path().join("db"))).await;
+    let mut ws = connect(&s.ws_url("/foxglove")).await;
+    assert_eq!(next_json(&mut ws).await["op"], "serverInfo");
+    assert_eq!(next_json(&mut ws).await["op"], "advertise");
+    let mut doc = short(1.0, 0.8);
+    doc["world"] = json!({
+        "bounds": {"extents": [-1, 2, -1, 1, 0, 2]},
+        "blocks": [
+            {"extents": [0.1, 0.3, 0.4, 0.6, 0, 0.5], "color": [0, 1, 0]},
+            {"extents": [-0.5, -0.3, -0.8, -0.6, 1.5, 2]}
+        ]
+    });
+    let id = s.submit(&doc).await;
+    let adv = next_json(&mut ws).await;
+    assert_eq!(adv["op"], "advertise", "{adv}");
+    let scene = adv["channels"]
+        .as_array()
+        .expect("channels")
+        .iter()
+        .find(|c| c["topic"] == format!("/flights/{id}/scene"))
+        .expect("scene channel")
+        .clone();
+    let sub = json!({"op": "subscribe", "subscriptions": [{"id": 3, "channelId": scene["id"]}]});
+    ws.send(Message::Text(sub.to_string().into()))
+        .await
+        .expect("send");
+    let payload = loop {
+        match next(&mut ws, Duration::from_secs(10)).await {
+            Some(Err(bin)) => break parse_data(&bin).2,
+            Some(Ok(v)) => assert_ne!(v["op"], "status", "no complaint expected: {v}"),
+            None => panic!("no scene before the connection ended"),
+        }
+    };
+    let entities = payload["entities"].as_array().expect("entities");
+    let world = entities
+        .iter()
+        .find(|e| e["id"] == format!("{id}/world"))
+        .unwrap_or_else(|| panic!("a world entity in {payload}"));
+    let cubes = world["cubes"].as_array().expect("cubes");
+    assert_eq!(cubes.len(), 2);
+    let c = &cubes[0]["pose"]["position"];
+    for (k, want) in [("x", 0.2), ("y", 0.5), ("z", 0.25)] {
+        assert!((c[k].as_f64().expect("number") - want).abs() < 1e-9, "{c}");
+    }
+    assert_eq!(cubes[0]["color"]["g"], 1.0);
+    assert!(cubes[0]["color"]["a"].as_f64().expect("alpha") < 1.0);
+    assert_eq!(
+        world["lines"][0]["points"].as_array().map(Vec::len),
+        Some(24),
+        "the bounds' 12 edges"
+    );
+    ws.close(None).await.ok();
+    s.server.shutdown().await;
+}
+
+#[test]
+fn the_cli_mcap_of_a_flight_in_a_world_shows_the_world() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("flight.mcap");
+    let flight = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/worlds/ceiling_flight.json"
+    );
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_quadflight"))
+        .args(["fly", flight, "--telemetry"])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .expect("run quadflight");
+    assert!(status.success(), "{status}");
+    let doc: Value =
+        serde_json::from_str(&std::fs::read_to_string(flight).expect("example")).expect("JSON");
+    let blocks = doc["world"]["blocks"].as_array().expect("blocks");
+    let bytes = std::fs::read(&out).expect("the MCAP file");
+    let scene = mcap::MessageStream::new(&bytes)
+        .expect("an MCAP file")
+        .map(|m| m.expect("message"))
+        .find(|m| m.channel.topic == "/flights/local/scene")
+        .expect("a scene message");
+    let scene: Value = serde_json::from_slice(&scene.data).expect("JSON");
+    let world = scene["entities"]
+        .as_array()
+        .expect("entities")
+        .iter()
+        .find(|e| e["id"] == "local/world")
+        .unwrap_or_else(|| panic!("a world entity in {scene}"));
+    let cubes = world["cubes"].as_array().expect("cubes");
+    assert_eq!(cubes.len(), blocks.len());
+    for (cube, block) in cubes.iter().zip(blocks) {
+        let e: Vec<f64> = block["extents"]
+            .as_array()
+            .expect("extents")
+            .iter()
+            .map(|x| x.as_f64().expect("number"))
+            .collect();
+        for (axis, k) in ["x", "y", "z"].iter().enumerate() {
+            let (lo, hi) = (e[2 * axis], e[2 * axis + 1]);
+            let centre = cube["pose"]["position"][k].as_f64().expect("centre");
+            let size = cube["size"][k].as_f64().expect("size");
+            assert!((centre - (lo + hi) / 2.0).abs() < 1e-9, "{cube} vs {block}");
+            assert!((size - (hi - lo)).abs() < 1e-9, "{cube} vs {block}");
+        }
+    }
+    assert_eq!(
+        world["lines"][0]["points"].as_array().map(Vec::len),
+        Some(24)
+    );
+}

@@ -11,9 +11,16 @@
 //!
 //! Frames: positions are in `world` (z up, metres); the vehicle's body frame is
 //! `flight-{id}` so several flights can share one 3D panel.
+//!
+//! A flight in a world also shows that world on its scene channel (entity
+//! `{id}/world`: a translucent cube per block and the bounds as a wireframe), and an
+//! MCAP of a flight that collided marks the contact with a red sphere (entity
+//! `{id}/collision`); see [`SceneExtras`].
 
+use super::Collision;
 use super::Frame;
 use crate::planner::Plan;
+use crate::world::{Aabb, World};
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
 
@@ -27,6 +34,47 @@ pub const WORLD_FRAME: &str = "world";
 pub const MAX_PATH_POSES: usize = 2000;
 /// Rate at which the plan is sampled for the path, before the cap (Hz).
 pub const PATH_RATE_HZ: f64 = 20.0;
+/// Colour of a block that gives none (RGB, 0 to 1).
+pub const DEFAULT_BLOCK_RGB: [f64; 3] = [0.6, 0.6, 0.6];
+/// Opacity of the blocks, so the vehicle and path stay visible behind them.
+pub const BLOCK_ALPHA: f64 = 0.6;
+/// Diameter of the collision marker when the vehicle's collision radius is not known (m).
+pub const DEFAULT_COLLISION_MARK_M: f64 = 0.1;
+
+/// What the scene channel shows besides the waypoints and planned path.
+/// `SceneExtras::default()` adds nothing: the scene of a flight without a world.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SceneExtras<'a> {
+    /// The world the flight flies in: its blocks as cubes (each block's colour at
+    /// [`BLOCK_ALPHA`], [`DEFAULT_BLOCK_RGB`] when it has none) and its bounds as a
+    /// wireframe, in the entity `{id}/world`.
+    pub world: Option<&'a World>,
+    /// Where the vehicle touched the world: a red sphere at the contact point, in the
+    /// entity `{id}/collision`.
+    pub collision: Option<&'a Collision>,
+    /// The vehicle's collision radius (m): the marker's radius, else
+    /// [`DEFAULT_COLLISION_MARK_M`] across.
+    pub collision_radius_m: Option<f64>,
+}
+
+impl<'a> SceneExtras<'a> {
+    /// The world of a validated spec and, when given, the collision of its report.
+    pub fn of_flight(spec: &'a super::FlightSpec, report: Option<&'a super::FlightReport>) -> Self {
+        SceneExtras {
+            world: spec.world.as_ref().map(|w| &w.world),
+            collision: report.and_then(|r| r.collision.as_ref()),
+            collision_radius_m: spec.world.as_ref().map(|w| w.collision_radius_m),
+        }
+    }
+
+    /// Only a world (the live stream: a collision is not known before the end).
+    pub fn of_world(world: Option<&'a World>) -> Self {
+        SceneExtras {
+            world,
+            ..SceneExtras::default()
+        }
+    }
+}
 
 /// The channels of one flight.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -226,6 +274,14 @@ fn duration_schema() -> Value {
 }
 
 fn scene_schema() -> Value {
+    let cube = object(
+        &[
+            ("pose", pose_schema()),
+            ("size", xyz_schema()),
+            ("color", color_schema()),
+        ],
+        "A box centred on its pose (size is its full extent per axis, m)",
+    );
     let sphere = object(
         &[
             ("pose", pose_schema()),
@@ -260,7 +316,7 @@ fn scene_schema() -> Value {
             ("frame_locked", boolean()),
             ("metadata", array(kv)),
             ("arrows", array(json!({"type": "object"}))),
-            ("cubes", array(json!({"type": "object"}))),
+            ("cubes", array(cube)),
             ("spheres", array(sphere)),
             ("cylinders", array(json!({"type": "object"}))),
             ("lines", array(line)),
@@ -428,16 +484,15 @@ fn path_points(plan: &Plan) -> Vec<([f64; 3], f64)> {
 }
 
 /// The payload of a once-per-flight channel (planned path, scene), or `None` for the
-/// per-frame ones.
+/// per-frame ones. `extras` adds a world and a collision to the scene.
 pub fn plan_payload(
     kind: ChannelKind,
     flight_id: &str,
     plan: &Plan,
     start_ns: u64,
+    extras: &SceneExtras<'_>,
 ) -> Option<Vec<u8>> {
     let ts = stamp(start_ns);
-    let identity = json!({"position": {"x": 0.0, "y": 0.0, "z": 0.0},
-        "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}});
     let v = match kind {
         ChannelKind::PlannedPath => {
             let poses: Vec<Value> = path_points(plan)
@@ -460,21 +515,10 @@ pub fn plan_payload(
                 })
                 .collect();
             let points: Vec<Value> = path_points(plan).iter().map(|(p, _)| xyz(p)).collect();
-            let entity = |id: String, spheres: Vec<Value>, lines: Vec<Value>| {
-                json!({
-                    "timestamp": ts,
-                    "frame_id": WORLD_FRAME,
-                    "id": id,
-                    "lifetime": {"sec": 0, "nsec": 0},
-                    "frame_locked": false,
-                    "metadata": [{"key": "flight_id", "value": flight_id}],
-                    "arrows": [], "cubes": [], "spheres": spheres, "cylinders": [],
-                    "lines": lines, "triangles": [], "texts": [], "models": [],
-                })
-            };
+            let entity = Entity { ts: &ts, flight_id };
             let line = json!({
                 "type": 0,
-                "pose": identity,
+                "pose": identity_pose(),
                 "thickness": 0.01,
                 "scale_invariant": false,
                 "points": points,
@@ -482,17 +526,106 @@ pub fn plan_payload(
                 "colors": [],
                 "indices": [],
             });
-            json!({
-                "deletions": [],
-                "entities": [
-                    entity(format!("{}/waypoints", flight_id), spheres, vec![]),
-                    entity(format!("{}/path", flight_id), vec![], vec![line]),
-                ],
-            })
+            let mut entities = vec![
+                entity.make("waypoints", vec![], spheres, vec![]),
+                entity.make("path", vec![], vec![], vec![line]),
+            ];
+            if let Some(world) = extras.world {
+                let cubes = world
+                    .blocks
+                    .iter()
+                    .map(|b| cube(&b.aabb, b.color))
+                    .collect();
+                entities.push(entity.make("world", cubes, vec![], vec![wireframe(&world.bounds)]));
+            }
+            if let Some(c) = extras.collision {
+                let d = extras
+                    .collision_radius_m
+                    .filter(|r| r.is_finite() && *r > 0.0)
+                    .map_or(DEFAULT_COLLISION_MARK_M, |r| 2.0 * r);
+                let sphere = json!({
+                    "pose": {"position": xyz(&c.point), "orientation": quat(&[0.0, 0.0, 0.0, 1.0])},
+                    "size": {"x": d, "y": d, "z": d},
+                    "color": {"r": 1.0, "g": 0.1, "b": 0.1, "a": 0.8},
+                });
+                entities.push(entity.make("collision", vec![], vec![sphere], vec![]));
+            }
+            json!({"deletions": [], "entities": entities})
         }
         _ => return None,
     };
     Some(v.to_string().into_bytes())
+}
+
+fn identity_pose() -> Value {
+    json!({"position": {"x": 0.0, "y": 0.0, "z": 0.0},
+        "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}})
+}
+
+/// Builds the scene entities of one flight: `{flight_id}/{name}` in `world`, forever.
+struct Entity<'a> {
+    ts: &'a Value,
+    flight_id: &'a str,
+}
+
+impl Entity<'_> {
+    fn make(&self, name: &str, cubes: Vec<Value>, spheres: Vec<Value>, lines: Vec<Value>) -> Value {
+        json!({
+            "timestamp": self.ts,
+            "frame_id": WORLD_FRAME,
+            "id": format!("{}/{name}", self.flight_id),
+            "lifetime": {"sec": 0, "nsec": 0},
+            "frame_locked": false,
+            "metadata": [{"key": "flight_id", "value": self.flight_id}],
+            "arrows": [], "cubes": cubes, "spheres": spheres, "cylinders": [],
+            "lines": lines, "triangles": [], "texts": [], "models": [],
+        })
+    }
+}
+
+fn vec3(v: &crate::math::Vec3) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+/// A block as a `CubePrimitive`: centred, axis-aligned, its colour at [`BLOCK_ALPHA`].
+fn cube(b: &Aabb, color: Option<[f64; 3]>) -> Value {
+    let [r, g, bl] = color.unwrap_or(DEFAULT_BLOCK_RGB);
+    json!({
+        "pose": {"position": xyz(&vec3(&b.centre())), "orientation": quat(&[0.0, 0.0, 0.0, 1.0])},
+        "size": xyz(&vec3(&b.size())),
+        "color": {"r": r, "g": g, "b": bl, "a": BLOCK_ALPHA},
+    })
+}
+
+/// A box's 12 edges as a line list (24 points, two per edge).
+fn wireframe(b: &Aabb) -> Value {
+    let (lo, hi) = (vec3(&b.min), vec3(&b.max));
+    let corner = |i: usize| {
+        [
+            if i & 1 == 0 { lo[0] } else { hi[0] },
+            if i & 2 == 0 { lo[1] } else { hi[1] },
+            if i & 4 == 0 { lo[2] } else { hi[2] },
+        ]
+    };
+    // corners that differ in exactly one bit share an edge
+    let points: Vec<Value> = (0..8usize)
+        .flat_map(|i| {
+            [1usize, 2, 4]
+                .into_iter()
+                .filter(move |bit| i & bit == 0)
+                .flat_map(move |bit| [xyz(&corner(i)), xyz(&corner(i | bit))])
+        })
+        .collect();
+    json!({
+        "type": 2,
+        "pose": identity_pose(),
+        "thickness": 0.01,
+        "scale_invariant": false,
+        "points": points,
+        "color": {"r": 0.8, "g": 0.8, "b": 0.8, "a": 1.0},
+        "colors": [],
+        "indices": [],
+    })
 }
 
 /// Errors of MCAP export: the MCAP writer refused a record (the cause).
@@ -504,13 +637,33 @@ pub struct McapExportError(#[from] mcap::McapError);
 /// with their schemas, the planned path and scene once at the start, pose, transform and
 /// telemetry for every frame. `start_ns` is the flight's start (ns since the Unix epoch;
 /// 0 puts the recording on simulated time). `metadata` goes into a `quadflight`
-/// metadata record.
+/// metadata record. The scene holds the waypoints and path only; see [`to_mcap_with`]
+/// for a flight in a world.
 pub fn to_mcap(
     flight_id: &str,
     plan: &Plan,
     frames: &[Frame],
     start_ns: u64,
     metadata: &BTreeMap<String, String>,
+) -> Result<Vec<u8>, McapExportError> {
+    to_mcap_with(
+        flight_id,
+        plan,
+        frames,
+        start_ns,
+        metadata,
+        &SceneExtras::default(),
+    )
+}
+
+/// [`to_mcap`] with a world and a collision on the scene channel (see [`SceneExtras`]).
+pub fn to_mcap_with(
+    flight_id: &str,
+    plan: &Plan,
+    frames: &[Frame],
+    start_ns: u64,
+    metadata: &BTreeMap<String, String>,
+    extras: &SceneExtras<'_>,
 ) -> Result<Vec<u8>, McapExportError> {
     let opts = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
@@ -546,7 +699,7 @@ pub fn to_mcap(
         )
     };
     for (i, kind) in ChannelKind::ALL.iter().enumerate() {
-        if let Some(p) = plan_payload(*kind, flight_id, plan, start_ns) {
+        if let Some(p) = plan_payload(*kind, flight_id, plan, start_ns, extras) {
             put(&mut w, i, start_ns, &p)?;
         }
     }
@@ -644,7 +797,7 @@ mod tests {
         let p = plan();
         for kind in ChannelKind::ALL {
             let payload = frame_payload(kind, "id", &frame(1.0), 7)
-                .or_else(|| plan_payload(kind, "id", &p, 7))
+                .or_else(|| plan_payload(kind, "id", &p, 7, &SceneExtras::default()))
                 .expect("a payload for every channel");
             let v: Value = serde_json::from_slice(&payload).unwrap();
             check(&kind.schema(), &v, kind.suffix());
@@ -654,17 +807,26 @@ mod tests {
     #[test]
     fn planned_path_runs_from_first_to_last_waypoint_within_the_cap() {
         let p = plan();
-        let v: Value =
-            serde_json::from_slice(&plan_payload(ChannelKind::PlannedPath, "id", &p, 0).unwrap())
-                .unwrap();
+        let v: Value = serde_json::from_slice(
+            &plan_payload(
+                ChannelKind::PlannedPath,
+                "id",
+                &p,
+                0,
+                &SceneExtras::default(),
+            )
+            .unwrap(),
+        )
+        .unwrap();
         let poses = v["poses"].as_array().unwrap();
         assert!(poses.len() >= 2 && poses.len() <= MAX_PATH_POSES);
         let last = &poses[poses.len() - 1]["position"];
         assert!((last["x"].as_f64().unwrap() - 1.0).abs() < 1e-9);
         assert!((last["y"].as_f64().unwrap() - 1.0).abs() < 1e-9);
-        let scene: Value =
-            serde_json::from_slice(&plan_payload(ChannelKind::Scene, "id", &p, 0).unwrap())
-                .unwrap();
+        let scene: Value = serde_json::from_slice(
+            &plan_payload(ChannelKind::Scene, "id", &p, 0, &SceneExtras::default()).unwrap(),
+        )
+        .unwrap();
         assert_eq!(
             scene["entities"][0]["spheres"].as_array().unwrap().len(),
             p.waypoints.len()
@@ -703,5 +865,202 @@ mod tests {
         assert_eq!(counts["/flights/id/planned_path"], 1);
         assert_eq!(counts["/flights/id/scene"], 1);
         assert_eq!(last, 1_000 + 490_000_000);
+    }
+
+    fn world() -> World {
+        use crate::math::Vec3;
+        use crate::world::Block;
+        let aabb = |min: [f64; 3], max: [f64; 3]| Aabb {
+            min: Vec3::from(min),
+            max: Vec3::from(max),
+        };
+        World {
+            bounds: aabb([-1.0, -2.0, 0.0], [3.0, 4.0, 2.5]),
+            blocks: vec![
+                Block {
+                    aabb: aabb([0.5, 0.5, 0.0], [1.0, 1.5, 2.0]),
+                    color: Some([1.0, 0.0, 0.0]),
+                },
+                Block {
+                    aabb: aabb([-0.5, 2.0, 1.0], [0.5, 3.0, 1.2]),
+                    color: Some([0.0, 0.5, 1.0]),
+                },
+                Block {
+                    aabb: aabb([2.0, -1.0, 0.0], [2.5, -0.5, 0.5]),
+                    color: None,
+                },
+            ],
+        }
+    }
+
+    /// The one scene message of an MCAP.
+    fn mcap_scene(bytes: &[u8]) -> Value {
+        let mut scenes = Vec::new();
+        for m in mcap::MessageStream::new(bytes).unwrap() {
+            let m = m.unwrap();
+            if m.channel.topic.ends_with("/scene") {
+                assert_eq!(
+                    m.channel.schema.as_ref().unwrap().name,
+                    "foxglove.SceneUpdate"
+                );
+                scenes.push(serde_json::from_slice::<Value>(&m.data).unwrap());
+            }
+        }
+        assert_eq!(scenes.len(), 1, "one scene message");
+        scenes.pop().unwrap()
+    }
+
+    fn entity<'v>(scene: &'v Value, id: &str) -> &'v Value {
+        scene["entities"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|e| e["id"] == id)
+            .unwrap_or_else(|| panic!("no entity {id} in {scene}"))
+    }
+
+    fn assert_xyz(v: &Value, want: [f64; 3]) {
+        for (k, w) in ["x", "y", "z"].iter().zip(want) {
+            let got = v[k].as_f64().unwrap();
+            assert!((got - w).abs() < 1e-12, "{k}: {got} != {w} in {v}");
+        }
+    }
+
+    #[test]
+    fn mcap_of_a_flight_in_a_world_shows_its_blocks_as_cubes() {
+        let mut w = world();
+        w.blocks.pop();
+        let extras = SceneExtras::of_world(Some(&w));
+        let bytes =
+            to_mcap_with("id", &plan(), &[frame(0.0)], 0, &BTreeMap::new(), &extras).unwrap();
+        let scene = mcap_scene(&bytes);
+        // the waypoints and path keep their places
+        assert_eq!(scene["entities"][0]["id"], "id/waypoints");
+        assert_eq!(scene["entities"][1]["id"], "id/path");
+        let world = entity(&scene, "id/world");
+        assert_eq!(world["frame_id"], WORLD_FRAME);
+        let cubes = world["cubes"].as_array().unwrap();
+        assert_eq!(cubes.len(), 2);
+        assert_xyz(&cubes[0]["pose"]["position"], [0.75, 1.0, 1.0]);
+        assert_xyz(&cubes[0]["size"], [0.5, 1.0, 2.0]);
+        assert_eq!(
+            cubes[0]["color"],
+            json!({"r": 1.0, "g": 0.0, "b": 0.0, "a": BLOCK_ALPHA})
+        );
+        assert_xyz(&cubes[1]["pose"]["position"], [0.0, 2.5, 1.1]);
+        assert_xyz(&cubes[1]["size"], [1.0, 1.0, 0.2]);
+        assert_eq!(
+            cubes[1]["color"],
+            json!({"r": 0.0, "g": 0.5, "b": 1.0, "a": BLOCK_ALPHA})
+        );
+        assert_eq!(cubes[0]["pose"]["orientation"]["w"], 1.0);
+        // no collision, no marker
+        assert!(
+            !scene["entities"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|e| e["id"] == "id/collision")
+        );
+    }
+
+    #[test]
+    fn the_bounds_are_the_twelve_edges_of_their_box() {
+        let w = world();
+        let p = plan_payload(
+            ChannelKind::Scene,
+            "id",
+            &plan(),
+            0,
+            &SceneExtras::of_world(Some(&w)),
+        )
+        .unwrap();
+        let scene: Value = serde_json::from_slice(&p).unwrap();
+        let world = entity(&scene, "id/world");
+        // a block without a colour is grey
+        let [r, g, b] = DEFAULT_BLOCK_RGB;
+        assert_eq!(
+            world["cubes"][2]["color"],
+            json!({"r": r, "g": g, "b": b, "a": BLOCK_ALPHA})
+        );
+        let lines = world["lines"].as_array().unwrap();
+        assert_eq!(lines.len(), 1);
+        assert_eq!(lines[0]["type"], 2, "a line list");
+        let pts: Vec<[f64; 3]> = lines[0]["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| [0, 1, 2].map(|i| p[["x", "y", "z"][i]].as_f64().unwrap()))
+            .collect();
+        assert_eq!(pts.len(), 24);
+        let (lo, hi) = ([-1.0, -2.0, 0.0], [3.0, 4.0, 2.5]);
+        let mut edges = std::collections::BTreeSet::new();
+        for e in pts.chunks(2) {
+            for p in e {
+                for a in 0..3 {
+                    assert!(p[a] == lo[a] || p[a] == hi[a], "{p:?} is a corner");
+                }
+            }
+            let differ = (0..3).filter(|&a| e[0][a] != e[1][a]).count();
+            assert_eq!(differ, 1, "{e:?} runs along one axis");
+            let key = |p: &[f64; 3]| {
+                (0..3)
+                    .map(|a| usize::from(p[a] == hi[a]) << a)
+                    .sum::<usize>()
+            };
+            edges.insert((key(&e[0]).min(key(&e[1])), key(&e[0]).max(key(&e[1]))));
+        }
+        assert_eq!(edges.len(), 12, "every edge once");
+        // the scene still satisfies its schema with cubes in it
+        let v: Value = serde_json::from_slice(&p).unwrap();
+        let schema = ChannelKind::Scene.schema();
+        let cube_schema =
+            &schema["properties"]["entities"]["items"]["properties"]["cubes"]["items"];
+        for k in cube_schema["required"].as_array().unwrap() {
+            assert!(
+                v["entities"][2]["cubes"][0]
+                    .get(k.as_str().unwrap())
+                    .is_some()
+            );
+        }
+    }
+
+    #[test]
+    fn a_collision_is_a_red_sphere_the_size_of_the_vehicle() {
+        let doc: FlightDocument = from_json(
+            r#"{"waypoints": [[0,0,0.5],[1,0,0.5]],
+                "world": {"bounds": {"extents": [-1, 2, -1, 1, 0, 2]},
+                          "blocks": [{"extents": [0.4, 0.6, -0.5, 0.5, 0, 1], "color": [0, 1, 0]}]},
+                "vehicle": {"collision_radius_m": 0.15}}"#,
+        )
+        .expect("document");
+        let spec = doc.to_spec(&crate::flight::Caps::default()).expect("spec");
+        let collision = Collision {
+            time_s: 1.0,
+            point: [0.3, 0.0, 0.5],
+            block: Some(0),
+        };
+        let extras = SceneExtras {
+            collision: Some(&collision),
+            ..SceneExtras::of_flight(&spec, None)
+        };
+        let radius = spec.world.as_ref().expect("a world").collision_radius_m;
+        assert_eq!(radius, 0.15);
+        let bytes = to_mcap_with("id", &plan(), &[], 0, &BTreeMap::new(), &extras).unwrap();
+        let scene = mcap_scene(&bytes);
+        let cubes = entity(&scene, "id/world")["cubes"]
+            .as_array()
+            .unwrap()
+            .clone();
+        assert_eq!(cubes.len(), 1);
+        assert_xyz(&cubes[0]["pose"]["position"], [0.5, 0.0, 0.5]);
+        assert_xyz(&cubes[0]["size"], [0.2, 1.0, 1.0]);
+        let mark = &entity(&scene, "id/collision")["spheres"][0];
+        assert_xyz(&mark["pose"]["position"], [0.3, 0.0, 0.5]);
+        assert_xyz(&mark["size"], [2.0 * radius; 3]);
+        assert_eq!(mark["color"]["r"], 1.0);
+        // the plain export has neither
+        let plain = mcap_scene(&to_mcap("id", &plan(), &[], 0, &BTreeMap::new()).unwrap());
+        assert_eq!(plain["entities"].as_array().unwrap().len(), 2);
     }
 }

@@ -6,7 +6,8 @@
 //! five channels (see [`crate::flight::foxglove::ChannelKind`]); each that ends is
 //! unadvertised. Clients `subscribe` and `unsubscribe`; messages go out as binary
 //! message-data frames (opcode 0x01, subscription id u32 LE, timestamp u64 LE ns, JSON
-//! payload). The planned path and scene are sent once, when subscribed. A client that
+//! payload). The planned path and scene are sent once, when subscribed (the scene with
+//! the flight's world, when it flies in one). A client that
 //! does not offer the subprotocol is refused with 400 before the upgrade.
 //!
 //! A slow client never slows a simulation: each flight's frames reach the connection
@@ -16,7 +17,8 @@
 use super::AppState;
 use super::error::{ApiError, ApiResult, ErrorBody};
 use crate::flight::foxglove::{
-    ChannelKind, MESSAGE_ENCODING, SCHEMA_ENCODING, frame_ns, frame_payload, plan_payload,
+    ChannelKind, MESSAGE_ENCODING, SCHEMA_ENCODING, SceneExtras, frame_ns, frame_payload,
+    plan_payload,
 };
 use crate::jobs::{HubEvent, LiveEvent, LiveFlight, LiveFrame};
 use axum::extract::State;
@@ -402,10 +404,13 @@ impl Connection {
                 return Ok(());
             };
             let (id, plan, start) = (a.id.clone(), a.live.plan().clone(), a.live.started_ns());
-            let payload =
-                tokio::task::spawn_blocking(move || plan_payload(kind, &id, &plan, start))
-                    .await
-                    .map_err(ConnectionError::Payload)?;
+            let world = a.live.world().cloned();
+            let payload = tokio::task::spawn_blocking(move || {
+                let extras = SceneExtras::of_world(world.as_deref());
+                plan_payload(kind, &id, &plan, start, &extras)
+            })
+            .await
+            .map_err(ConnectionError::Payload)?;
             if let Some(p) = payload {
                 self.send(Message::Binary(message_data(sub, start, &p).into()))
                     .await?;
@@ -443,6 +448,65 @@ impl Connection {
             self.send(Message::Binary(m.into())).await?;
         }
         Ok(())
+    }
+}
+
+/// What the scene channel of a stored or running flight's MCAP shows besides its plan:
+/// the world it flies in and where it collided. Borrow it with [`McapScene::extras`].
+#[derive(Clone, Debug, Default)]
+pub struct McapScene {
+    /// The world (its blocks and bounds), when the flight flies in one.
+    pub world: Option<Arc<crate::world::World>>,
+    /// The report's collision, when the flight collided.
+    pub collision: Option<crate::flight::Collision>,
+    /// The vehicle's collision radius (m), for the collision marker.
+    pub collision_radius_m: f64,
+}
+
+impl McapScene {
+    /// The world and collision of a flight: the world from the live hub while the flight
+    /// is queued or running, else resolved from its request (`world`, `world_id`, or the
+    /// world of its `plan_id`); the collision from its report.
+    pub async fn of_record(state: &AppState, rec: &crate::store::FlightRecord) -> ApiResult<Self> {
+        let doc: crate::flight::FlightDocument = serde_json::from_value(rec.request.clone())
+            .map_err(|e| ApiError::internal("stored flight request unreadable", e))?;
+        let world = match state.service.pool().hub().get(&rec.id) {
+            Some(live) => live.world().cloned(),
+            None => {
+                let resolved = state.service.resolve_document(&doc).await?;
+                resolved
+                    .world
+                    .as_ref()
+                    .map(|w| w.to_world("world."))
+                    .transpose()
+                    .map_err(|e| ApiError::internal("stored flight world unreadable", e))?
+                    .map(Arc::new)
+            }
+        };
+        let collision = rec
+            .report
+            .as_ref()
+            .and_then(|r| r.get("collision"))
+            .and_then(|c| serde_json::from_value(c.clone()).ok());
+        let collision_radius_m = doc
+            .vehicle
+            .as_ref()
+            .and_then(|v| v.collision_radius_m)
+            .unwrap_or(crate::flight::DEFAULT_COLLISION_RADIUS_M);
+        Ok(McapScene {
+            world,
+            collision,
+            collision_radius_m,
+        })
+    }
+
+    /// The scene extras for [`crate::flight::foxglove::to_mcap_with`].
+    pub fn extras(&self) -> SceneExtras<'_> {
+        SceneExtras {
+            world: self.world.as_deref(),
+            collision: self.collision.as_ref(),
+            collision_radius_m: Some(self.collision_radius_m),
+        }
     }
 }
 

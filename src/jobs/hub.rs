@@ -5,6 +5,7 @@ use super::{Job, encode_telemetry};
 use crate::flight::Frame;
 use crate::planner::Plan;
 use crate::store::FlightStatus;
+use crate::world::World;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -65,6 +66,7 @@ pub struct LiveFlight {
     pub(super) tx: broadcast::Sender<LiveEvent>,
     pub(super) cancel: AtomicBool,
     plan: Arc<Plan>,
+    world: Option<Arc<World>>,
     started_ns: AtomicU64,
 }
 
@@ -86,7 +88,7 @@ pub struct Attachment {
 }
 
 impl LiveFlight {
-    pub(super) fn new(plan: Arc<Plan>) -> Self {
+    pub(super) fn new(plan: Arc<Plan>, world: Option<Arc<World>>) -> Self {
         let (tx, _) = broadcast::channel(LIVE_CHANNEL_CAPACITY);
         LiveFlight {
             frames: Mutex::new(LiveFrames {
@@ -96,6 +98,7 @@ impl LiveFlight {
             tx,
             cancel: AtomicBool::new(false),
             plan,
+            world,
             started_ns: AtomicU64::new(0),
         }
     }
@@ -103,6 +106,11 @@ impl LiveFlight {
     /// The flight's plan.
     pub fn plan(&self) -> &Arc<Plan> {
         &self.plan
+    }
+
+    /// The world it flies in, if any (shown on the Foxglove scene channel).
+    pub fn world(&self) -> Option<&Arc<World>> {
+        self.world.as_ref()
     }
 
     /// When it started flying (ns since the Unix epoch; 0 while queued).
@@ -214,7 +222,10 @@ impl LiveHub {
     pub(super) fn register(&self, job: &Job) -> Arc<LiveFlight> {
         self.map()
             .entry(job.id.clone())
-            .or_insert_with(|| Arc::new(LiveFlight::new(job.plan.clone())))
+            .or_insert_with(|| {
+                let world = job.spec.world.as_ref().map(|w| Arc::new(w.world.clone()));
+                Arc::new(LiveFlight::new(job.plan.clone(), world))
+            })
             .clone()
     }
 
@@ -278,7 +289,7 @@ mod tests {
 
     #[test]
     fn attach_sees_backlog_then_stream_without_gap() {
-        let live = LiveFlight::new(plan());
+        let live = LiveFlight::new(plan(), None);
         let f = |t: f64| Frame {
             t,
             ..Frame::default()
