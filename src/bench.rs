@@ -172,7 +172,10 @@ fn route_figure(refine: u32, reps: usize) -> (f64, usize, f64) {
     let mut length = 0.0;
     let secs = median_secs(reps, || {
         let p = plan_parts(&parts, &caps, &mut || false);
-        if let Ok(Some(r)) = p.as_ref().map(|p| p.world.as_ref().and_then(|w| w.route.as_ref())) {
+        if let Ok(Some(r)) = p
+            .as_ref()
+            .map(|p| p.world.as_ref().and_then(|w| w.route.as_ref()))
+        {
             length = r.shortened_length_m;
         }
         std::hint::black_box(&p);
@@ -395,7 +398,12 @@ pub fn render(r: &BenchReport) -> String {
     for r in &r.routes {
         s.push_str(&format!(
             " {:>14}  {:>9}  {:>6.0}  {:>10.1}  {:>6.1}  {:>9.2}\n",
-            r.resolution_m, r.voxels, r.voxels_vs_base, r.median_ms, r.time_vs_base, r.route_length_m
+            r.resolution_m,
+            r.voxels,
+            r.voxels_vs_base,
+            r.median_ms,
+            r.time_vs_base,
+            r.route_length_m
         ));
     }
     let w = &r.world_flight;

@@ -20,17 +20,16 @@ mod telemetry;
 pub use codec::{TelemetryDecodeError, decode_frames, encode_frames};
 pub use doc::{
     AlgorithmDoc, BlockDoc, BoundsDoc, Caps, ContinuityDoc, ControllerDoc,
-    DEFAULT_COLLISION_RADIUS_M, DEFAULT_MARGIN_M, DEFAULT_RESOLUTION_M, FlightDocument,
-    FlightSpec, FlightWorld, InitialStateDoc, LayoutDoc, NoiseDoc, PlanDocument, PlanInput,
-    PlanParts, PlannerDoc, ResolutionDoc, RouteDoc, SimDoc, SimSettings, SpecError,
-    SpecErrorKind, TimeAllocationDoc, VehicleDoc, WaypointRow, WorldBoundsDoc, WorldDocument,
-    WorldSpec, flight_document_from_text, from_json, parse_waypoint_text, waypoints_from_rows,
-    world_spec,
+    DEFAULT_COLLISION_RADIUS_M, DEFAULT_MARGIN_M, DEFAULT_RESOLUTION_M, FlightDocument, FlightSpec,
+    FlightWorld, InitialStateDoc, LayoutDoc, NoiseDoc, PlanDocument, PlanInput, PlanParts,
+    PlannerDoc, ResolutionDoc, RouteDoc, SimDoc, SimSettings, SpecError, SpecErrorKind,
+    TimeAllocationDoc, VehicleDoc, WaypointRow, WorldBoundsDoc, WorldDocument, WorldSpec,
+    flight_document_from_text, from_json, parse_waypoint_text, waypoints_from_rows, world_spec,
 };
 pub use json::duplicate_key;
 pub use report::{
-    COEFFICIENT_CONVENTION, Collision, Divergence, EnvelopeView, FeasibilityView, FlightReport, LossReason,
-    Outcome, PlanView, RemovedWaypoint,
+    COEFFICIENT_CONVENTION, Collision, Divergence, EnvelopeView, FeasibilityView, FlightReport,
+    LossReason, Outcome, PlanView, RemovedWaypoint,
 };
 pub use routing::{Planned, RouteView, UnsafeSegmentView, WorldPlanView, plan_parts};
 pub use runner::{fly, plan_flight, plan_waypoints, thrust_limit};

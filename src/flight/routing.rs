@@ -5,9 +5,7 @@
 //! Pure like the numerical core: the only outside input is `interrupt`, which the
 //! caller ties to a deadline.
 
-use super::doc::{
-    Caps, PlanInput, PlanParts, SpecError, SpecErrorKind, WorldSpec,
-};
+use super::doc::{Caps, PlanInput, PlanParts, SpecError, SpecErrorKind, WorldSpec};
 use super::runner::plan_waypoints;
 use crate::math::Vec3;
 use crate::planner::{Plan, PlannerOptions, Waypoint};
@@ -263,10 +261,7 @@ fn with_yaws(points: &[Vec3], route: &[Vec3], yaws: &[f64]) -> Vec<Waypoint> {
                 j += k;
                 yaw = yaws[j];
             }
-            Waypoint {
-                position: *p,
-                yaw,
-            }
+            Waypoint { position: *p, yaw }
         })
         .collect()
 }
@@ -299,21 +294,28 @@ fn search(
             0,
         )
     } else {
-        let grid =
-            OccupancyGrid::build(obstacles, world.resolution, world.margin, caps.max_voxels)
-                .map_err(|e| match e {
-                    GridError::TooManyVoxels { .. } => {
-                        SpecError::combination("route.resolution", e.to_string())
-                    }
-                    other => SpecError::new(format!("route.{}", other.field()), other.to_string()),
-                })?;
+        let grid = OccupancyGrid::build(obstacles, world.resolution, world.margin, caps.max_voxels)
+            .map_err(|e| match e {
+                GridError::TooManyVoxels { .. } => {
+                    SpecError::combination("route.resolution", e.to_string())
+                }
+                other => SpecError::new(format!("route.{}", other.field()), other.to_string()),
+            })?;
         let options = SearchOptions {
             algorithm: world.algorithm,
             max_expanded: caps.max_expanded,
         };
         let mut scratch = SearchScratch::new();
-        let route = find_route(&grid, obstacles, start, goal, &options, &mut scratch, interrupt)
-            .map_err(no_route)?;
+        let route = find_route(
+            &grid,
+            obstacles,
+            start,
+            goal,
+            &options,
+            &mut scratch,
+            interrupt,
+        )
+        .map_err(no_route)?;
         (route, grid.voxel_count())
     };
     let view = RouteView {

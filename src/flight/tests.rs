@@ -331,7 +331,10 @@ fn a_non_finite_divergence_reports_finite_numbers() {
         // null only where it means "none": no world, so no contact and no clearance
         for (k, x) in v.as_object().expect("object") {
             let by_design = ["collision", "min_clearance_m"].contains(&k.as_str());
-            assert!(by_design || !x.is_null(), "{vehicle}: {k} is not finite: {r:?}");
+            assert!(
+                by_design || !x.is_null(),
+                "{vehicle}: {k} is not finite: {r:?}"
+            );
         }
         assert!(r.distance_flown_m.is_finite() && r.average_speed_mps.is_finite());
         assert!(

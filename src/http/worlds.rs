@@ -71,7 +71,11 @@ pub struct WorldPageResource {
 #[into_params(parameter_in = Query)]
 pub struct CreateWorldQuery {
     /// A name for the world, 1–100 characters, no control characters.
-    #[param(min_length = 1, max_length = 100, pattern = r"^[^\u0000-\u001F\u007F-\u009F]+$")]
+    #[param(
+        min_length = 1,
+        max_length = 100,
+        pattern = r"^[^\u0000-\u001F\u007F-\u009F]+$"
+    )]
     pub name: Option<String>,
     /// The API token, for clients that cannot send an Authorization header.
     pub token: Option<String>,

@@ -5,8 +5,8 @@ use super::error::{ServiceError, ServiceResult};
 use super::{Service, new_id};
 use crate::flight::{Caps, PlanDocument, PlanView, Planned, SpecError, plan_parts};
 use crate::planner::{Continuity, Plan};
-use std::time::{Duration, Instant};
 use crate::store::PlanRecord;
+use std::time::{Duration, Instant};
 use time::OffsetDateTime;
 
 /// Documents of at most this many waypoints are planned (and a plan's response encoded)
@@ -26,10 +26,7 @@ fn plan_inline(doc: &PlanDocument) -> bool {
 
 /// Plan a document within the service's limits (on the calling thread). A route search
 /// stops at `caps.max_route_search_s` of wall-clock time.
-pub fn plan_document(
-    doc: &PlanDocument,
-    caps: &Caps,
-) -> Result<(Planned, Continuity), SpecError> {
+pub fn plan_document(doc: &PlanDocument, caps: &Caps) -> Result<(Planned, Continuity), SpecError> {
     let parts = doc.to_parts(caps)?;
     let continuity = parts.options.continuity;
     let deadline = Instant::now() + Duration::from_secs_f64(caps.max_route_search_s.max(0.0));

@@ -80,14 +80,16 @@ impl Service {
 
     /// The document of stored world `id`, named by `field` in the error when there is
     /// none.
-    pub(super) async fn world_document(&self, id: &str, field: &str) -> ServiceResult<WorldDocument> {
+    pub(super) async fn world_document(
+        &self,
+        id: &str,
+        field: &str,
+    ) -> ServiceResult<WorldDocument> {
         match self.world(id).await {
             Ok((_, doc)) => Ok(doc),
-            Err(ServiceError::NotFound { .. }) => Err(SpecError::not_found(
-                field,
-                format!("no world with id {id:?}"),
-            )
-            .into()),
+            Err(ServiceError::NotFound { .. }) => {
+                Err(SpecError::not_found(field, format!("no world with id {id:?}")).into())
+            }
             Err(e) => Err(e),
         }
     }
@@ -98,10 +100,11 @@ impl Service {
             return Ok(doc);
         };
         if doc.world.is_some() {
-            return Err(
-                SpecError::combination("world_id", "give either world or world_id, not both")
-                    .into(),
-            );
+            return Err(SpecError::combination(
+                "world_id",
+                "give either world or world_id, not both",
+            )
+            .into());
         }
         doc.world = Some(self.world_document(&id, "world_id").await?);
         Ok(doc)

@@ -313,7 +313,13 @@ impl VehicleDoc {
         let speed_max = check("rotor_speed_max", self.rotor_speed_max, 0.0, 1e5, true)?;
         let gravity = check("gravity", self.gravity, 0.0, 100.0, true)?;
         // used by flights in a world; checked wherever a vehicle is given
-        check("collision_radius_m", self.collision_radius_m, 0.0, 10.0, true)?;
+        check(
+            "collision_radius_m",
+            self.collision_radius_m,
+            0.0,
+            10.0,
+            true,
+        )?;
         let tau = check(
             "motor_time_constant_s",
             self.motor_time_constant_s,
@@ -680,15 +686,15 @@ impl WorldFields<'_> {
                 Some(spec),
             ));
         }
-        let point = |field: &str, own: Option<[f64; 3]>, world_own: Option<[f64; 3]>| {
-            match (own, world_own) {
-                (Some(p), _) => route_point(field, p),
-                (None, Some(p)) => route_point(&format!("world.{field}"), p),
-                (None, None) => Err(SpecError::new(
-                    field,
-                    format!("is required: give waypoints, or {field} (here or in the world)"),
-                )),
-            }
+        let point = |field: &str, own: Option<[f64; 3]>, world_own: Option<[f64; 3]>| match (
+            own, world_own,
+        ) {
+            (Some(p), _) => route_point(field, p),
+            (None, Some(p)) => route_point(&format!("world.{field}"), p),
+            (None, None) => Err(SpecError::new(
+                field,
+                format!("is required: give waypoints, or {field} (here or in the world)"),
+            )),
         };
         let start = point("start", self.start, world.start)?;
         let goal = point("goal", self.goal, world.goal)?;

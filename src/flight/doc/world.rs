@@ -275,10 +275,7 @@ impl WorldDocument {
 
 /// The world of a plan or flight document (given inline; a stored one has been put
 /// inline by the service) and its route options, validated.
-pub fn world_spec(
-    world: &WorldDocument,
-    route: Option<&RouteDoc>,
-) -> Result<WorldSpec, SpecError> {
+pub fn world_spec(world: &WorldDocument, route: Option<&RouteDoc>) -> Result<WorldSpec, SpecError> {
     let w = world.to_world("world.")?;
     let route = route.cloned().unwrap_or_default();
     let resolution = match (&route.resolution, &world.resolution) {
@@ -353,7 +350,10 @@ mod tests {
             margin: Some(0.0),
             ..RouteDoc::default()
         };
-        assert_eq!(world_spec(&doc, Some(&bad)).unwrap_err().field, "route.margin");
+        assert_eq!(
+            world_spec(&doc, Some(&bad)).unwrap_err().field,
+            "route.margin"
+        );
         let bad = RouteDoc {
             resolution: Some(ResolutionDoc::PerAxis([0.1, 0.0, 0.1])),
             ..RouteDoc::default()
