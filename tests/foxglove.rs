@@ -477,3 +477,66 @@ fn the_cli_mcap_of_a_flight_in_a_world_shows_the_world() {
         Some(24)
     );
 }
+
+/// The scene entities of an MCAP file's first scene message.
+fn scene_entities(bytes: &[u8], topic: &str) -> Vec<Value> {
+    let scene = mcap::MessageStream::new(bytes)
+        .expect("an MCAP file")
+        .map(|m| m.expect("message"))
+        .find(|m| m.channel.topic == topic)
+        .unwrap_or_else(|| panic!("a message on {topic}"));
+    let scene: Value = serde_json::from_slice(&scene.data).expect("JSON");
+    scene["entities"].as_array().expect("entities").clone()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_downloaded_mcap_of_a_stored_world_flight_shows_the_world_and_the_contact() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let s = serve(args(&dir.path().join("db"))).await;
+    let world = json!({
+        "bounds": {"extents": [-1, 4, -1, 2, 0, 3]},
+        "blocks": [{"extents": [1.5, 1.7, -1, 2, 0, 3], "color": [0.9, 0.2, 0.1]}]
+    });
+    let (code, stored) = s.post("/v1/worlds", &world).await;
+    assert_eq!(code, 201, "{stored}");
+    // straight through the wall
+    let id = s
+        .submit(&json!({
+            "world_id": stored["id"],
+            "waypoints": [[0, 0.5, 1], [3, 0.5, 1]],
+            "route": {"allow_unsafe": true}
+        }))
+        .await;
+    let flight = s
+        .wait_status(&id, &["completed"], Duration::from_secs(60))
+        .await;
+    assert_eq!(flight["report"]["outcome"], "collided", "{flight}");
+    let bytes = s
+        .client
+        .get(s.url(&format!("/v1/flights/{id}/telemetry?format=mcap")))
+        .send()
+        .await
+        .expect("request")
+        .bytes()
+        .await
+        .expect("body");
+    let entities = scene_entities(&bytes, &format!("/flights/{id}/scene"));
+    let world = entities
+        .iter()
+        .find(|e| e["id"] == format!("{id}/world"))
+        .expect("a world entity");
+    assert_eq!(world["cubes"].as_array().map(Vec::len), Some(1), "{world}");
+    assert!((world["cubes"][0]["color"]["r"].as_f64().expect("r") - 0.9).abs() < 1e-9);
+    let contact = entities
+        .iter()
+        .find(|e| e["id"] == format!("{id}/collision"))
+        .expect("a collision entity");
+    let x = contact["spheres"][0]["pose"]["position"]["x"]
+        .as_f64()
+        .expect("x");
+    let want = flight["report"]["collision"]["point"][0]
+        .as_f64()
+        .expect("x");
+    assert!((x - want).abs() < 1e-9, "{contact} vs {want}");
+    s.server.shutdown().await;
+}

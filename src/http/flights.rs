@@ -247,6 +247,7 @@ async fn mcap_response(
     frames: Vec<crate::flight::Frame>,
 ) -> ApiResult<Response> {
     let plan = state.service.plan_of(rec).await?;
+    let scene = super::foxglove::McapScene::of_record(state, rec).await?;
     let start_ns = rec
         .started_at
         .and_then(|t| u64::try_from(t.unix_timestamp_nanos()).ok())
@@ -265,7 +266,7 @@ async fn mcap_response(
     meta.insert("request".to_string(), rec.request.to_string());
     let id = rec.id.clone();
     let bytes = tokio::task::spawn_blocking(move || {
-        crate::flight::foxglove::to_mcap(&id, &plan, &frames, start_ns, &meta)
+        crate::flight::foxglove::to_mcap_with(&id, &plan, &frames, start_ns, &meta, &scene.extras())
     })
     .await
     .map_err(|e| ApiError::internal("rendering MCAP failed", e))?
