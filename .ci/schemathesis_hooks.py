@@ -22,6 +22,9 @@ import schemathesis
 RULES_NO_SCHEMA_CAN_STATE = {
     "invalid_combination",
     "not_found",
+    # in a world: no path keeps the margin, or the trajectory cannot be made to
+    "no_route",
+    "unsafe_trajectory",
     "unsupported_degree",
     "not_representable",
 }

@@ -175,6 +175,24 @@ schema_type!(
     Unit = number(0.0, 1.0, false).build()
 );
 schema_type!(
-    /// A route voxel size (m).
-    Resolution = number(super::world::MIN_RESOLUTION_M, super::world::MAX_RESOLUTION_M, false).build()
+    /// A route resolution: one voxel size (m), or `[dx, dy, dz]`.
+    ResolutionValue = Schema::OneOf(
+        OneOfBuilder::new()
+            .item(number(
+                super::world::MIN_RESOLUTION_M,
+                super::world::MAX_RESOLUTION_M,
+                false
+            ))
+            .item(
+                ArrayBuilder::new()
+                    .items(number(
+                        super::world::MIN_RESOLUTION_M,
+                        super::world::MAX_RESOLUTION_M,
+                        false
+                    ))
+                    .min_items(Some(3))
+                    .max_items(Some(3))
+            )
+            .build()
+    )
 );

@@ -662,6 +662,12 @@ impl WorldFields<'_> {
                     "route options need a world (world or world_id)",
                 ));
             }
+            if self.waypoints.is_empty() {
+                return Err(SpecError::combination(
+                    "waypoints",
+                    "is required, unless a world (world or world_id) gives start and goal",
+                ));
+            }
             return Ok((
                 PlanInput::Waypoints(waypoints_from_rows(self.waypoints, caps)?),
                 None,

@@ -50,15 +50,14 @@ pub struct BlockDoc {
     pub color: Option<[f64; 3]>,
 }
 
-/// A route resolution: one voxel size for every axis, or `[dx, dy, dz]` (m).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
+/// A route resolution: one voxel size for every axis, or `[dx, dy, dz]` (m). Its
+/// schema is `schema::ResolutionValue`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum ResolutionDoc {
     /// The same size on every axis (m), 0.005–100.
-    #[schema(value_type = schema::Resolution)]
     Uniform(f64),
     /// `[dx, dy, dz]` (m), each 0.005–100.
-    #[schema(value_type = [schema::Resolution; 3])]
     PerAxis([f64; 3]),
 }
 
@@ -107,6 +106,7 @@ pub struct WorldDocument {
     pub goal: Option<[f64; 3]>,
     /// The route's voxel size unless `route.resolution` gives one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<schema::ResolutionValue>)]
     pub resolution: Option<ResolutionDoc>,
     /// The route's clearance unless `route.margin` gives one (m).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -131,6 +131,7 @@ pub enum AlgorithmDoc {
 pub struct RouteDoc {
     /// Voxel size (m): default the world's `resolution`, else 0.1.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<schema::ResolutionValue>)]
     pub resolution: Option<ResolutionDoc>,
     /// Clearance every point of the trajectory keeps from every block and from the
     /// bounds (m): default the world's `margin`, else 0.25.
