@@ -187,9 +187,18 @@ async fn a_stored_world_is_flown_by_id_and_kept_while_in_use() {
     assert_eq!(r.status(), 204);
     let (code, _) = s.get(&format!("/v1/worlds/{id}")).await;
     assert_eq!(code, 404);
-    // the finished flight keeps its world id
+    // the finished flight keeps its world id, and a copy of the world: its plan and
+    // telemetry export outlive the world
     let (_, rec) = s.get(&format!("/v1/flights/{fid}")).await;
     assert_eq!(rec["request"]["world_id"], id.as_str(), "{rec}");
+    assert_eq!(extents(&rec["request"]["world"]), extents(&maze));
+    let r = s
+        .client
+        .get(s.url(&format!("/v1/flights/{fid}/telemetry?format=mcap")))
+        .send()
+        .await
+        .expect("mcap");
+    assert_eq!(r.status(), 200, "{:?}", r.text().await);
     let (code, err) = s.post("/v1/flights", &json!({"world_id": id})).await;
     assert_eq!(code, 422, "{err}");
     assert_eq!(err["error"]["code"], "not_found");

@@ -49,17 +49,15 @@ fn sha256_hex(bytes: &[u8]) -> String {
 
 impl Service {
     /// Resolve `plan_id` into the stored plan's waypoints, planner options and world,
-    /// and `world_id` into the stored world.
+    /// and `world_id` into the stored world (unless the document already carries it
+    /// inline, as a stored flight's request does).
     pub async fn resolve_document(&self, doc: &FlightDocument) -> ServiceResult<FlightDocument> {
         let mut resolved = self.resolve_plan_id(doc).await?;
-        if let Some(id) = resolved.world_id.take() {
-            if resolved.world.is_some() {
-                return Err(SpecError::combination(
-                    "world_id",
-                    "give either world or world_id, not both",
-                )
-                .into());
-            }
+        // a stored flight's request carries its world inline beside the id (see
+        // `submit_flight`), so that it replays after the world is deleted
+        if let Some(id) = resolved.world_id.take()
+            && resolved.world.is_none()
+        {
             resolved.world = Some(self.world_document(&id, "world_id").await?);
         }
         Ok(resolved)
@@ -125,6 +123,15 @@ impl Service {
 
     /// Validate and plan a flight document into a job for flight `id`.
     pub async fn prepare_job(&self, id: String, doc: &FlightDocument) -> ServiceResult<Job> {
+        Ok(self.prepare(id, doc).await?.0)
+    }
+
+    /// [`Service::prepare_job`], and the document as resolved.
+    async fn prepare(
+        &self,
+        id: String,
+        doc: &FlightDocument,
+    ) -> ServiceResult<(Job, FlightDocument)> {
         let resolved = self.resolve_document(doc).await?;
         let spec = resolved.to_spec(&self.caps)?;
         let wanted = spec.sim.settle_time_s;
@@ -142,11 +149,12 @@ impl Service {
             )
             .into());
         }
-        Ok(Job {
+        let job = Job {
             id,
             spec,
             plan: Arc::new(plan),
-        })
+        };
+        Ok((job, resolved))
     }
 
     /// Submit a flight: validate and plan it, take a queue place, store it as `queued`
@@ -175,8 +183,31 @@ impl Service {
                 .replayed(hash, &existing.body_sha256_hex, &existing.target_id, None)
                 .await;
         }
+        if doc.world.is_some() && doc.world_id.is_some() {
+            return Err(SpecError::combination(
+                "world_id",
+                "give either world or world_id, not both",
+            )
+            .into());
+        }
         let id = new_id();
-        let job = self.prepare_job(id.clone(), doc).await?;
+        let (job, resolved) = self.prepare(id.clone(), doc).await?;
+        // the stored request keeps a stored world's document beside its id: the flight's
+        // plan, telemetry export and replay must outlive the world
+        let request = match (&doc.world_id, &resolved.world) {
+            (Some(_), Some(world)) => {
+                let mut stored = request;
+                if let Some(obj) = stored.as_object_mut() {
+                    obj.insert(
+                        "world".to_string(),
+                        serde_json::to_value(world)
+                            .map_err(|e| ServiceError::internal("encoding", e))?,
+                    );
+                }
+                stored
+            }
+            _ => request,
+        };
         let reservation = self
             .pool
             .try_reserve()
