@@ -11,15 +11,13 @@
 //! of triple, double and single diagonal moves, which is the Lovász extension of the
 //! move cost and so a lower bound on any path), minus a constant so that it never
 //! exceeds the link cost of a goal connector. It is consistent, so every node is
-//! expanded at most once and the first goal popped is optimal. Ties on `f` go to the
-//! larger `g` (deeper first), which cuts expansions on the many equal-cost paths of a
-//! grid.
+//! expanded at most once and the first goal popped is optimal. The open list is a radix
+//! heap on `f`; ties on `f` go to the newest node (deeper first), which cuts expansions
+//! on the many equal-cost paths of a grid.
 //!
 //! State lives in flat arrays indexed by voxel, tagged with a generation number so a
 //! [`SearchScratch`] is reused across searches without clearing.
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 
 use super::grid::{OccupancyGrid, Voxel};
 use super::index::{Obstacle, Obstacles};
@@ -164,7 +162,7 @@ pub struct SearchScratch {
     /// `generation << 6 | closed << 5 | direction` (26 = linked to the start).
     tag: Vec<u32>,
     generation: u32,
-    heap: BinaryHeap<Entry>,
+    heap: RadixHeap,
 }
 
 const CLOSED: u32 = 1 << 5;
@@ -196,32 +194,66 @@ impl SearchScratch {
     }
 }
 
-#[derive(Clone, Copy, Debug)]
-struct Entry {
-    f: f64,
-    g: f64,
-    node: u32,
+/// The open list: a radix heap on the bits of `f` (non-negative doubles order as their
+/// bit patterns). With a consistent heuristic the popped keys never decrease, which is
+/// all a radix heap needs; a push is O(1) and a pop amortised O(1) per bit of key, and
+/// its entries are 12 bytes instead of a binary heap's 24 with `O(log n)` sifting.
+/// Entries of equal key leave last in, first out: the newest, deepest node first, the
+/// tie-break that cuts expansions on a grid's many equal-cost paths.
+#[derive(Debug, Default)]
+struct RadixHeap {
+    /// `buckets[i]` holds the keys whose highest bit differing from `last` is bit `i − 1`
+    /// (`buckets[0]`: keys equal to `last`).
+    buckets: Vec<Vec<(u64, u32)>>,
+    last: u64,
+    len: usize,
 }
 
-impl PartialEq for Entry {
-    fn eq(&self, other: &Self) -> bool {
-        self.cmp(other) == Ordering::Equal
+impl RadixHeap {
+    fn clear(&mut self) {
+        if self.buckets.is_empty() {
+            self.buckets = (0..65).map(|_| Vec::new()).collect();
+        }
+        for b in &mut self.buckets {
+            b.clear();
+        }
+        self.last = 0;
+        self.len = 0;
     }
-}
-impl Eq for Entry {}
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
+
+    #[inline(always)]
+    fn bucket(&self, key: u64) -> usize {
+        (64 - (key ^ self.last).leading_zeros()) as usize
     }
-}
-impl Ord for Entry {
-    /// Max-heap order: smaller `f` first, then larger `g`, then smaller node.
-    fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .f
-            .total_cmp(&self.f)
-            .then(self.g.total_cmp(&other.g))
-            .then(other.node.cmp(&self.node))
+
+    /// Adds `node` at `f`; a key rounding left below the last popped one is raised to it.
+    #[inline(always)]
+    fn push(&mut self, f: f64, node: u32) {
+        let key = f.max(0.0).to_bits().max(self.last);
+        let b = self.bucket(key);
+        self.buckets[b].push((key, node));
+        self.len += 1;
+    }
+
+    fn pop(&mut self) -> Option<(f64, u32)> {
+        if self.len == 0 {
+            return None;
+        }
+        if self.buckets[0].is_empty() {
+            let i = (1..self.buckets.len()).find(|&i| !self.buckets[i].is_empty())?;
+            let mut moved = std::mem::take(&mut self.buckets[i]);
+            self.last = moved.iter().map(|e| e.0).min()?;
+            // every key of bucket i now differs from `last` below bit i − 1
+            for &e in &moved {
+                let b = self.bucket(e.0);
+                self.buckets[b].push(e);
+            }
+            moved.clear();
+            self.buckets[i] = moved;
+        }
+        let (key, node) = self.buckets[0].pop()?;
+        self.len -= 1;
+        Some((f64::from_bits(key), node))
     }
 }
 
@@ -404,17 +436,13 @@ pub fn shortest_path(
         if !seen || link < g[idx] {
             g[idx] = link;
             tag[idx] = generation | FROM_START;
-            heap.push(Entry {
-                f: link + h(rel(u)),
-                g: link,
-                node: idx as u32,
-            });
+            heap.push(link + h(rel(u)), idx as u32);
         }
     }
     let mut best_goal = (f64::INFINITY, usize::MAX);
     let mut expanded = 0usize;
-    while let Some(e) = heap.pop() {
-        if e.node == GOAL {
+    while let Some((_, node)) = heap.pop() {
+        if node == GOAL {
             let points = trace(grid, &moves, tag, best_goal.1, start, goal);
             return Ok(VoxelPath {
                 points,
@@ -422,9 +450,10 @@ pub fn shortest_path(
                 expanded,
             });
         }
-        let v = e.node as usize;
+        let v = node as usize;
         let t = tag[v];
-        if t & CLOSED != 0 || e.g > g[v] {
+        // a node's first pop has its smallest g (its h is fixed): later ones are stale
+        if t & CLOSED != 0 {
             continue;
         }
         tag[v] = t | CLOSED;
@@ -437,17 +466,13 @@ pub fn shortest_path(
         if expanded.is_multiple_of(POLL_EVERY) && interrupt() {
             return Err(RouteError::Interrupted { expanded });
         }
-        let gv = e.g;
+        let gv = g[v];
         let d = rel(grid.voxel_at(v));
         if let Some(slot) = link_slot(d) {
             let total = gv + goal_link[slot];
             if total < best_goal.0 {
                 best_goal = (total, v);
-                heap.push(Entry {
-                    f: total,
-                    g: total,
-                    node: GOAL,
-                });
+                heap.push(total, GOAL);
             }
         }
         for m in 0..26 {
@@ -463,11 +488,7 @@ pub fn shortest_path(
             g[n] = ng;
             tag[n] = generation | m as u32;
             let dm = moves.delta[m];
-            heap.push(Entry {
-                f: ng + h([d[0] + dm[0], d[1] + dm[1], d[2] + dm[2]]),
-                g: ng,
-                node: n as u32,
-            });
+            heap.push(ng + h([d[0] + dm[0], d[1] + dm[1], d[2] + dm[2]]), n as u32);
         }
     }
     Err(RouteError::Unreachable { expanded })
