@@ -75,4 +75,5 @@ pub mod planner;
 pub mod service;
 pub mod sim;
 pub mod store;
+pub mod study;
 pub mod world;

@@ -1,4 +1,4 @@
-//! The `quadflight` command: `serve`, `plan`, `fly`, `bench`, `openapi`, `healthcheck`.
+//! The `quadflight` command: `serve`, `plan`, `fly`, `study`, `bench`, `openapi`, `healthcheck`.
 
 use clap::{Parser, Subcommand, ValueEnum};
 use quadflight::flight::{
@@ -59,6 +59,24 @@ enum Command {
         #[arg(long, value_enum, default_value_t = Format::Json)]
         format: Format,
     },
+    /// Run a study (a campaign of flights from one base document) on every core: one row
+    /// per run, in run order, as CSV or JSON lines; progress on standard error.
+    Study {
+        /// Study document (JSON); `-` reads standard input.
+        file: PathBuf,
+        /// Write the rows here instead of standard output.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Row format.
+        #[arg(long, value_enum, default_value_t = RowFormat::Csv)]
+        format: RowFormat,
+        /// Also write the front (the non-dominated completed runs) as JSON here.
+        #[arg(long)]
+        front: Option<PathBuf>,
+        /// Threads to fly on (default: every core).
+        #[arg(long)]
+        threads: Option<std::num::NonZeroUsize>,
+    },
     /// Time the standard workloads on this machine.
     Bench {
         /// Print JSON instead of a table.
@@ -88,6 +106,14 @@ enum ExportArg {
     Crazyflie,
     /// The Crazyswarm CSV.
     CrazyswarmCsv,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum RowFormat {
+    /// One row per run: index, parameters, outcome, the report's metrics.
+    Csv,
+    /// One JSON object per line: `{index, parameters, outcome, report}`.
+    Jsonl,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -352,6 +378,19 @@ fn run(cli: Cli) -> Result<(), Failure> {
             }
             Ok(())
         }
+        Command::Study {
+            file,
+            out: out_file,
+            format,
+            front,
+            threads,
+        } => run_study(
+            &file,
+            out_file.as_deref(),
+            format,
+            front.as_deref(),
+            threads,
+        ),
         Command::Openapi => out(&format!("{}\n", quadflight::http::openapi_json())),
         Command::Healthcheck { url } => quadflight::app::healthcheck(&url)
             .map_err(|e| Failure::Other(format!("unhealthy: {e:#}"))),
@@ -375,4 +414,191 @@ fn main() -> ExitCode {
             ExitCode::from(1)
         }
     }
+}
+
+/// One run of a study, flown as the service would: planned with its validation, flown
+/// with telemetry discarded.
+fn fly_run(study: &quadflight::study::Study, i: usize) -> quadflight::study::RunRow {
+    let caps = Caps::default();
+    let row = |parameters: Vec<(String, serde_json::Value)>, outcome: String, report, error| {
+        quadflight::study::RunRow {
+            index: i,
+            parameters: parameters.into_iter().collect(),
+            outcome,
+            report,
+            error,
+        }
+    };
+    let (parameters, doc) = match study.run(i, &caps) {
+        Ok(r) => r,
+        Err(e) => return row(Vec::new(), "error".into(), None, Some(e.to_string())),
+    };
+    let flown = doc.to_spec(&caps).and_then(|spec| {
+        let planned = quadflight::service::plan_document(&doc.plan_document(), &caps)?;
+        flight::fly(&spec, &planned.0.plan, &mut flight::Discard)
+    });
+    match flown {
+        Ok(report) => row(
+            parameters,
+            report.outcome.as_str().to_string(),
+            Some(report),
+            None,
+        ),
+        Err(e) => row(parameters, "error".into(), None, Some(e.to_string())),
+    }
+}
+
+fn csv_field(text: &str) -> String {
+    if text.contains([',', '"', '\n']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text.to_string()
+    }
+}
+
+fn run_study(
+    file: &Path,
+    out_file: Option<&Path>,
+    format: RowFormat,
+    front_file: Option<&Path>,
+    threads: Option<std::num::NonZeroUsize>,
+) -> Result<(), Failure> {
+    use quadflight::study::{Aggregate, Front, REPORT_METRICS, Study, StudyDocument};
+    use std::io::Write;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let text = read_checked(file)?;
+    let doc: StudyDocument = flight::from_json(&text)?;
+    let study = Study::new(&doc, &Caps::default(), quadflight::study::DEFAULT_MAX_RUNS)
+        .map_err(|e| Failure::Input(SpecError::new(e.field, e.message)))?;
+    let runs = study.runs();
+    let paths = study.paths();
+    let threads = threads.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        |n| n.get(),
+    );
+    let mut sink: Box<dyn Write> = match out_file {
+        Some(p) => Box::new(std::io::BufWriter::new(std::fs::File::create(p).map_err(
+            |e| Failure::Other(format!("cannot write {}: {e}", p.display())),
+        )?)),
+        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
+    };
+    let write_err = |e: std::io::Error| {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            Failure::ClosedPipe
+        } else {
+            Failure::Other(format!("cannot write the rows: {e}"))
+        }
+    };
+    if let RowFormat::Csv = format {
+        let header: Vec<String> = std::iter::once("index".to_string())
+            .chain(paths.iter().cloned())
+            .chain(std::iter::once("outcome".to_string()))
+            .chain(REPORT_METRICS.iter().map(|m| m.to_string()))
+            .map(|h| csv_field(&h))
+            .collect();
+        writeln!(sink, "{}", header.join(",")).map_err(write_err)?;
+    }
+    let next = AtomicUsize::new(0);
+    let (tx, rx) = std::sync::mpsc::channel();
+    let t0 = std::time::Instant::now();
+    let mut rows = Vec::with_capacity(runs);
+    std::thread::scope(|scope| -> Result<(), Failure> {
+        for _ in 0..threads.min(runs.max(1)) {
+            let tx = tx.clone();
+            let (next, study) = (&next, &study);
+            scope.spawn(move || {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= runs || tx.send(fly_run(study, i)).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        // rows leave in run order, whatever order the threads finish them in
+        let mut pending = std::collections::BTreeMap::new();
+        let mut written = 0usize;
+        let mut shown = std::time::Instant::now();
+        for row in rx {
+            pending.insert(row.index, row);
+            while let Some(row) = pending.remove(&written) {
+                let line = match format {
+                    RowFormat::Jsonl => to_json_line(&row)?,
+                    RowFormat::Csv => {
+                        let report = serde_json::to_value(&row.report).unwrap_or_default();
+                        let cells: Vec<String> = std::iter::once(row.index.to_string())
+                            .chain(paths.iter().map(|p| {
+                                row.parameters.get(p).map_or(String::new(), |v| match v {
+                                    serde_json::Value::String(s) => s.clone(),
+                                    other => other.to_string(),
+                                })
+                            }))
+                            .chain(std::iter::once(row.outcome.clone()))
+                            .chain(REPORT_METRICS.iter().map(|m| {
+                                report
+                                    .get(m)
+                                    .filter(|v| !v.is_null())
+                                    .map_or(String::new(), ToString::to_string)
+                            }))
+                            .map(|c| csv_field(&c))
+                            .collect();
+                        cells.join(",")
+                    }
+                };
+                writeln!(sink, "{line}").map_err(write_err)?;
+                rows.push(row);
+                written += 1;
+            }
+            if shown.elapsed().as_secs_f64() > 0.5 || written == runs {
+                shown = std::time::Instant::now();
+                let rate = written as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+                let eta = (runs - written) as f64 / rate.max(1e-9);
+                eprint!("\r{written}/{runs} runs, {rate:.0} runs/s, ETA {eta:.0} s   ");
+            }
+        }
+        Ok(())
+    })?;
+    eprintln!();
+    sink.flush().map_err(write_err)?;
+    let seed_path = doc
+        .parameters
+        .iter()
+        .find(|p| p.seeds.is_some())
+        .map(|p| p.path.as_str());
+    let front = Front::of(&rows, &study.objectives, |i| study.point_of(i), seed_path);
+    let aggregate = Aggregate::of(&rows, &study.objectives);
+    let secs = t0.elapsed().as_secs_f64();
+    eprintln!(
+        "{runs} runs in {secs:.1} s ({:.0} runs/s on {threads} threads); outcomes {:?}",
+        runs as f64 / secs.max(1e-9),
+        aggregate.outcomes
+    );
+    for o in &aggregate.objectives {
+        eprintln!(
+            "{}: min {:.4}, median {:.4}, p95 {:.4}, max {:.4} over {} completed runs",
+            o.name, o.min, o.median, o.p95, o.max, o.count
+        );
+    }
+    eprintln!("front: {} points", front.items.len());
+    for p in &front.items {
+        eprintln!(
+            "  run {}: {:?} -> {:?}",
+            p.index, p.parameters, p.objectives
+        );
+    }
+    if let Some(path) = front_file {
+        let body = serde_json::to_vec_pretty(&serde_json::json!({
+            "items": front.items,
+            "aggregate": aggregate,
+        }))
+        .map_err(|e| Failure::Other(format!("cannot encode the front: {e}")))?;
+        std::fs::write(path, body)
+            .map_err(|e| Failure::Other(format!("cannot write {}: {e}", path.display())))?;
+    }
+    Ok(())
+}
+
+fn to_json_line<T: serde::Serialize>(v: &T) -> Result<String, Failure> {
+    serde_json::to_string(v).map_err(|e| Failure::Other(format!("cannot encode JSON: {e}")))
 }

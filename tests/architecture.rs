@@ -14,6 +14,9 @@ fn allowed(module: &str) -> Option<&'static [&'static str]> {
         "sim" | "control" | "planner" => &["math", "model"],
         "world" => &["math", "model", "planner"],
         "flight" => CORE,
+        "study" => &[
+            "math", "model", "sim", "control", "planner", "world", "flight",
+        ],
         "store" => &[],
         "jobs" => &[
             "math", "model", "sim", "control", "planner", "world", "flight", "store",
@@ -23,10 +26,11 @@ fn allowed(module: &str) -> Option<&'static [&'static str]> {
         ],
         "service" => &[
             "math", "model", "sim", "control", "planner", "world", "flight", "store", "jobs",
+            "study",
         ],
         "http" => &[
             "math", "model", "sim", "control", "planner", "world", "flight", "store", "jobs",
-            "service",
+            "study", "service",
         ],
         "config" | "app" => return None,
         _ => return Some(&[]),

@@ -1,0 +1,548 @@
+//! Expanding a study document into runs: factors, designs, and every run's document.
+
+use super::front::Objective;
+use super::path::set_path;
+use super::{DesignDoc, DistributionDoc, ParameterDoc, StudyDocument};
+use crate::flight::{Caps, FlightDocument, SpecError};
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::{Rng, SeedableRng};
+use serde_json::Value;
+
+/// What is wrong with a study document, naming the field (`parameters[1].range`) and,
+/// for a run that would be refused, the run.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct StudyError {
+    /// JSON path of the offending field of the study document.
+    pub field: String,
+    /// What is wrong.
+    pub message: String,
+    /// The run whose document is refused, if it is one run's.
+    pub run: Option<usize>,
+}
+
+impl StudyError {
+    fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
+        StudyError {
+            field: field.into(),
+            message: message.into(),
+            run: None,
+        }
+    }
+}
+
+/// How one parameter varies.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Factor {
+    /// One of these values (`values`, or `range` with `steps`).
+    Values(Vec<Value>),
+    /// Drawn from a distribution.
+    Draw(DistributionDoc),
+}
+
+/// A design over the factors.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Design {
+    /// Every combination; the last parameter varies fastest.
+    Grid,
+    /// Independent draws.
+    Random,
+    /// A Latin hypercube: per factor, a permutation of the strata.
+    LatinHypercube(Vec<Vec<u32>>),
+}
+
+/// A study, expanded: run `i`'s parameters and document are [`Study::run`]`(i)`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Study {
+    base: Value,
+    /// `(path, factor)` for every varied parameter, in the document's order.
+    factors: Vec<(String, Factor)>,
+    /// The Monte Carlo seed parameter: its path and count.
+    seeds: Option<(String, u32)>,
+    design: Design,
+    points: usize,
+    seed: u64,
+    /// The objectives.
+    pub objectives: Vec<Objective>,
+}
+
+fn number_of(v: &Value) -> Option<f64> {
+    v.as_f64().filter(|x| x.is_finite())
+}
+
+/// `x` to 12 significant digits: `0.2 + 1.4 × 2/7` is 0.6 in a row, not
+/// 0.6000000000000001.
+fn tidy(x: f64) -> f64 {
+    format!("{x:.11e}").parse().unwrap_or(x)
+}
+
+/// `steps` points from `lo` to `hi`, numbers or arrays of numbers of one length.
+fn linspace(field: &str, lo: &Value, hi: &Value, steps: u32) -> Result<Vec<Value>, StudyError> {
+    let at = |t: f64| -> Result<Value, StudyError> {
+        match (lo, hi) {
+            (Value::Array(a), Value::Array(b)) if a.len() == b.len() => a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| match (number_of(x), number_of(y)) {
+                    (Some(x), Some(y)) => Ok(Value::from(tidy(x + (y - x) * t))),
+                    _ => Err(StudyError::new(field, "must hold numbers")),
+                })
+                .collect::<Result<Vec<_>, _>>()
+                .map(Value::Array),
+            _ => match (number_of(lo), number_of(hi)) {
+                (Some(x), Some(y)) => Ok(Value::from(tidy(x + (y - x) * t))),
+                _ => Err(StudyError::new(
+                    field,
+                    "must be [low, high]: two numbers, or two arrays of numbers of one length",
+                )),
+            },
+        }
+    };
+    (0..steps)
+        .map(|k| at(f64::from(k) / f64::from(steps - 1)))
+        .collect()
+}
+
+/// The standard normal distribution function, from the complementary error function
+/// (rational Chebyshev approximation, relative error below 1.2e-7).
+fn normal_cdf(x: f64) -> f64 {
+    let z = (x / std::f64::consts::SQRT_2).abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let poly = -z * z - 1.265_512_23
+        + t * (1.000_023_68
+            + t * (0.374_091_96
+                + t * (0.096_784_18
+                    + t * (-0.186_288_06
+                        + t * (0.278_868_07
+                            + t * (-1.135_203_98
+                                + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
+    let erfc = t * poly.exp();
+    if x >= 0.0 {
+        1.0 - 0.5 * erfc
+    } else {
+        0.5 * erfc
+    }
+}
+
+/// The value of a distribution at quantile `q ∈ [0, 1)`.
+fn quantile(d: &DistributionDoc, q: f64) -> f64 {
+    match *d {
+        DistributionDoc::Uniform { low, high } => low + (high - low) * q,
+        DistributionDoc::Normal {
+            mean,
+            std,
+            low,
+            high,
+        } => {
+            // the normal cut to [low, high]: invert its distribution function by bisection
+            let (a, b) = (
+                normal_cdf((low - mean) / std),
+                normal_cdf((high - mean) / std),
+            );
+            let target = a + (b - a) * q;
+            let (mut lo, mut hi) = (low, high);
+            for _ in 0..100 {
+                let mid = 0.5 * (lo + hi);
+                if normal_cdf((mid - mean) / std) < target {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            0.5 * (lo + hi)
+        }
+    }
+}
+
+/// A uniform number in `[0, 1)` for draw `k` of point `p` of a study seeded `seed`.
+fn unit(seed: u64, p: usize, k: usize) -> f64 {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(((p as u64) << 16) | k as u64);
+    (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// The parameter's factor, or `None` for a seed parameter.
+fn factor_of(i: usize, p: &ParameterDoc, design: DesignDoc) -> Result<Option<Factor>, StudyError> {
+    let field = |f: &str| format!("parameters[{i}].{f}");
+    let given = [
+        p.values.is_some(),
+        p.range.is_some(),
+        p.distribution.is_some(),
+        p.seeds.is_some(),
+    ];
+    if given.iter().filter(|g| **g).count() != 1 {
+        return Err(StudyError::new(
+            format!("parameters[{i}]"),
+            "give exactly one of values, range (with steps), distribution or seeds",
+        ));
+    }
+    if p.seeds.is_some() {
+        return Ok(None);
+    }
+    if let Some(values) = &p.values {
+        if values.is_empty() {
+            return Err(StudyError::new(
+                field("values"),
+                "must hold at least one value",
+            ));
+        }
+        return Ok(Some(Factor::Values(values.clone())));
+    }
+    if let Some([lo, hi]) = &p.range {
+        let steps = p.steps.ok_or_else(|| {
+            StudyError::new(field("steps"), "is required with range (at least 2)")
+        })?;
+        if steps < 2 {
+            return Err(StudyError::new(field("steps"), "must be at least 2"));
+        }
+        return Ok(Some(Factor::Values(linspace(
+            &field("range"),
+            lo,
+            hi,
+            steps,
+        )?)));
+    }
+    let d = p.distribution.clone().unwrap_or(DistributionDoc::Uniform {
+        low: 0.0,
+        high: 1.0,
+    });
+    if design == DesignDoc::Grid {
+        return Err(StudyError::new(
+            field("distribution"),
+            "a grid design needs values or a range; draw from a distribution with the random \
+             or latin_hypercube design",
+        ));
+    }
+    let ok = match d {
+        DistributionDoc::Uniform { low, high } => {
+            low.is_finite() && high.is_finite() && low <= high
+        }
+        DistributionDoc::Normal {
+            mean,
+            std,
+            low,
+            high,
+        } => [mean, std, low, high].iter().all(|x| x.is_finite()) && std > 0.0 && low < high,
+    };
+    if !ok {
+        return Err(StudyError::new(
+            field("distribution"),
+            "needs finite numbers with low <= high (low < high and std > 0 for normal)",
+        ));
+    }
+    Ok(Some(Factor::Draw(d)))
+}
+
+impl Study {
+    /// Expands and validates a study: every run's document must be a valid flight
+    /// document within `caps`, and there are at most `max_runs` runs.
+    pub fn new(doc: &StudyDocument, caps: &Caps, max_runs: usize) -> Result<Study, StudyError> {
+        if !doc.base.is_object() {
+            return Err(StudyError::new(
+                "base",
+                "must be a flight document (an object)",
+            ));
+        }
+        if doc.parameters.is_empty() {
+            return Err(StudyError::new(
+                "parameters",
+                "must name at least one parameter",
+            ));
+        }
+        let objectives = Objective::parse_all(&doc.objectives)?;
+        let mut factors = Vec::new();
+        let mut seeds = None;
+        for (i, p) in doc.parameters.iter().enumerate() {
+            let Some(factor) = factor_of(i, p, doc.design)? else {
+                let n = p.seeds.unwrap_or(0);
+                if n == 0 {
+                    return Err(StudyError::new(
+                        format!("parameters[{i}].seeds"),
+                        "must be at least 1",
+                    ));
+                }
+                if seeds.is_some() {
+                    return Err(StudyError::new(
+                        format!("parameters[{i}].seeds"),
+                        "only one parameter may give seeds",
+                    ));
+                }
+                seeds = Some((p.path.clone(), n));
+                continue;
+            };
+            factors.push((p.path.clone(), factor));
+        }
+        let points = match doc.design {
+            DesignDoc::Grid => factors.iter().try_fold(1usize, |acc, (_, f)| match f {
+                Factor::Values(v) => acc.checked_mul(v.len()),
+                Factor::Draw(_) => None,
+            }),
+            DesignDoc::Random | DesignDoc::LatinHypercube => {
+                let n = doc.samples.ok_or_else(|| {
+                    StudyError::new(
+                        "samples",
+                        "is required with a random or latin_hypercube design",
+                    )
+                })?;
+                if n == 0 {
+                    return Err(StudyError::new("samples", "must be at least 1"));
+                }
+                usize::try_from(n).ok()
+            }
+        };
+        let runs = points.and_then(|p| p.checked_mul(seeds.as_ref().map_or(1, |s| s.1 as usize)));
+        let (Some(points), Some(runs)) = (points, runs) else {
+            return Err(StudyError::new(
+                "parameters",
+                "the study has too many runs to count",
+            ));
+        };
+        if runs > max_runs {
+            return Err(StudyError::new(
+                "parameters",
+                format!("the study has {runs} runs, more than the {max_runs} allowed"),
+            ));
+        }
+        let design = match doc.design {
+            DesignDoc::Grid => Design::Grid,
+            DesignDoc::Random => Design::Random,
+            DesignDoc::LatinHypercube => Design::LatinHypercube(
+                (0..factors.len())
+                    .map(|k| {
+                        // a seeded Fisher–Yates shuffle of the strata, one per factor
+                        let mut perm: Vec<u32> = (0..points as u32).collect();
+                        let mut rng = ChaCha8Rng::seed_from_u64(doc.seed);
+                        rng.set_stream((1u64 << 63) | k as u64);
+                        for j in (1..perm.len()).rev() {
+                            let r = (rng.next_u64() % (j as u64 + 1)) as usize;
+                            perm.swap(j, r);
+                        }
+                        perm
+                    })
+                    .collect(),
+            ),
+        };
+        let study = Study {
+            base: doc.base.clone(),
+            factors,
+            seeds,
+            design,
+            points,
+            seed: doc.seed,
+            objectives,
+        };
+        for i in 0..runs {
+            study.run(i, caps)?;
+        }
+        Ok(study)
+    }
+
+    /// Runs in all.
+    pub fn runs(&self) -> usize {
+        self.points * self.seeds.as_ref().map_or(1, |s| s.1 as usize)
+    }
+
+    /// Parameter points (runs ÷ seeds).
+    pub fn points(&self) -> usize {
+        self.points
+    }
+
+    /// The point run `i` flies (runs of one point differ only in their seed).
+    pub fn point_of(&self, i: usize) -> usize {
+        i / self.seeds.as_ref().map_or(1, |s| s.1 as usize)
+    }
+
+    /// The parameter paths, in order (the seed's last).
+    pub fn paths(&self) -> Vec<String> {
+        self.factors
+            .iter()
+            .map(|(p, _)| p.clone())
+            .chain(self.seeds.iter().map(|(p, _)| p.clone()))
+            .collect()
+    }
+
+    /// Run `i`'s parameter values (by path, in [`Study::paths`] order) and its
+    /// validated flight document.
+    pub fn run(
+        &self,
+        i: usize,
+        caps: &Caps,
+    ) -> Result<(Vec<(String, Value)>, FlightDocument), StudyError> {
+        let n_seeds = self.seeds.as_ref().map_or(1, |s| s.1 as usize);
+        let (p, s) = (i / n_seeds, i % n_seeds);
+        let mut values = Vec::with_capacity(self.factors.len() + 1);
+        let mut rest = p;
+        // the last factor varies fastest in a grid
+        let mut grid_index = vec![0usize; self.factors.len()];
+        if self.design == Design::Grid {
+            for (k, (_, f)) in self.factors.iter().enumerate().rev() {
+                if let Factor::Values(v) = f {
+                    grid_index[k] = rest % v.len();
+                    rest /= v.len();
+                }
+            }
+        }
+        for (k, (path, f)) in self.factors.iter().enumerate() {
+            let q = match &self.design {
+                Design::Grid => 0.0,
+                Design::Random => unit(self.seed, p, k),
+                Design::LatinHypercube(perms) => {
+                    (f64::from(perms[k][p]) + unit(self.seed, p, k)) / self.points as f64
+                }
+            };
+            let v = match f {
+                Factor::Values(v) if self.design == Design::Grid => v[grid_index[k]].clone(),
+                Factor::Values(v) => v[((q * v.len() as f64) as usize).min(v.len() - 1)].clone(),
+                Factor::Draw(d) => Value::from(quantile(d, q)),
+            };
+            values.push((path.clone(), v));
+        }
+        if let Some((path, _)) = &self.seeds {
+            values.push((path.clone(), Value::from(self.seed.wrapping_add(s as u64))));
+        }
+        let mut doc = self.base.clone();
+        for (k, (path, v)) in values.iter().enumerate() {
+            set_path(&mut doc, path, v.clone()).map_err(|message| StudyError {
+                field: format!("parameters[{k}].path"),
+                message,
+                run: Some(i),
+            })?;
+        }
+        let refuse = |e: SpecError| StudyError {
+            field: format!("base.{}", e.field),
+            message: format!("run {i}: {}", e.message),
+            run: Some(i),
+        };
+        let flight: FlightDocument =
+            serde_json::from_value(doc).map_err(|e| refuse(SpecError::new("", e.to_string())))?;
+        flight.to_spec(caps).map_err(refuse)?;
+        Ok((values, flight))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn study(v: Value) -> Result<Study, StudyError> {
+        let doc: StudyDocument = serde_json::from_value(v).expect("study document");
+        Study::new(&doc, &Caps::default(), 100_000)
+    }
+
+    fn base() -> Value {
+        json!({"waypoints": [[0, 0, 1], [1, 0, 1], [1, 1, 1]]})
+    }
+
+    #[test]
+    fn a_grid_is_every_combination_with_seeds_innermost() {
+        let s = study(json!({
+            "base": base(),
+            "parameters": [
+                {"path": "planner.k_t", "values": [0.3, 0.6]},
+                {"path": "controller.kp", "range": [[6, 6, 10], [14, 14, 20]], "steps": 3},
+                {"path": "sim.noise.seed", "seeds": 2}],
+            "seed": 5,
+            "objectives": ["flight_time_s", "position_rms_error_m"]
+        }))
+        .unwrap();
+        assert_eq!((s.runs(), s.points()), (12, 6));
+        let caps = Caps::default();
+        let (v0, d0) = s.run(0, &caps).unwrap();
+        assert_eq!(v0[0].1, json!(0.3));
+        assert_eq!(v0[1].1, json!([6.0, 6.0, 10.0]));
+        assert_eq!(v0[2].1, json!(5));
+        assert_eq!(d0.planner.unwrap().k_t, Some(0.3));
+        let (v1, _) = s.run(1, &caps).unwrap();
+        assert_eq!(
+            (v1[1].1.clone(), v1[2].1.clone()),
+            (json!([6.0, 6.0, 10.0]), json!(6))
+        );
+        let (v2, _) = s.run(2, &caps).unwrap();
+        assert_eq!(v2[1].1, json!([10.0, 10.0, 15.0]));
+        let (v11, _) = s.run(11, &caps).unwrap();
+        assert_eq!(
+            (v11[0].1.clone(), v11[1].1.clone()),
+            (json!(0.6), json!([14.0, 14.0, 20.0]))
+        );
+        assert_eq!(s.point_of(11), 5);
+    }
+
+    #[test]
+    fn a_latin_hypercube_uses_every_stratum_once_and_is_reproducible() {
+        let doc = json!({
+            "base": base(),
+            "parameters": [
+                {"path": "planner.k_t", "distribution": {"kind": "uniform", "low": 0.2, "high": 1.6}},
+                {"path": "controller.gravity_factor", "distribution":
+                    {"kind": "normal", "mean": 1.0, "std": 0.05, "low": 0.9, "high": 1.1}}],
+            "design": "latin_hypercube", "samples": 50, "seed": 3,
+            "objectives": ["flight_time_s"]
+        });
+        let (a, b) = (study(doc.clone()).unwrap(), study(doc).unwrap());
+        let caps = Caps::default();
+        let mut strata = vec![0; 50];
+        for i in 0..50 {
+            let (va, _) = a.run(i, &caps).unwrap();
+            let (vb, _) = b.run(i, &caps).unwrap();
+            assert_eq!(va, vb);
+            let k_t = va[0].1.as_f64().unwrap();
+            strata[((k_t - 0.2) / 1.4 * 50.0) as usize] += 1;
+            let g = va[1].1.as_f64().unwrap();
+            assert!((0.9..=1.1).contains(&g), "{g}");
+        }
+        assert!(strata.iter().all(|&n| n == 1), "{strata:?}");
+    }
+
+    #[test]
+    fn bad_paths_and_values_name_the_parameter_and_the_run() {
+        let e = study(json!({
+            "base": base(),
+            "parameters": [{"path": "planner.k_t", "values": [0.6, -1.0]}],
+            "objectives": ["flight_time_s"]
+        }))
+        .unwrap_err();
+        assert_eq!((e.field.as_str(), e.run), ("base.planner.k_t", Some(1)));
+        let e = study(json!({
+            "base": base(),
+            "parameters": [{"path": "waypoints.7.0", "values": [1]}],
+            "objectives": ["flight_time_s"]
+        }))
+        .unwrap_err();
+        assert_eq!((e.field.as_str(), e.run), ("parameters[0].path", Some(0)));
+        let e = study(json!({
+            "base": base(),
+            "parameters": [{"path": "planner.k_t", "values": [0.6]}],
+            "objectives": ["no_such_metric"]
+        }))
+        .unwrap_err();
+        assert_eq!(e.field, "objectives[0]");
+        let e = study(json!({
+            "base": base(),
+            "parameters": [{"path": "sim.noise.seed", "seeds": 200000}],
+            "objectives": ["flight_time_s"]
+        }))
+        .unwrap_err();
+        assert_eq!(e.field, "parameters");
+    }
+
+    #[test]
+    fn the_truncated_normal_quantile_is_monotone_and_in_bounds() {
+        let d = DistributionDoc::Normal {
+            mean: 0.0,
+            std: 1.0,
+            low: -2.0,
+            high: 3.0,
+        };
+        let mut last = f64::NEG_INFINITY;
+        for k in 0..100 {
+            let x = quantile(&d, f64::from(k) / 100.0);
+            assert!(x >= last && (-2.0..=3.0).contains(&x));
+            last = x;
+        }
+        // the median of the cut distribution is the untruncated median, 0
+        let (a, b) = (normal_cdf(-2.0), normal_cdf(3.0));
+        assert!(quantile(&d, (0.5 - a) / (b - a)).abs() < 1e-6);
+        assert!((normal_cdf(1.0) - 0.841_344_746).abs() < 1e-6);
+    }
+}

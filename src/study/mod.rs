@@ -1,0 +1,126 @@
+//! Studies: a campaign of flights from one base document, the parameters to vary and
+//! the objectives to compare; its runs, their aggregate and the trade-off front.
+//!
+//! A [`StudyDocument`] is expanded into a [`Study`]: a list of factors, each a path into
+//! the flight document and the values it takes, and a design that says which
+//! combination run `i` flies. Run `i`'s document is a pure function of the study
+//! document and `i`, so runs can be flown in any order, on any number of threads, and
+//! again after a restart, and give the same rows. Every run's document is validated
+//! when the study is built, so a study that is accepted has no run that is refused.
+//!
+//! Like `flight`, this module is the boundary: serde documents in, plain values out; it
+//! holds no clock, no I/O and no global state.
+
+mod design;
+mod front;
+mod path;
+
+pub use design::{Design, Factor, Study, StudyError};
+pub use front::{Aggregate, Front, FrontPoint, Objective, ObjectiveStats, REPORT_METRICS, RunRow};
+pub use path::set_path;
+
+use serde::{Deserialize, Serialize};
+
+/// Most runs one study may have unless the service is configured otherwise.
+pub const DEFAULT_MAX_RUNS: usize = 100_000;
+
+/// How the parameters are combined.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DesignDoc {
+    /// Every combination of every parameter's values (full factorial; default).
+    #[default]
+    Grid,
+    /// `samples` points drawn independently.
+    Random,
+    /// `samples` points, each parameter's range cut into `samples` strata and each
+    /// stratum used once.
+    LatinHypercube,
+}
+
+/// A distribution to draw a parameter from (`random` and `latin_hypercube` designs).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum DistributionDoc {
+    /// Uniform on `[low, high]`.
+    Uniform {
+        /// Lowest value.
+        low: f64,
+        /// Highest value.
+        high: f64,
+    },
+    /// Normal with `mean` and `std`, cut to `[low, high]`.
+    Normal {
+        /// Mean.
+        mean: f64,
+        /// Standard deviation.
+        std: f64,
+        /// Lowest value kept.
+        low: f64,
+        /// Highest value kept.
+        high: f64,
+    },
+}
+
+/// One parameter: a path into the flight document and the values it takes. Give
+/// exactly one of `values`, `range` (with `steps`), `distribution` or `seeds`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParameterDoc {
+    /// Dot path of a field of the flight document; array elements by index
+    /// (`planner.k_t`, `waypoints.2.0`, `controller.kp`).
+    pub path: String,
+    /// The values, as JSON (numbers, arrays, strings, ...).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub values: Option<Vec<serde_json::Value>>,
+    /// `[low, high]`: numbers, or arrays of numbers of one length, stepped together.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range: Option<[serde_json::Value; 2]>,
+    /// Points of `range`, both ends included (at least 2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steps: Option<u32>,
+    /// A distribution (random and Latin hypercube designs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distribution: Option<DistributionDoc>,
+    /// Repeat every point over this many independent seeds, written to `path` (a noise
+    /// or wind seed): a Monte Carlo study.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seeds: Option<u32>,
+}
+
+/// Which runs keep their telemetry.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KeepTelemetryDoc {
+    /// Reports only (default).
+    #[default]
+    None,
+    /// The front's runs, flown again when the study ends.
+    Front,
+    /// Every run (capped).
+    All,
+}
+
+/// A study: the base flight document, the parameters, the design and the objectives.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyDocument {
+    /// A flight document (JSON), world and all; every run starts from it.
+    pub base: serde_json::Value,
+    /// What to vary.
+    pub parameters: Vec<ParameterDoc>,
+    /// `grid` (default), `random` or `latin_hypercube`.
+    #[serde(default)]
+    pub design: DesignDoc,
+    /// Points of a `random` or `latin_hypercube` design.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub samples: Option<u64>,
+    /// Seed of the design's draws and of `seeds` (default 0).
+    #[serde(default)]
+    pub seed: u64,
+    /// Report fields to minimise (`-name` to maximise); at least one.
+    pub objectives: Vec<String>,
+    /// Which runs keep their telemetry.
+    #[serde(default)]
+    pub keep_telemetry: KeepTelemetryDoc,
+}
