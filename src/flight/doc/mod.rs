@@ -261,6 +261,74 @@ pub struct VehicleDoc {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 10.0)]
     pub collision_radius_m: Option<f64>,
+    /// A draining one-cell LiPo whose loaded voltage caps the rotor speeds. Absent: the
+    /// seed's ideal supply.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub battery: Option<BatteryDoc>,
+    /// Airframe drag against the air-relative velocity (what wind pushes on besides the
+    /// rotor drag). Absent: none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub body_drag: Option<BodyDragDoc>,
+}
+
+/// The battery (a 1S LiPo; see docs/ENGINE.md). All optional; defaults are the
+/// Crazyflie 2.x pack's.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BatteryDoc {
+    /// Capacity (mAh), at most 100 000. Default 250.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 100000.0)]
+    pub capacity_mah: Option<f64>,
+    /// State of charge at the start, 0 (empty) to 1 (full). Default 1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1.0)]
+    pub soc: Option<f64>,
+    /// Internal resistance of cell, protection and wiring (Ω), at most 10. Default 0.12.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 10.0)]
+    pub internal_resistance_ohm: Option<f64>,
+    /// Firmware battery compensation: the same thrust at any voltage until the available
+    /// maximum falls below the command. Default true.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub compensation: Option<bool>,
+    /// Efficiency from rotor shaft power to battery power, (0, 1]. Default 0.25.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 1.0)]
+    pub efficiency: Option<f64>,
+    /// Rotor drag-torque coefficient for the power draw (N·m/(rad/s)²), at most 1;
+    /// default the vehicle's k_m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 1.0)]
+    pub torque_coefficient: Option<f64>,
+    /// Constant draw of the electronics (A), at most 100. Default 0.1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 100.0)]
+    pub electronics_current_a: Option<f64>,
+    /// Loaded voltage below which the pack is depleted (V), at most 5. Default 3.0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 5.0)]
+    pub cutoff_voltage_v: Option<f64>,
+    /// Supply voltage the uncompensated duty is computed for (V), at most 5. Default 4.2.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 5.0)]
+    pub reference_voltage_v: Option<f64>,
+}
+
+/// Body drag `F = −linear ∘ v − quadratic ∘ |v| ∘ v` per body axis, v the air-relative
+/// velocity in the body frame.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BodyDragDoc {
+    /// Linear coefficients along b₁, b₂, b₃ (N·s/m), each 0–100. Default 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::DragCoefficient; 3]>, inline, min_items = 3, max_items = 3)]
+    pub linear: Option<[f64; 3]>,
+    /// Quadratic coefficients along b₁, b₂, b₃ (N·s²/m²), each 0–100. Default 0 (about
+    /// 6e-4 for a Crazyflie-sized frame).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::DragCoefficient; 3]>, inline, min_items = 3, max_items = 3)]
+    pub quadratic: Option<[f64; 3]>,
 }
 
 /// Rotor layout.
@@ -303,6 +371,51 @@ pub struct ControllerDoc {
     /// Flatness feed-forward of body rates and angular acceleration. Default false.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub feedforward: Option<bool>,
+    /// A reference that waits for the vehicle: trajectory time advances at a rate
+    /// s(t) in [s_min, 1] that falls when the vehicle lags or its rotors near saturation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_scaling: Option<TimeScalingDoc>,
+}
+
+/// Time scaling of the reference (the governor of `control::time_scaling`). Every field
+/// is checked even when `enabled` is false.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TimeScalingDoc {
+    /// Turn it on. Default false (the seed's open-loop reference clock).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub enabled: Option<bool>,
+    /// Tracking error at which s reaches s_min (m), at most 100. Default 0.1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
+    pub max_error_m: Option<f64>,
+    /// Tracking error below which the reference is not slowed (m), below `max_error_m`.
+    /// Default 0.02.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 100.0)]
+    pub error_deadband_m: Option<f64>,
+    /// Lowest rate, 0.01–1: the trajectory then takes at most 1/s_min times as long.
+    /// Default 0.2.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.01, maximum = 1.0)]
+    pub s_min: Option<f64>,
+    /// Slowing starts when the busiest rotor demands more than 1 − this fraction of the
+    /// thrust it can give, (0, 0.9]. Default 0.2.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 0.9)]
+    pub thrust_headroom: Option<f64>,
+    /// Time constant with which s follows its target (s), at most 10. Default 0.25.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 10.0)]
+    pub response_s: Option<f64>,
+    /// Largest |ds/dt| (1/s), at most 100. Default 2.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
+    pub max_rate: Option<f64>,
+    /// Largest |d²s/dt²| (1/s²), at most 10 000. Default 20.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 10000.0)]
+    pub max_accel: Option<f64>,
 }
 
 /// Simulation options. All optional.
@@ -363,6 +476,84 @@ pub struct SimDoc {
     /// Initial state; default at rest at the first waypoint, hovering.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub initial_state: Option<InitialStateDoc>,
+    /// Wind: a mean vector, gusts and Dryden turbulence, acting through the air-relative
+    /// velocity on the rotor drag and body drag (a vehicle with neither feels none).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wind: Option<WindDoc>,
+}
+
+/// Wind at the vehicle (world frame). All optional.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"mean": [0, 3, 0], "turbulence": "moderate", "seed": 11}))]
+pub struct WindDoc {
+    /// Mean wind [x, y, z] (m/s), each within ±100. Default zero.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::WindComponent; 3]>, inline, min_items = 3, max_items = 3)]
+    pub mean: Option<[f64; 3]>,
+    /// Discrete gusts (at most 100).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(max_items = 100)]
+    pub gusts: Option<Vec<GustDoc>>,
+    /// Dryden turbulence (MIL-F-8785C low altitude): `none` (default), `light`,
+    /// `moderate` or `severe` (15, 30, 45 knots at 20 ft).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub turbulence: Option<TurbulenceDoc>,
+    /// Explicit turbulence intensities [σ_u, σ_v, σ_w] (m/s), each 0–100; instead of
+    /// `turbulence`'s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::TurbulenceIntensity; 3]>, inline, min_items = 3, max_items = 3)]
+    pub intensities_mps: Option<[f64; 3]>,
+    /// Altitude the Dryden scales are taken at (m), 0–1000 (clamped to 3.05–305 m).
+    /// Default 1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1000.0)]
+    pub altitude_m: Option<f64>,
+    /// Length scales [L_u, L_v, L_w] (m), each in (0, 10 000], instead of the altitude's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::LengthScale; 3]>, inline, min_items = 3, max_items = 3)]
+    pub length_scales_m: Option<[f64; 3]>,
+    /// Seed of the turbulence, any unsigned 64-bit integer; default 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(format = "uint64", minimum = 0, maximum = 18446744073709551615u64)]
+    pub seed: Option<u64>,
+}
+
+/// Turbulence level.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TurbulenceDoc {
+    /// No turbulence.
+    None,
+    /// 15 knots at 20 ft.
+    Light,
+    /// 30 knots at 20 ft.
+    Moderate,
+    /// 45 knots at 20 ft.
+    Severe,
+}
+
+/// A discrete gust: rises as a half cosine over `rise_s`, holds for `hold_s`, falls
+/// the same way.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct GustDoc {
+    /// Start time (s), 0–3600. Default 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 3600.0)]
+    pub start_s: Option<f64>,
+    /// Peak wind added [x, y, z] (m/s), each within ±100. Default zero.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[schema::WindComponent; 3]>, inline, min_items = 3, max_items = 3)]
+    pub amplitude: Option<[f64; 3]>,
+    /// Rise (and fall) time (s), in (0, 600]. Default 0.5.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
+    pub rise_s: Option<f64>,
+    /// Time at the peak (s), 0–600. Default 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 600.0)]
+    pub hold_s: Option<f64>,
 }
 
 /// World box; any bound may be null (open). `floor` and `ceiling` are shorthands for
@@ -555,6 +746,18 @@ pub struct FlightSpec {
     pub sim: SimSettings,
     /// The world the flight is checked against, if it flies in one.
     pub world: Option<FlightWorld>,
+    /// The time scaling of the reference, when it is enabled.
+    pub time_scaling: Option<TimeScalingSpec>,
+}
+
+/// How the reference's trajectory time advances in a flight with time scaling.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TimeScalingSpec {
+    /// The governor's options.
+    pub params: crate::control::time_scaling::TimeScalingParams,
+    /// Hold s at this constant instead of governing it (not in the document: for checking
+    /// the scaling against a plan whose segment times are divided by it).
+    pub forced: Option<f64>,
 }
 
 /// What a flight in a world is checked against at every physics step.
@@ -597,6 +800,8 @@ pub struct SimSettings {
     pub initial_velocity: Vec3,
     /// Initial yaw override (rad).
     pub initial_yaw: Option<f64>,
+    /// Wind; `None` is still air.
+    pub wind: Option<crate::sim::WindSpec>,
 }
 
 impl Default for SimSettings {
@@ -616,6 +821,7 @@ impl Default for SimSettings {
             initial_position: None,
             initial_velocity: Vec3::zeros(),
             initial_yaw: None,
+            wind: None,
         }
     }
 }

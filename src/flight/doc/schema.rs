@@ -196,3 +196,19 @@ schema_type!(
             .build()
     )
 );
+schema_type!(
+    /// A wind component (m/s).
+    WindComponent = number(-100.0, 100.0, false).build()
+);
+schema_type!(
+    /// A body drag coefficient per body axis (linear N·s/m, quadratic N·s²/m²).
+    DragCoefficient = number(0.0, 100.0, false).build()
+);
+schema_type!(
+    /// A turbulence intensity σ (m/s).
+    TurbulenceIntensity = number(0.0, 100.0, false).build()
+);
+schema_type!(
+    /// A turbulence length scale (m).
+    LengthScale = number(0.0, 10_000.0, true).build()
+);

@@ -4,15 +4,17 @@
 
 use super::world::{RouteDoc, WorldDocument, WorldSpec, route_point, world_spec};
 use super::{
-    BoundsDoc, ContinuityDoc, ControllerDoc, DEFAULT_COLLISION_RADIUS_M, FlightDocument,
-    FlightSpec, FlightWorld, LayoutDoc, PlanDocument, PlannerDoc, SimDoc, SimSettings, SpecError,
-    TimeAllocationDoc, VehicleDoc, WaypointRow,
+    BatteryDoc, BoundsDoc, ContinuityDoc, ControllerDoc, DEFAULT_COLLISION_RADIUS_M,
+    FlightDocument, FlightSpec, FlightWorld, LayoutDoc, PlanDocument, PlannerDoc, SimDoc,
+    SimSettings, SpecError, TimeAllocationDoc, TimeScalingDoc, TimeScalingSpec, TurbulenceDoc,
+    VehicleDoc, WaypointRow, WindDoc,
 };
 use crate::control::Gains;
+use crate::control::time_scaling::TimeScalingParams;
 use crate::math::Vec3;
-use crate::model::{RotorDrag, VehicleParams, plus_layout, x_layout};
+use crate::model::{BatteryParams, BodyDrag, RotorDrag, VehicleParams, plus_layout, x_layout};
 use crate::planner::{Continuity, PlannerOptions, TimeAllocation, Waypoint};
-use crate::sim::{Bounds, NoiseSpec};
+use crate::sim::{Bounds, Gust, NoiseSpec, Turbulence, WindSpec};
 
 /// Service-wide ceilings on what one request may ask for, so that no request can
 /// allocate or compute without bound.
@@ -375,11 +377,199 @@ impl VehicleDoc {
         } else {
             None
         };
+        if let Some(b) = &self.battery {
+            p.battery = Some(b.to_params()?);
+        }
+        if let Some(d) = &self.body_drag {
+            let mut drag = BodyDrag::default();
+            if let Some(l) = d.linear {
+                drag.linear = vec3_in("vehicle.body_drag.linear", l, 0.0, 100.0, false)?;
+            }
+            if let Some(q) = d.quadratic {
+                drag.quadratic = vec3_in("vehicle.body_drag.quadratic", q, 0.0, 100.0, false)?;
+            }
+            p.body_drag = Some(drag);
+        }
         // every value is in range by now: what is left are rules across fields
         // (rotor_speed_min below rotor_speed_max, a layout that can be mixed)
         p.validate()
             .map_err(|(f, m)| SpecError::combination(f, m))?;
         Ok(p)
+    }
+}
+
+impl BatteryDoc {
+    /// The battery's parameters, defaults filled in, each value in its range.
+    pub fn to_params(&self) -> Result<BatteryParams, SpecError> {
+        let mut b = BatteryParams::default();
+        let check = |field: &str, v: Option<f64>, slot: &mut f64, hi: f64, lo_open: bool| {
+            if let Some(x) = v {
+                *slot = finite_in(&format!("vehicle.battery.{field}"), x, 0.0, hi, lo_open)?;
+            }
+            Ok::<(), SpecError>(())
+        };
+        check(
+            "capacity_mah",
+            self.capacity_mah,
+            &mut b.capacity_mah,
+            1e5,
+            true,
+        )?;
+        check("soc", self.soc, &mut b.initial_soc, 1.0, false)?;
+        check(
+            "internal_resistance_ohm",
+            self.internal_resistance_ohm,
+            &mut b.internal_resistance_ohm,
+            10.0,
+            false,
+        )?;
+        check("efficiency", self.efficiency, &mut b.efficiency, 1.0, true)?;
+        check(
+            "electronics_current_a",
+            self.electronics_current_a,
+            &mut b.electronics_current_a,
+            100.0,
+            false,
+        )?;
+        check(
+            "cutoff_voltage_v",
+            self.cutoff_voltage_v,
+            &mut b.cutoff_voltage_v,
+            5.0,
+            false,
+        )?;
+        check(
+            "reference_voltage_v",
+            self.reference_voltage_v,
+            &mut b.reference_voltage_v,
+            5.0,
+            true,
+        )?;
+        if let Some(k) = self.torque_coefficient {
+            b.torque_coefficient = Some(finite_in(
+                "vehicle.battery.torque_coefficient",
+                k,
+                0.0,
+                1.0,
+                true,
+            )?);
+        }
+        if let Some(c) = self.compensation {
+            b.compensation = c;
+        }
+        Ok(b)
+    }
+}
+
+/// Lowest `controller.time_scaling.s_min`: it bounds how much longer than planned a
+/// flight can take, 1 / s_min.
+pub const MIN_S_MIN: f64 = 0.01;
+
+impl TimeScalingDoc {
+    /// The governor's options, each value in its range; `None` unless enabled.
+    pub fn to_params(&self) -> Result<Option<TimeScalingSpec>, SpecError> {
+        let mut p = TimeScalingParams::default();
+        let check = |field: &str, v: Option<f64>, slot: &mut f64, hi: f64, lo_open: bool| {
+            if let Some(x) = v {
+                *slot = finite_in(
+                    &format!("controller.time_scaling.{field}"),
+                    x,
+                    0.0,
+                    hi,
+                    lo_open,
+                )?;
+            }
+            Ok::<(), SpecError>(())
+        };
+        check(
+            "max_error_m",
+            self.max_error_m,
+            &mut p.max_error_m,
+            100.0,
+            true,
+        )?;
+        check(
+            "error_deadband_m",
+            self.error_deadband_m,
+            &mut p.error_deadband_m,
+            100.0,
+            false,
+        )?;
+        if let Some(v) = self.s_min {
+            p.s_min = finite_in("controller.time_scaling.s_min", v, MIN_S_MIN, 1.0, false)?;
+        }
+        check(
+            "thrust_headroom",
+            self.thrust_headroom,
+            &mut p.thrust_headroom,
+            0.9,
+            true,
+        )?;
+        check("response_s", self.response_s, &mut p.response_s, 10.0, true)?;
+        check("max_rate", self.max_rate, &mut p.max_rate, 100.0, true)?;
+        check("max_accel", self.max_accel, &mut p.max_accel, 1e4, true)?;
+        // each value is in range: what is left is the deadband below max_error_m
+        p.validate()
+            .map_err(|(f, m)| SpecError::combination(f, m))?;
+        Ok(self.enabled.unwrap_or(false).then_some(TimeScalingSpec {
+            params: p,
+            forced: None,
+        }))
+    }
+}
+
+impl WindDoc {
+    /// The wind's specification, each value in its range.
+    pub fn to_spec(&self) -> Result<WindSpec, SpecError> {
+        let mut w = WindSpec::default();
+        if let Some(m) = self.mean {
+            w.mean = vec3_in("sim.wind.mean", m, -100.0, 100.0, false)?;
+        }
+        if let Some(gusts) = &self.gusts {
+            if gusts.len() > 100 {
+                return Err(SpecError::new(
+                    "sim.wind.gusts",
+                    format!("at most 100 gusts, got {}", gusts.len()),
+                ));
+            }
+            for (i, g) in gusts.iter().enumerate() {
+                let f = |name: &str| format!("sim.wind.gusts[{i}].{name}");
+                w.gusts.push(Gust {
+                    start_s: finite_in(
+                        &f("start_s"),
+                        g.start_s.unwrap_or(0.0),
+                        0.0,
+                        3600.0,
+                        false,
+                    )?,
+                    amplitude: match g.amplitude {
+                        Some(a) => vec3_in(&f("amplitude"), a, -100.0, 100.0, false)?,
+                        None => Vec3::zeros(),
+                    },
+                    rise_s: finite_in(&f("rise_s"), g.rise_s.unwrap_or(0.5), 0.0, 600.0, true)?,
+                    hold_s: finite_in(&f("hold_s"), g.hold_s.unwrap_or(0.0), 0.0, 600.0, false)?,
+                });
+            }
+        }
+        w.turbulence = match self.turbulence.unwrap_or(TurbulenceDoc::None) {
+            TurbulenceDoc::None => Turbulence::None,
+            TurbulenceDoc::Light => Turbulence::Light,
+            TurbulenceDoc::Moderate => Turbulence::Moderate,
+            TurbulenceDoc::Severe => Turbulence::Severe,
+        };
+        if let Some(s) = self.intensities_mps {
+            w.turbulence =
+                Turbulence::Sigma(vec3_in("sim.wind.intensities_mps", s, 0.0, 100.0, false)?);
+        }
+        if let Some(a) = self.altitude_m {
+            w.altitude_m = finite_in("sim.wind.altitude_m", a, 0.0, 1000.0, false)?;
+        }
+        if let Some(l) = self.length_scales_m {
+            w.length_scales_m = Some(vec3_in("sim.wind.length_scales_m", l, 0.0, 1e4, true)?);
+        }
+        w.seed = self.seed.unwrap_or(0);
+        w.validate().map_err(|(f, m)| SpecError::new(f, m))?;
+        Ok(w)
     }
 }
 
@@ -510,6 +700,9 @@ impl SimDoc {
                 rate_std_radps: std("rate_std_radps", n.rate_std_radps, 10.0)?,
                 seed: n.seed.unwrap_or(0),
             });
+        }
+        if let Some(w) = &self.wind {
+            s.wind = Some(w.to_spec()?);
         }
         if let Some(i) = &self.initial_state {
             let lim = caps.max_coordinate_m;
@@ -783,6 +976,14 @@ impl FlightDocument {
             planner: self.planner.clone().unwrap_or_default().to_options()?,
             vehicle: vehicle_doc.to_params()?,
             gains: self.controller.clone().unwrap_or_default().to_gains()?,
+            time_scaling: match self
+                .controller
+                .as_ref()
+                .and_then(|c| c.time_scaling.as_ref())
+            {
+                Some(t) => t.to_params()?,
+                None => None,
+            },
             sim: self.sim.clone().unwrap_or_default().to_settings(caps)?,
             world: world.map(|w| FlightWorld {
                 world: w.world,
