@@ -1,7 +1,7 @@
 //! The storage form of telemetry: frames encoded exactly (every f64 bit for bit) and
 //! compactly, one blob a flight (see [`encode_frames`]).
 
-use super::telemetry::{FRAME_VALUES, Frame};
+use super::telemetry::{EXTRA_VALUES, FRAME_VALUES, Frame};
 
 /// Why a stored telemetry blob could not be decoded.
 #[derive(Debug, thiserror::Error)]
@@ -50,6 +50,12 @@ pub enum TelemetryDecodeError {
 
 const BLOB_MAGIC_V1: &[u8; 4] = b"QFT1";
 const BLOB_MAGIC: &[u8; 4] = b"QFT2";
+/// A `QFT2` blob followed by the frames' optional columns (battery, wind, time scale):
+/// written only when some frame has one, so flights without them store as before.
+const BLOB_MAGIC_EXTRAS: &[u8; 4] = b"QFT3";
+/// An optional value a frame does not have, in the optional columns: a signalling NaN
+/// with a payload no arithmetic produces (only the bits are ever stored or compared).
+const ABSENT_BITS: u64 = 0x7ff4_0000_0000_0a5e;
 /// Magic, then the frame count (u64 LE).
 const BLOB_HEAD: usize = 12;
 /// Highest predictor order the header allows (a table of 16 differences).
@@ -243,12 +249,114 @@ fn choose_orders(frames: &[Frame]) -> ([u8; FRAME_VALUES], usize) {
 /// than fixed. Blobs of the previous format (`QFT1`: XOR with the previous value, byte
 /// planes, LZ4) still decode.
 pub fn encode_frames(frames: &[Frame]) -> Vec<u8> {
+    let mut out = encode_core(frames);
+    if frames.iter().any(Frame::has_extras) {
+        out[..4].copy_from_slice(BLOB_MAGIC_EXTRAS);
+        encode_extras(frames, &mut out);
+    }
+    out
+}
+
+/// The 36 columns every frame has, as a `QFT2` blob.
+fn encode_core(frames: &[Frame]) -> Vec<u8> {
     #[cfg(target_arch = "x86_64")]
     if wide_available() {
         // SAFETY: the CPU has AVX2 and LZCNT, checked just above.
         return unsafe { encode_wide(frames) };
     }
     encode_with::<PORTABLE_COLUMNS>(frames)
+}
+
+/// Append the optional columns: a byte whose bit `c` says column `c` of
+/// [`Frame::extras`] is stored, then for those columns, row by row, each value's bits
+/// XORed with a prediction from the column's last two ([`extra_prediction`]; absent
+/// values as [`ABSENT_BITS`]) without their leading zero bytes: the 4-bit lengths
+/// first, then the bytes. The columns vary slowly (a voltage, a rate), so a line is a
+/// good enough predictor.
+fn encode_extras(frames: &[Frame], out: &mut Vec<u8>) {
+    let mut mask = 0u8;
+    for f in frames {
+        for (c, e) in f.extras().iter().enumerate() {
+            if e.is_some() {
+                mask |= 1 << c;
+            }
+        }
+    }
+    let cols: Vec<usize> = (0..EXTRA_VALUES).filter(|c| mask & (1 << c) != 0).collect();
+    out.push(mask);
+    let values = frames.len() * cols.len();
+    let at = out.len();
+    out.resize(at + values.div_ceil(2), 0);
+    let mut history = [[0u64; 2]; EXTRA_VALUES];
+    let mut k = 0usize;
+    for f in frames {
+        let e = f.extras();
+        for &c in &cols {
+            let bits = e[c].map_or(ABSENT_BITS, f64::to_bits);
+            let r = bits ^ extra_prediction(&history[c]);
+            history[c] = [bits, history[c][0]];
+            let len = kept_bytes(r);
+            out[at + k / 2] |= (len as u8) << ((k % 2) * 4);
+            out.extend_from_slice(&r.to_le_bytes()[..len]);
+            k += 1;
+        }
+    }
+}
+
+/// The predicted bits of an optional column's next value from its last two (newest
+/// first): the line through them, or the last one when either is absent or the line is
+/// not a number.
+#[inline]
+fn extra_prediction(last: &[u64; 2]) -> u64 {
+    let [a, b] = *last;
+    if a == ABSENT_BITS || b == ABSENT_BITS {
+        return a;
+    }
+    let p = 2.0 * f64::from_bits(a) - f64::from_bits(b);
+    if p.is_finite() { p.to_bits() } else { a }
+}
+
+/// Read what [`encode_extras`] appended into `frames`; `body` must hold exactly that.
+fn decode_extras(body: &[u8], frames: &mut [Frame]) -> Result<(), TelemetryDecodeError> {
+    let n = frames.len();
+    let (&mask, rest) = body
+        .split_first()
+        .ok_or(TelemetryDecodeError::TooShort { frames: n })?;
+    let cols: Vec<usize> = (0..EXTRA_VALUES).filter(|c| mask & (1 << c) != 0).collect();
+    let values = n
+        .checked_mul(cols.len())
+        .ok_or(TelemetryDecodeError::TooShort { frames: n })?;
+    if rest.len() < values.div_ceil(2) {
+        return Err(TelemetryDecodeError::TooShort { frames: n });
+    }
+    let (nibbles, data) = rest.split_at(values.div_ceil(2));
+    let mut history = [[0u64; 2]; EXTRA_VALUES];
+    let mut pos = 0usize;
+    let mut k = 0usize;
+    for f in frames.iter_mut() {
+        let mut e = [None; EXTRA_VALUES];
+        for &c in &cols {
+            let len = usize::from((nibbles[k / 2] >> ((k % 2) * 4)) & 0xf);
+            let bytes = data
+                .get(pos..pos + len)
+                .filter(|_| len <= 8)
+                .ok_or(TelemetryDecodeError::EndsEarly)?;
+            let mut r = [0u8; 8];
+            r[..len].copy_from_slice(bytes);
+            pos += len;
+            k += 1;
+            let bits = u64::from_le_bytes(r) ^ extra_prediction(&history[c]);
+            history[c] = [bits, history[c][0]];
+            e[c] = (bits != ABSENT_BITS).then(|| f64::from_bits(bits));
+        }
+        f.set_extras(&e);
+    }
+    if pos != data.len() {
+        return Err(TelemetryDecodeError::TrailingBytes {
+            extra: data.len() - pos,
+        });
+    }
+    Ok(())
 }
 
 /// True when this CPU can run the AVX2 + LZCNT build of the codec. Both builds give the
@@ -268,7 +376,7 @@ fn encode_wide(frames: &[Frame]) -> Vec<u8> {
 /// [`decode_with`] compiled for AVX2 and LZCNT.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,lzcnt")]
-fn decode_wide(body: &[u8], n: usize) -> Result<Vec<Frame>, TelemetryDecodeError> {
+fn decode_wide(body: &[u8], n: usize) -> Result<(Vec<Frame>, usize), TelemetryDecodeError> {
     decode_with(body, n)
 }
 
@@ -336,22 +444,38 @@ pub fn decode_frames(blob: &[u8]) -> Result<Vec<Frame>, TelemetryDecodeError> {
     count.copy_from_slice(&blob[4..12]);
     let n = usize::try_from(u64::from_le_bytes(count))
         .map_err(|_| TelemetryDecodeError::CountTooLarge)?;
+    let body = &blob[BLOB_HEAD..];
+    let core = |body: &[u8]| {
+        #[cfg(target_arch = "x86_64")]
+        if wide_available() {
+            // SAFETY: the CPU has AVX2 and LZCNT, checked just above.
+            return unsafe { decode_wide(body, n) };
+        }
+        decode_with(body, n)
+    };
     match &blob[..4] {
         m if m == BLOB_MAGIC => {
-            #[cfg(target_arch = "x86_64")]
-            if wide_available() {
-                // SAFETY: the CPU has AVX2 and LZCNT, checked just above.
-                return unsafe { decode_wide(&blob[BLOB_HEAD..], n) };
+            let (frames, used) = core(body)?;
+            if used != body.len() {
+                return Err(TelemetryDecodeError::TrailingBytes {
+                    extra: body.len() - used,
+                });
             }
-            decode_with(&blob[BLOB_HEAD..], n)
+            Ok(frames)
         }
-        m if m == BLOB_MAGIC_V1 => decode_v1(&blob[BLOB_HEAD..], n),
+        m if m == BLOB_MAGIC_EXTRAS => {
+            let (mut frames, used) = core(body)?;
+            decode_extras(&body[used..], &mut frames)?;
+            Ok(frames)
+        }
+        m if m == BLOB_MAGIC_V1 => decode_v1(body, n),
         _ => Err(TelemetryDecodeError::NotABlob),
     }
 }
 
+/// The frames of a `QFT2` body and the bytes of `body` they took.
 #[inline(always)]
-fn decode_with(body: &[u8], n: usize) -> Result<Vec<Frame>, TelemetryDecodeError> {
+fn decode_with(body: &[u8], n: usize) -> Result<(Vec<Frame>, usize), TelemetryDecodeError> {
     let short = || TelemetryDecodeError::TooShort { frames: n };
     let values = n.checked_mul(FRAME_VALUES).ok_or_else(short)?;
     let head = FRAME_VALUES + values.div_ceil(2);
@@ -388,12 +512,7 @@ fn decode_with(body: &[u8], n: usize) -> Result<Vec<Frame>, TelemetryDecodeError
         t.push(&x);
         frames.push(Frame::from_values(&x));
     }
-    if pos != data.len() {
-        return Err(TelemetryDecodeError::TrailingBytes {
-            extra: data.len() - pos,
-        });
-    }
-    Ok(frames)
+    Ok((frames, head + pos))
 }
 
 /// The previous format: each column XORed with its previous value, split into byte
@@ -574,8 +693,78 @@ mod tests {
             wide,
             "portable encoder"
         );
-        let back = decode_with(&wide[BLOB_HEAD..], frames.len()).expect("portable decoder");
+        let (back, used) = decode_with(&wide[BLOB_HEAD..], frames.len()).expect("portable decoder");
+        assert_eq!(used, wide.len() - BLOB_HEAD);
         assert_eq!(bits(&back), bits(&frames));
+    }
+
+    /// Frames of a flight with a battery, wind and time scaling, some values absent.
+    fn frames_with_extras() -> Vec<Frame> {
+        (0..700)
+            .map(|i| {
+                let t = f64::from(i) * 0.01;
+                Frame {
+                    t,
+                    position: [t.sin(), 0.0, 1.0],
+                    battery_voltage_v: Some(3.9 - 0.001 * t),
+                    battery_current_a: Some(2.0 + 0.3 * (5.0 * t).sin()),
+                    battery_soc: Some(0.8 - 1e-4 * t),
+                    wind: (i % 7 != 3).then(|| [0.0, 3.0 + (3.0 * t).cos(), -0.0]),
+                    time_scale: Some(if i == 5 {
+                        f64::NAN
+                    } else {
+                        1.0 - 0.5 * (t / 7.0)
+                    }),
+                    trajectory_time_s: (i > 10).then_some(t * 0.7),
+                    ..Frame::default()
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn optional_columns_are_stored_exactly_and_only_when_a_flight_has_them() {
+        let frames = frames_with_extras();
+        let blob = encode_frames(&frames);
+        assert_eq!(&blob[..4], BLOB_MAGIC_EXTRAS);
+        let back = decode_frames(&blob).expect("decodes");
+        assert_eq!(bits(&back), bits(&frames));
+        let extra_bits = |f: &[Frame]| -> Vec<Vec<Option<u64>>> {
+            f.iter()
+                .map(|f| f.extras().iter().map(|e| e.map(f64::to_bits)).collect())
+                .collect()
+        };
+        assert_eq!(extra_bits(&back), extra_bits(&frames));
+        // the slowly varying columns cost little beside the 36 the frame always has
+        let core = encode_frames(
+            &frames
+                .iter()
+                .map(|f| Frame::from_values(&f.to_values()))
+                .collect::<Vec<_>>(),
+        );
+        assert_eq!(
+            &core[..4],
+            BLOB_MAGIC,
+            "flights without them keep the QFT2 form"
+        );
+        assert_eq!(&blob[4..core.len()], &core[4..], "the same core bytes");
+        eprintln!(
+            "core {} bytes, with optional columns {}",
+            core.len(),
+            blob.len()
+        );
+        // under half of the raw eight bytes a value
+        assert!(blob.len() - core.len() < frames.len() * EXTRA_VALUES * 8 / 2);
+        // damage is an error, not a panic
+        for cut in [core.len(), core.len() + 1, blob.len() - 1] {
+            assert!(decode_frames(&blob[..cut]).is_err(), "cut at {cut}");
+        }
+        let mut longer = blob.clone();
+        longer.push(0);
+        assert!(matches!(
+            decode_frames(&longer),
+            Err(TelemetryDecodeError::TrailingBytes { extra: 1 })
+        ));
     }
 
     #[test]

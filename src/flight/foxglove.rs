@@ -354,7 +354,7 @@ fn telemetry_schema() -> Value {
         &[("roll", number()), ("pitch", number()), ("yaw", number())],
         "Z-Y-X Euler angles (rad)",
     );
-    object(
+    let mut schema = object(
         &[
             ("timestamp", time_schema()),
             ("t", number()),
@@ -373,7 +373,22 @@ fn telemetry_schema() -> Value {
             ("saturated", boolean()),
         ],
         "Scalar telemetry of one frame: t in s since the start, SI units, world frame except angular_velocity (body)",
-    )
+    );
+    // present only in flights with a battery, wind or time scaling, so not required
+    let optional = [
+        ("battery_voltage_v", number()),
+        ("battery_current_a", number()),
+        ("battery_soc", number()),
+        ("wind", xyz_schema()),
+        ("time_scale", number()),
+        ("trajectory_time_s", number()),
+    ];
+    if let Some(props) = schema["properties"].as_object_mut() {
+        for (k, v) in optional {
+            props.insert(k.to_string(), v);
+        }
+    }
+    schema
 }
 
 /// A Foxglove time from nanoseconds since the Unix epoch.
@@ -436,7 +451,7 @@ pub fn frame_payload(
                 .map(|i| (f.position[i] - d.position[i]).powi(2))
                 .sum::<f64>()
                 .sqrt();
-            json!({
+            let mut v = json!({
                 "timestamp": ts,
                 "t": f.t,
                 "position": xyz(&f.position),
@@ -454,7 +469,23 @@ pub fn frame_payload(
                 "rotor_speeds": f.rotor_speeds,
                 "thrust": f.thrust,
                 "saturated": f.saturated,
-            })
+            });
+            if let Some(m) = v.as_object_mut() {
+                let fields = [
+                    ("battery_voltage_v", f.battery_voltage_v.map(Value::from)),
+                    ("battery_current_a", f.battery_current_a.map(Value::from)),
+                    ("battery_soc", f.battery_soc.map(Value::from)),
+                    ("wind", f.wind.as_ref().map(xyz)),
+                    ("time_scale", f.time_scale.map(Value::from)),
+                    ("trajectory_time_s", f.trajectory_time_s.map(Value::from)),
+                ];
+                for (k, x) in fields {
+                    if let Some(x) = x {
+                        m.insert(k.to_string(), x);
+                    }
+                }
+            }
+            v
         }
         ChannelKind::PlannedPath | ChannelKind::Scene => return None,
     };

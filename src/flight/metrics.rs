@@ -24,8 +24,11 @@ pub(super) fn collective_thrust(k_f: f64, s: &State) -> f64 {
 pub(super) struct Metrics {
     /// Physics step (s).
     dt: f64,
-    /// Planned trajectory duration (s); distance and flight time count only up to it.
+    /// Planned trajectory duration (s).
     duration: f64,
+    /// Real time at which the trajectory ends (s); distance and flight time count only
+    /// up to it. The duration, unless time scaling stretches it.
+    end_t: f64,
     /// Thrust coefficient, for the collective thrust.
     k_f: f64,
     /// With motor lag the rotor speeds change at every step, not only at control updates.
@@ -58,6 +61,7 @@ impl Metrics {
         Metrics {
             dt,
             duration: plan.trajectory.duration(),
+            end_t: plan.trajectory.duration(),
             k_f,
             lagged,
             miss: vec![f64::INFINITY; plan.waypoints.len()],
@@ -75,11 +79,23 @@ impl Metrics {
         }
     }
 
-    /// A control update at `t` in `state` towards `r`, on trajectory segment `segment`.
+    /// With time scaling: the trajectory's end in real time is not known in advance;
+    /// from now on it is `t`.
+    pub(super) fn stretch_trajectory(&mut self) {
+        self.end_t = f64::INFINITY;
+    }
+
+    /// With time scaling: the reference reached the trajectory's end at `t`.
+    pub(super) fn trajectory_ended_at(&mut self, t: f64) {
+        self.end_t = t;
+    }
+
+    /// A control update in `state` towards `r`, read at trajectory time `tau` (the
+    /// update's time without time scaling), on trajectory segment `segment`.
     #[inline(always)]
     pub(super) fn observe_control(
         &mut self,
-        t: f64,
+        tau: f64,
         state: &State,
         r: &Reference,
         saturated: bool,
@@ -96,7 +112,7 @@ impl Metrics {
         let n_wp = self.miss.len();
         if n_wp > 0 {
             let seg = segment.min(n_wp.saturating_sub(2));
-            let (lo, hi) = if t >= self.duration {
+            let (lo, hi) = if tau >= self.duration {
                 (n_wp - 1, n_wp - 1)
             } else {
                 (seg, seg + 1)
@@ -121,10 +137,10 @@ impl Metrics {
         // a step that made the state non-finite ends the flight (the flight's checks) and
         // counts for neither distance nor time: NaN would reach the report, which JSON
         // cannot carry
-        if t < self.duration && speed.is_finite() {
-            let h = dt.min(self.duration - t);
+        if t < self.end_t && speed.is_finite() {
+            let h = dt.min(self.end_t - t);
             self.distance += 0.5 * (self.last_speed + speed) * h;
-            self.flight_time = (t + dt).min(self.duration);
+            self.flight_time = (t + dt).min(self.end_t);
         }
         self.last_speed = speed;
         self.max_speed = self.max_speed.max(speed);
@@ -216,6 +232,12 @@ impl Metrics {
             min_clearance_m: None,
             stopped_at_goal: final_err <= GOAL_TOLERANCE_M
                 && state.velocity.norm() < GOAL_SPEED_MPS,
+            battery_soc_end: None,
+            battery_min_voltage_v: None,
+            energy_used_j: None,
+            wind_mean_mps: None,
+            time_stretch: None,
+            time_scaling_active_fraction: None,
         }
     }
 }

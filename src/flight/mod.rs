@@ -19,12 +19,13 @@ mod telemetry;
 
 pub use codec::{TelemetryDecodeError, decode_frames, encode_frames};
 pub use doc::{
-    AlgorithmDoc, BlockDoc, BoundsDoc, Caps, ContinuityDoc, ControllerDoc,
+    AlgorithmDoc, BatteryDoc, BlockDoc, BodyDragDoc, BoundsDoc, Caps, ContinuityDoc, ControllerDoc,
     DEFAULT_COLLISION_RADIUS_M, DEFAULT_MARGIN_M, DEFAULT_RESOLUTION_M, FlightDocument, FlightSpec,
-    FlightWorld, InitialStateDoc, LayoutDoc, NoiseDoc, PlanDocument, PlanInput, PlanParts,
+    FlightWorld, GustDoc, InitialStateDoc, LayoutDoc, NoiseDoc, PlanDocument, PlanInput, PlanParts,
     PlannerDoc, ResolutionDoc, RouteDoc, SimDoc, SimSettings, SpecError, SpecErrorKind,
-    TimeAllocationDoc, VehicleDoc, WaypointRow, WorldBoundsDoc, WorldDocument, WorldSpec,
-    flight_document_from_text, from_json, parse_waypoint_text, waypoints_from_rows, world_spec,
+    TimeAllocationDoc, TimeScalingDoc, TimeScalingSpec, TurbulenceDoc, VehicleDoc, WaypointRow,
+    WindDoc, WorldBoundsDoc, WorldDocument, WorldSpec, flight_document_from_text, from_json,
+    parse_waypoint_text, waypoints_from_rows, world_spec,
 };
 pub use json::duplicate_key;
 pub use report::{

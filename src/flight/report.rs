@@ -391,6 +391,29 @@ pub struct FlightReport {
     /// 0.1 m/s.
     #[serde(default)]
     pub stopped_at_goal: bool,
+    /// With `vehicle.battery`: the state of charge at the end, 0–1; absent without.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub battery_soc_end: Option<f64>,
+    /// With `vehicle.battery`: the lowest loaded voltage (V); absent without.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub battery_min_voltage_v: Option<f64>,
+    /// With `vehicle.battery`: energy taken from the cell, internal losses included (J);
+    /// absent without.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub energy_used_j: Option<f64>,
+    /// With `sim.wind`: the mean wind speed at the vehicle over the flight (m/s);
+    /// absent without.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wind_mean_mps: Option<f64>,
+    /// With `controller.time_scaling`: flown trajectory time over planned, the real time
+    /// the reference took to reach the plan's end over the plan's duration (≥ 1); absent
+    /// without.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_stretch: Option<f64>,
+    /// With `controller.time_scaling`: the fraction of control updates at which the
+    /// reference was slowed (s < 1); absent without.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_scaling_active_fraction: Option<f64>,
 }
 
 /// Where and when a flight first touched something.

@@ -5,6 +5,7 @@ use super::doc::{FlightSpec, SpecError};
 use super::metrics::{Metrics, collective_thrust};
 use super::report::FlightReport;
 use super::telemetry::{Desired, Frame, TelemetrySink};
+use crate::control::time_scaling::{Governor, Scale, Tracking, scaled_reference, thrust_ratio};
 use crate::control::{Controller, Reference};
 use crate::math::lanes::{Lanes, Scalar};
 use crate::math::{Vec3, Vec4, euler_rpy};
@@ -13,7 +14,7 @@ use crate::planner::{
     FlatOutput, KinematicsCursor, PiecewisePolynomial as Trajectory, Plan, PlannerOptions,
     ThrustLimit, Waypoint, plan,
 };
-use crate::sim::{Dynamics, LossOfControl, Outcome, Sensor, check, squares};
+use crate::sim::{Battery, Dynamics, LossOfControl, Outcome, Sensor, Wind, check, squares};
 use std::ops::ControlFlow;
 
 /// The thrust limit of a vehicle for the planner's feasibility check.
@@ -56,9 +57,35 @@ fn a3(v: &Vec3) -> [f64; 3] {
     [v.x, v.y, v.z]
 }
 
-fn frame(t: f64, s: &State, acc: &Vec3, r: &Reference, thrust: f64, saturated: bool) -> Frame {
+/// What a frame carries besides the state: the values of the optional models, `None`
+/// for those a flight does not have.
+#[derive(Clone, Copy, Default)]
+struct FrameExtras {
+    /// Loaded voltage (V), current (A), state of charge.
+    battery: Option<(f64, f64, f64)>,
+    /// Wind at the vehicle (m/s, world).
+    wind: Option<Vec3>,
+    /// s and τ.
+    scale: Option<(f64, f64)>,
+}
+
+fn frame(
+    t: f64,
+    s: &State,
+    acc: &Vec3,
+    r: &Reference,
+    thrust: f64,
+    saturated: bool,
+    extras: &FrameExtras,
+) -> Frame {
     let q = s.attitude.coords;
     Frame {
+        battery_voltage_v: extras.battery.map(|b| b.0),
+        battery_current_a: extras.battery.map(|b| b.1),
+        battery_soc: extras.battery.map(|b| b.2),
+        wind: extras.wind.as_ref().map(a3),
+        time_scale: extras.scale.map(|s| s.0),
+        trajectory_time_s: extras.scale.map(|s| s.1),
         t,
         position: a3(&s.position),
         velocity: a3(&s.velocity),
@@ -132,6 +159,9 @@ struct RotorCommand {
     drive: [f64; 4],
     /// Whether the mixer or the rotor limits changed what the controller asked for.
     saturated: bool,
+    /// The controller's thrust u1 (N) and moment u2 (N·m), for the governor's demand.
+    u1: f64,
+    u2: Vec3,
 }
 
 /// The reference r_T(t) and its derivatives, read from the trajectory. Without the
@@ -189,6 +219,8 @@ fn control<L: Lanes>(
         speeds,
         drive,
         saturated: c.mix.clamped > 0 || n > 0,
+        u1: c.thrust,
+        u2: c.moment,
     }
 }
 
@@ -229,6 +261,7 @@ struct Recorder<'a> {
 impl Recorder<'_> {
     /// Send the frame of step `k` at `t`; `Break` when the sink stops the flight.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn frame(
         &mut self,
         k: u64,
@@ -237,13 +270,15 @@ impl Recorder<'_> {
         dynamics: &Dynamics,
         r: &Reference,
         saturated: bool,
+        extras: &FrameExtras,
     ) -> ControlFlow<()> {
-        let acc = dynamics.acceleration(state);
+        // in still air (and without drag) the same as `acceleration`, bit for bit
+        let acc = dynamics.acceleration_in_wind(state, &extras.wind.unwrap_or_default());
         let thrust = collective_thrust(dynamics.params().k_f, state);
         self.frames += 1;
         self.last_step = Some(k);
         self.sink
-            .frame(&frame(t, state, &acc, r, thrust, saturated))
+            .frame(&frame(t, state, &acc, r, thrust, saturated, extras))
     }
 }
 
@@ -267,9 +302,24 @@ fn fly_impl<L: Lanes>(
     let mut state = initial_state(spec, plan);
     let mut sensor = sim.noise.map(Sensor::new);
 
-    let wanted = duration + sim.settle_time_s;
+    // optional models: a draining battery, wind, a reference that waits
+    let mut battery = v.battery.as_ref().map(|b| Battery::new(v, b));
+    let mut wind = sim.wind.as_ref().map(|w| Wind::new(w, dt));
+    let mut governor = spec.time_scaling.map(|ts| match ts.forced {
+        Some(c) => Governor::forced(c, duration),
+        None => Governor::new(ts.params, duration),
+    });
+    let control_dt = dt * f64::from(sim.control_every.max(1));
+
     let budget = sim.max_time_s.unwrap_or(f64::INFINITY);
-    let steps = (wanted.min(budget) / dt - 1e-9).ceil().max(0.0) as u64;
+    // with time scaling, τ reaches the plan's end within duration / s_min (s ≥ s_min),
+    // and the flight then settles for settle_time_s more
+    let wanted = match &governor {
+        Some(g) => duration / g.params().s_min + control_dt + sim.settle_time_s,
+        None => duration + sim.settle_time_s,
+    };
+    let mut steps = (wanted.min(budget) / dt - 1e-9).ceil().max(0.0) as u64;
+    let settle_steps = (sim.settle_time_s / dt - 1e-9).ceil().max(0.0) as u64;
     let mut control_due = Every::new(u64::from(sim.control_every.max(1)));
     // the sink is asked about every 10 ms of simulated time
     let mut cancel_due = Every::new(((0.01 / dt).round() as u64).max(1));
@@ -285,14 +335,36 @@ fn fly_impl<L: Lanes>(
         segment: 0,
         kinematics: KinematicsCursor::default(),
     };
-    let mut metrics = Metrics::new(plan, &state, dt, v.k_f, v.motor_time_constant_s.is_some());
+    // with a battery the rotor speeds follow the voltage at every step, as with motor lag
+    let per_step_rotors = v.motor_time_constant_s.is_some() || battery.is_some();
+    let mut metrics = Metrics::new(plan, &state, dt, v.k_f, per_step_rotors);
+    if governor.is_some() {
+        metrics.stretch_trajectory();
+    }
 
     let mut r = Reference::default();
     let mut command = RotorCommand {
         speeds: state.rotor_speeds,
         drive: [0.0; 4],
         saturated: false,
+        u1: 0.0,
+        u2: Vec3::zeros(),
     };
+    let mut extras = FrameExtras::default();
+    // highest rotor speed the supply allows now (rad/s)
+    let mut available_speed = battery
+        .as_ref()
+        .map_or(v.rotor_speed_max, |b| b.max_rotor_speed(b.voltage()));
+    let mut wind_now = Vec3::zeros();
+    let mut scale = governor
+        .as_ref()
+        .map_or(Scale::identity(0.0), |g| g.scale());
+    let mut tracking = Tracking {
+        position_error: Vec3::zeros(),
+        path_tangent: Vec3::zeros(),
+        thrust_ratio: 0.0,
+    };
+    let mut features = FeatureMetrics::default();
     let mut outcome = Outcome::Completed;
     let mut watch = ControlWatch::new(sim.max_position_error_m);
     let mut world = spec.world.as_ref().map(WorldWatch::new);
@@ -302,7 +374,27 @@ fn fly_impl<L: Lanes>(
         let t = k as i64 as f64 * dt;
         let commanded = control_due.tick();
         if commanded {
-            r = references.at(traj, t);
+            let mut tau = t;
+            let mut tangent = Vec3::zeros();
+            if let Some(g) = governor.as_mut() {
+                // the first update is at τ = 0, s = 1 (or the forced rate)
+                if k > 0 {
+                    scale = g.update(&tracking, control_dt);
+                }
+                if features.finished_step.is_none() && g.finished() {
+                    features.finished_step = Some(k);
+                    steps = steps.min(k + settle_steps);
+                    metrics.trajectory_ended_at(t);
+                }
+                tau = scale.tau;
+                let r_tau = references.at(traj, tau);
+                tangent = r_tau.velocity;
+                r = scaled_reference(&r_tau, &scale);
+                features.scaled_updates += u64::from(scale.s < 1.0);
+                extras.scale = Some((scale.s, scale.tau));
+            } else {
+                r = references.at(traj, t);
+            }
             let noisy;
             let measured = match sensor.as_mut() {
                 Some(sn) => {
@@ -312,7 +404,18 @@ fn fly_impl<L: Lanes>(
                 None => &state,
             };
             command = control::<L>(&controller, &dynamics, measured, &r);
-            metrics.observe_control(t, &state, &r, command.saturated, references.segment, plan);
+            if battery.is_some() {
+                command.saturated |= command.speeds.max() > available_speed;
+            }
+            if governor.is_some() {
+                let demand = controller.mixer().demand(command.u1, &command.u2);
+                tracking = Tracking {
+                    position_error: measured.position - r.position,
+                    path_tangent: tangent,
+                    thrust_ratio: thrust_ratio(&demand, v.k_f * available_speed * available_speed),
+                };
+            }
+            metrics.observe_control(tau, &state, &r, command.saturated, references.segment, plan);
             if let Some(lost) = watch.check(t, &state, &r) {
                 outcome = Outcome::LostControl(lost);
                 break;
@@ -322,18 +425,41 @@ fn fly_impl<L: Lanes>(
             outcome = Outcome::Cancelled;
             break;
         }
+        // the wind of this step, sampled once per physics step in order
+        if let Some(w) = wind.as_mut() {
+            wind_now = w.sample(t);
+            features.wind_speed_sum += wind_now.norm();
+            extras.wind = Some(wind_now);
+        }
+        if let Some(b) = &battery {
+            extras.battery = Some((b.voltage(), b.current(), b.soc()));
+        }
         let frame_due = recorder.due.tick();
         if frame_due
             && (k == 0 || !recorder.only_ends)
             && recorder
-                .frame(k, t, &state, &dynamics, &r, command.saturated)
+                .frame(k, t, &state, &dynamics, &r, command.saturated, &extras)
                 .is_break()
         {
             outcome = Outcome::Cancelled;
             break;
         }
-        // eqs. (2)–(8), one RK4 step holding the command
-        dynamics.step_with_drive::<L>(&mut state, &command.speeds, &command.drive, dt);
+        // the supply: the rotor speeds the loaded voltage lets the motors reach
+        let (speeds, drive) = match battery.as_mut() {
+            Some(b) => {
+                let bs = b.step(&command.speeds, dt);
+                available_speed = bs.max_rotor_speed;
+                if bs.rotor_speeds == command.speeds {
+                    (command.speeds, command.drive)
+                } else {
+                    let sq = squares(&bs.rotor_speeds);
+                    (bs.rotor_speeds, dynamics.drive_of_squares::<L>(&sq))
+                }
+            }
+            None => (command.speeds, command.drive),
+        };
+        // eqs. (2)–(8), one RK4 step holding the command, in the air's frame
+        dynamics.step_with_drive_in_wind::<L>(&mut state, &speeds, &drive, &wind_now, dt);
         k += 1;
         metrics.observe_step(t, &state, commanded);
         if let Some(o) = check(&state, &sim.limits, sim.bounds.as_ref()) {
@@ -348,13 +474,26 @@ fn fly_impl<L: Lanes>(
         }
     }
     let t_end = k as f64 * dt;
-    if outcome == Outcome::Completed && budget < wanted {
-        outcome = Outcome::Timeout;
+    if outcome == Outcome::Completed {
+        let short = match &governor {
+            // the plan's end and the settle time reached, or the budget ran out first
+            Some(_) => features.finished_step.is_none_or(|f| k < f + settle_steps),
+            None => budget < wanted,
+        };
+        if short {
+            outcome = Outcome::Timeout;
+        }
     }
     // a last frame at the end time, unless the sink stopped the flight
     if outcome != Outcome::Cancelled && state.is_finite() && recorder.last_step != Some(k) {
-        r = references.full_at(traj, t_end);
-        let _ = recorder.frame(k, t_end, &state, &dynamics, &r, command.saturated);
+        r = match &governor {
+            Some(_) => scaled_reference(&references.full_at(traj, scale.tau), &scale),
+            None => references.full_at(traj, t_end),
+        };
+        if let Some(b) = &battery {
+            extras.battery = Some((b.voltage(), b.current(), b.soc()));
+        }
+        let _ = recorder.frame(k, t_end, &state, &dynamics, &r, command.saturated, &extras);
     }
     let mut report = metrics.finish(
         outcome,
@@ -365,12 +504,63 @@ fn fly_impl<L: Lanes>(
         recorder.frames,
         sim.waypoint_tolerance_m,
     );
+    if let Some(b) = &battery {
+        report.battery_soc_end = Some(b.soc());
+        report.battery_min_voltage_v = Some(finite_or_zero(b.min_voltage()));
+        report.energy_used_j = Some(finite_or_zero(b.energy_used_j()));
+    }
+    if wind.is_some() {
+        report.wind_mean_mps = Some(if k > 0 {
+            finite_or_zero(features.wind_speed_sum / k as f64)
+        } else {
+            0.0
+        });
+    }
+    if governor.is_some() {
+        let flown = match features.finished_step {
+            Some(f) => f as f64 * dt,
+            None => t_end,
+        };
+        // flown trajectory time over planned: real time to the plan's end over its
+        // duration (a flight cut short: real time over the τ it reached)
+        let planned = if features.finished_step.is_some() {
+            duration
+        } else {
+            scale.tau
+        };
+        report.time_stretch = Some(if planned > 0.0 {
+            finite_or_zero(flown / planned)
+        } else {
+            1.0
+        });
+        report.time_scaling_active_fraction = Some(if report.control_steps > 0 {
+            features.scaled_updates as f64 / report.control_steps as f64
+        } else {
+            0.0
+        });
+    }
     if let Some(w) = world {
         report.collided = w.contact.is_some();
         report.collision = w.contact;
         report.min_clearance_m = w.min_clearance.is_finite().then_some(w.min_clearance);
     }
     Ok(report)
+}
+
+/// JSON cannot carry NaN or ∞.
+fn finite_or_zero(x: f64) -> f64 {
+    if x.is_finite() { x } else { 0.0 }
+}
+
+/// Sums of the optional models over a flight, for the report.
+#[derive(Default)]
+struct FeatureMetrics {
+    /// Σ ‖wind‖ over physics steps (m/s).
+    wind_speed_sum: f64,
+    /// Control updates at which the reference was slowed (s < 1).
+    scaled_updates: u64,
+    /// The step at whose control update τ reached the plan's end.
+    finished_step: Option<u64>,
 }
 
 /// The flown path's clearance is reported to within this much above the true minimum

@@ -53,6 +53,79 @@ pub struct Frame {
     pub thrust: f64,
     /// True when the mixer clamped at least one rotor at this control update.
     pub saturated: bool,
+    /// Loaded battery voltage (V); absent without `vehicle.battery`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub battery_voltage_v: Option<f64>,
+    /// Battery current (A); absent without `vehicle.battery`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub battery_current_a: Option<f64>,
+    /// Battery state of charge, 0–1; absent without `vehicle.battery`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub battery_soc: Option<f64>,
+    /// Wind at the vehicle (m/s, world); absent without `sim.wind`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(min_items = 3, max_items = 3)]
+    pub wind: Option<[f64; 3]>,
+    /// Rate s(t) = dτ/dt of the reference's trajectory time, in [s_min, 1]; absent
+    /// without `controller.time_scaling`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_scale: Option<f64>,
+    /// Trajectory time τ the reference was read at (s); absent without
+    /// `controller.time_scaling` (τ = t).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trajectory_time_s: Option<f64>,
+}
+
+/// Column names of the optional columns, in order, appended to [`CSV_HEADER`] when any
+/// frame of a flight has them (an empty cell where a frame has not).
+pub const CSV_EXTRA_HEADER: [&str; EXTRA_VALUES] = [
+    "battery_voltage_v",
+    "battery_current_a",
+    "battery_soc",
+    "wind_x",
+    "wind_y",
+    "wind_z",
+    "time_scale",
+    "trajectory_time_s",
+];
+
+/// Number of optional numbers in a frame ([`Frame::extras`]).
+pub const EXTRA_VALUES: usize = 8;
+
+impl Frame {
+    /// The optional values in [`CSV_EXTRA_HEADER`] order, `None` where absent.
+    pub fn extras(&self) -> [Option<f64>; EXTRA_VALUES] {
+        let w = self.wind;
+        [
+            self.battery_voltage_v,
+            self.battery_current_a,
+            self.battery_soc,
+            w.map(|w| w[0]),
+            w.map(|w| w[1]),
+            w.map(|w| w[2]),
+            self.time_scale,
+            self.trajectory_time_s,
+        ]
+    }
+
+    /// Set the optional values from [`Frame::extras`]' form (the wind only when all
+    /// three components are present).
+    pub fn set_extras(&mut self, e: &[Option<f64>; EXTRA_VALUES]) {
+        self.battery_voltage_v = e[0];
+        self.battery_current_a = e[1];
+        self.battery_soc = e[2];
+        self.wind = match (e[3], e[4], e[5]) {
+            (Some(x), Some(y), Some(z)) => Some([x, y, z]),
+            _ => None,
+        };
+        self.time_scale = e[6];
+        self.trajectory_time_s = e[7];
+    }
+
+    /// Whether any optional value is present.
+    pub fn has_extras(&self) -> bool {
+        self.extras().iter().any(Option::is_some)
+    }
 }
 
 /// Column names of the CSV form, in order.
@@ -122,17 +195,41 @@ impl Frame {
             rotor_speeds: [v[30], v[31], v[32], v[33]],
             thrust: v[34],
             saturated: v[35] != 0.0,
+            ..Frame::default()
         }
     }
 }
 
-/// Render frames as CSV with a header row.
+/// Render frames as CSV with a header row. The optional columns
+/// ([`CSV_EXTRA_HEADER`]) follow only when some frame has one of them, so a flight
+/// without battery, wind or time scaling has the 36 columns it always had.
 pub fn frames_to_csv(frames: &[Frame]) -> String {
     let mut out = String::with_capacity(64 + frames.len() * 400);
     out.push_str(CSV_HEADER);
+    let mut used = [false; EXTRA_VALUES];
+    for f in frames {
+        for (u, e) in used.iter_mut().zip(f.extras()) {
+            *u |= e.is_some();
+        }
+    }
+    for (name, _) in CSV_EXTRA_HEADER.iter().zip(&used).filter(|(_, u)| **u) {
+        out.push(',');
+        out.push_str(name);
+    }
     out.push('\n');
     for f in frames {
         f.write_csv_row(&mut out);
+        if used.iter().any(|u| *u) {
+            // replace the row's newline by the optional cells
+            out.pop();
+            for (e, _) in f.extras().iter().zip(&used).filter(|(_, u)| **u) {
+                out.push(',');
+                if let Some(x) = e {
+                    let _ = write!(out, "{x}");
+                }
+            }
+            out.push('\n');
+        }
     }
     out
 }
@@ -188,5 +285,42 @@ mod tests {
             assert!(line.starts_with("0.5,"));
             assert!(line.ends_with(",1"));
         }
+    }
+
+    #[test]
+    fn csv_gains_only_the_optional_columns_a_flight_has() {
+        let plain = Frame::default();
+        let with = Frame {
+            battery_voltage_v: Some(3.9),
+            battery_current_a: Some(2.0),
+            battery_soc: Some(0.5),
+            time_scale: Some(0.75),
+            ..Frame::default()
+        };
+        let csv = frames_to_csv(&[with, plain]);
+        let mut lines = csv.lines();
+        let header = lines.next().expect("header");
+        assert!(
+            header
+                .ends_with(",saturated,battery_voltage_v,battery_current_a,battery_soc,time_scale")
+        );
+        assert_eq!(lines.next().expect("row").split(',').count(), 40);
+        assert!(
+            csv.lines()
+                .nth(1)
+                .expect("row")
+                .ends_with(",0,3.9,2,0.5,0.75")
+        );
+        assert!(csv.lines().nth(2).expect("row").ends_with(",0,,,,"));
+        assert_eq!(frames_to_csv(&[plain]).lines().next(), Some(CSV_HEADER));
+        // JSON leaves absent values out and reads frames without them
+        let json = serde_json::to_string(&plain).expect("json");
+        assert!(
+            !json.contains("battery") && !json.contains("wind") && !json.contains("time_scale")
+        );
+        let back: Frame = serde_json::from_str(&json).expect("frame");
+        assert_eq!(back, plain);
+        let json = serde_json::to_string(&with).expect("json");
+        assert_eq!(serde_json::from_str::<Frame>(&json).expect("frame"), with);
     }
 }
