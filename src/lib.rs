@@ -72,6 +72,7 @@ pub mod jobs;
 pub mod math;
 pub mod model;
 pub mod planner;
+pub mod recording;
 pub mod service;
 pub mod sim;
 pub mod store;

@@ -14,7 +14,7 @@ fn allowed(module: &str) -> Option<&'static [&'static str]> {
         "sim" | "control" | "planner" => &["math", "model"],
         "world" => &["math", "model", "planner"],
         "flight" => CORE,
-        "study" => &[
+        "study" | "recording" => &[
             "math", "model", "sim", "control", "planner", "world", "flight",
         ],
         "store" => &[],
@@ -26,11 +26,11 @@ fn allowed(module: &str) -> Option<&'static [&'static str]> {
         ],
         "service" => &[
             "math", "model", "sim", "control", "planner", "world", "flight", "store", "jobs",
-            "study",
+            "study", "recording",
         ],
         "http" => &[
             "math", "model", "sim", "control", "planner", "world", "flight", "store", "jobs",
-            "study", "service",
+            "study", "recording", "service",
         ],
         "config" | "app" => return None,
         _ => return Some(&[]),

@@ -82,6 +82,15 @@ pub struct FlightResource {
     pub error: Option<String>,
     /// Size of the stored, compressed telemetry (bytes).
     pub telemetry_bytes: Option<i64>,
+    /// `simulated` (flown by the engine) or `recorded` (a real vehicle's log, imported
+    /// with `POST /v1/recordings`).
+    #[serde(default = "simulated")]
+    #[schema(value_type = String, pattern = "^(simulated|recorded)$")]
+    pub source: String,
+}
+
+fn simulated() -> String {
+    "simulated".to_string()
 }
 
 impl FlightResource {
@@ -108,6 +117,7 @@ impl FlightResource {
                 .and_then(|v| FlightReport::deserialize(v).ok()),
             error: r.error.clone(),
             telemetry_bytes: r.telemetry_bytes,
+            source: r.source.as_str().to_string(),
         }
     }
 }

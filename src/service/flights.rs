@@ -8,8 +8,8 @@ use crate::flight::{FlightDocument, Frame, PlanDocument, SpecError};
 use crate::jobs::{Job, decode_telemetry};
 use crate::planner::Plan;
 use crate::store::{
-    DeleteOutcome, FlightFilter, FlightPage, FlightRecord, FlightStatus, InsertOutcome, NewFlight,
-    SCOPE_FLIGHTS, StoreError,
+    DeleteOutcome, FlightFilter, FlightPage, FlightRecord, FlightSource, FlightStatus,
+    InsertOutcome, NewFlight, SCOPE_FLIGHTS, StoreError,
 };
 use std::sync::Arc;
 use time::OffsetDateTime;
@@ -221,6 +221,7 @@ impl Service {
             world_id: doc.world_id.clone(),
             name: doc.name.clone(),
             tags: doc.tags.clone().unwrap_or_default(),
+            source: FlightSource::Simulated,
         };
         // a world deleted between resolving it and storing the flight
         let gone = |e: StoreError| match e {

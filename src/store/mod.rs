@@ -154,6 +154,39 @@ pub struct FlightRecord {
     pub name: Option<String>,
     /// The user's tags, in the order given.
     pub tags: Vec<String>,
+    /// Where its data came from.
+    pub source: FlightSource,
+}
+
+/// Where a flight's data came from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum FlightSource {
+    /// Flown by the simulator.
+    #[default]
+    Simulated,
+    /// A real vehicle's recording, imported against a plan.
+    Recorded,
+}
+
+impl FlightSource {
+    /// The stored name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FlightSource::Simulated => "simulated",
+            FlightSource::Recorded => "recorded",
+        }
+    }
+
+    /// Parses a stored name.
+    pub fn parse(s: &str) -> Result<FlightSource, StoreError> {
+        match s {
+            "simulated" => Ok(FlightSource::Simulated),
+            "recorded" => Ok(FlightSource::Recorded),
+            other => Err(StoreError::corrupt_value(format!(
+                "unknown flight source {other:?}"
+            ))),
+        }
+    }
 }
 
 /// A flight to be accepted by [`RunStore::insert_flight`].
@@ -174,6 +207,8 @@ pub struct NewFlight {
     /// Tags, kept in the order given (listings can filter by one). The store takes
     /// them as they are: limits and normalisation are the caller's.
     pub tags: Vec<String>,
+    /// Where its data comes from.
+    pub source: FlightSource,
 }
 
 impl NewFlight {
@@ -186,6 +221,7 @@ impl NewFlight {
             world_id: None,
             name: None,
             tags: Vec::new(),
+            source: FlightSource::Simulated,
         }
     }
 
@@ -206,6 +242,7 @@ impl NewFlight {
             world_id: self.world_id.clone(),
             name: self.name.clone(),
             tags: self.tags.clone(),
+            source: self.source,
         }
     }
 }

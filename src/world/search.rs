@@ -18,7 +18,6 @@
 //! State lives in flat arrays indexed by voxel, tagged with a generation number so a
 //! [`SearchScratch`] is reused across searches without clearing.
 
-
 use super::grid::{OccupancyGrid, Voxel};
 use super::index::{Obstacle, Obstacles};
 use crate::math::Vec3;

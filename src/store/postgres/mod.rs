@@ -484,8 +484,8 @@ async fn insert_flight_on(
         "WITH next AS (UPDATE store_counters SET value = value + 1 \
                        WHERE name = 'flight_seq' RETURNING value), \
               f AS (INSERT INTO flights (id, seq, status, created_at, request, attempts, \
-                                         world_id, active_world_id, name, tags) \
-                    SELECT $1, value, 'queued', $2, $3, 0, $4, $4, $5, $6 FROM next \
+                                         world_id, active_world_id, name, tags, source) \
+                    SELECT $1, value, 'queued', $2, $3, 0, $4, $4, $5, $6, $8 FROM next \
                     RETURNING seq), \
               t AS (INSERT INTO flight_tags (tag, seq) \
                     SELECT u.tag, f.seq FROM f, unnest($7::text[]) AS u (tag)) \
@@ -498,6 +498,7 @@ async fn insert_flight_on(
     .bind(flight.name.as_deref())
     .bind(tags_to_json(&flight.tags)?)
     .bind(distinct_tags(&flight.tags))
+    .bind(flight.source.as_str())
     .fetch_optional(&mut *conn)
     .await
     .map_err(|e| map_flight_insert_err(e, &flight.id, flight.world_id.as_deref()))?

@@ -629,6 +629,7 @@ struct FlightRow {
     tags: String,
     /// The distinct tags as a JSON array, for `flight_tags`.
     tag_index: String,
+    source: &'static str,
 }
 
 impl FlightRow {
@@ -641,6 +642,7 @@ impl FlightRow {
             name: flight.name.clone(),
             tags: tags_to_json(&flight.tags)?,
             tag_index: tags_to_json(&distinct_tags(&flight.tags))?,
+            source: flight.source.as_str(),
         })
     }
 
@@ -654,8 +656,8 @@ impl FlightRow {
     async fn insert(self, c: &mut SqliteConnection) -> Result<i64, StoreError> {
         let rows = sqlx::query(
             "INSERT INTO flights (id, seq, status, created_at, request, attempts, \
-                                  world_id, active_world_id, name, tags) \
-             SELECT $1, value + 1, 'queued', $2, $3, 0, $4, $4, $5, $6 FROM store_counters \
+                                  world_id, active_world_id, name, tags, source) \
+             SELECT $1, value + 1, 'queued', $2, $3, 0, $4, $4, $5, $6, $8 FROM store_counters \
              WHERE name = 'flight_seq' RETURNING seq; \
              UPDATE store_counters SET value = value + 1 WHERE name = 'flight_seq'; \
              INSERT INTO flight_tags (tag, seq) \
@@ -668,6 +670,7 @@ impl FlightRow {
         .bind(self.name)
         .bind(self.tags)
         .bind(self.tag_index)
+        .bind(self.source)
         .fetch_all(&mut *c)
         .await
         .map_err(|e| map_flight_insert_err(e, &self.id, self.world_id.as_deref()))?;

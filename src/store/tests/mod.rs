@@ -21,8 +21,8 @@ use serde_json::json;
 use time::{Duration, OffsetDateTime, UtcOffset};
 
 use super::{
-    DeleteOutcome, Finish, FlightFilter, FlightRecord, FlightStatus, NewFlight, PlanRecord,
-    RunStore, SqliteStore, StoreError, UnavailableReason, decode_cursor, encode_cursor,
+    DeleteOutcome, Finish, FlightFilter, FlightRecord, FlightSource, FlightStatus, NewFlight,
+    PlanRecord, RunStore, SqliteStore, StoreError, UnavailableReason, decode_cursor, encode_cursor,
 };
 
 type Store = Arc<dyn RunStore>;
@@ -153,6 +153,21 @@ async fn flight_round_trip(store: Store) {
 
     let second = add(&store, "f-2", 1).await;
     assert_eq!(second.seq, created.seq + 1, "failed insert consumed no seq");
+    assert_eq!(second.source, FlightSource::Simulated);
+
+    // a recorded flight keeps its source through every read
+    let recorded = NewFlight {
+        source: FlightSource::Recorded,
+        ..new_flight("f-3", 2)
+    };
+    let stored = store.insert_flight(&recorded).await.expect("insert");
+    assert_eq!(stored.source, FlightSource::Recorded);
+    assert_eq!(get(&store, "f-3").await.source, FlightSource::Recorded);
+    let page = store
+        .list_flights(&FlightFilter::default(), 10, None)
+        .await
+        .expect("list");
+    assert_eq!(page.items[0].source, FlightSource::Recorded);
 }
 
 async fn status_transitions(store: Store) {
