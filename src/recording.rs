@@ -66,6 +66,11 @@ pub fn parse_csv(text: &str) -> Result<Columns, RecordingError> {
         ));
     };
     let names: Vec<String> = header.split(',').map(|h| h.trim().to_string()).collect();
+    // only the columns a recording uses are read (a telemetry CSV has dozens)
+    let used: Vec<bool> = names
+        .iter()
+        .map(|n| USED_COLUMNS.contains(&n.as_str()))
+        .collect();
     let mut cols: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
     for (row, (_, line)) in lines.enumerate() {
         let cells: Vec<&str> = line.split(',').collect();
@@ -79,7 +84,7 @@ pub fn parse_csv(text: &str) -> Result<Columns, RecordingError> {
                 ),
             ));
         }
-        for (k, c) in cells.iter().enumerate() {
+        for (k, c) in cells.iter().enumerate().filter(|(k, _)| used[*k]) {
             let v: f64 = c.trim().parse().map_err(|_| {
                 err(
                     format!("rows[{row}].{}", names[k]),
@@ -92,8 +97,19 @@ pub fn parse_csv(text: &str) -> Result<Columns, RecordingError> {
             return Err(err("rows", format!("more than {MAX_SAMPLES} rows")));
         }
     }
-    Ok(names.into_iter().zip(cols).collect())
+    Ok(names
+        .into_iter()
+        .zip(cols)
+        .zip(used)
+        .filter_map(|(c, u)| u.then_some(c))
+        .collect())
 }
+
+/// The columns a recording reads; others are ignored.
+pub const USED_COLUMNS: &[&str] = &[
+    "t", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "qx", "qy", "qz", "qw", "roll",
+    "pitch", "yaw", "p", "q", "r", "w1", "w2", "w3", "w4",
+];
 
 /// One recorded sample.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -14,6 +14,7 @@ pub mod live;
 pub mod metrics;
 pub mod ops;
 pub mod plans;
+pub mod recordings;
 pub mod resources;
 pub mod worlds;
 
@@ -133,6 +134,7 @@ pub fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(plans::plan_samples))
         .routes(routes!(worlds::create_world, worlds::list_worlds))
         .routes(routes!(worlds::get_world, worlds::delete_world))
+        .routes(routes!(recordings::create_recording))
         .routes(routes!(flights::create_flight, flights::list_flights))
         .routes(routes!(flights::get_flight, flights::delete_flight))
         .routes(routes!(flights::cancel_flight))

@@ -11,12 +11,14 @@
 mod error;
 mod flights;
 mod plans;
+mod recordings;
 mod recover;
 mod worlds;
 
 pub use error::ServiceError;
 pub use flights::{Cancelled, SubmittedFlight};
 pub use plans::{INLINE_WAYPOINTS, MAX_SAMPLES, plan_document};
+pub use recordings::{ImportedRecording, RecordedPlan};
 pub use recover::Recovered;
 pub use worlds::MAX_WORLD_NAME_CHARS;
 

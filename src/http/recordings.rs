@@ -1,0 +1,210 @@
+//! `/v1/recordings`: import a real vehicle's log as a flight of source `recorded`.
+
+use super::AppState;
+use super::error::{ApiError, ApiResult, ErrorBody};
+use super::extract::{ApiQuery, parse_json};
+use super::resources::FlightResource;
+use crate::flight::FlightDocument;
+use crate::recording::{Align, Columns, parse_csv};
+use crate::service::RecordedPlan;
+use axum::body::Bytes;
+use axum::extract::State;
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::IntoResponse;
+use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
+
+/// Largest recording body (bytes): 10 minutes at 1 kHz with every column of the
+/// telemetry CSV.
+pub const MAX_RECORDING_BYTES: usize = 256 * 1024 * 1024;
+
+/// A recording as JSON: the plan it flew (one of `plan_id`, `flight_id` or `flight`) and
+/// its columns.
+#[derive(Clone, Debug, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "plan_id": "0193d7a2-5c1e-7b3a-9f00-000000000000",
+    "columns": {"t": [0, 0.01, 0.02], "x": [0, 0, 0.001], "y": [0, 0, 0], "z": [1, 1, 1]},
+    "align": "none"
+}))]
+pub struct RecordingDocument {
+    /// A stored plan the vehicle flew.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plan_id: Option<String>,
+    /// A stored flight whose plan the vehicle flew.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flight_id: Option<String>,
+    /// A flight document whose plan the vehicle flew.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flight: Option<FlightDocument>,
+    /// Named columns of numbers, all of one length: `t` (s), `x`, `y`, `z` (m) at least;
+    /// optionally `vx, vy, vz`, `ax, ay, az`, `qw, qx, qy, qz` or `roll, pitch, yaw`,
+    /// `p, q, r` and rotor speeds `w1`..`w4`. Up to 600 000 samples, 10 minutes, 1 kHz.
+    pub columns: std::collections::BTreeMap<String, Vec<f64>>,
+    /// `none` (default): `t` is trajectory time; `auto`: find the offset that best
+    /// matches the plan.
+    #[serde(default)]
+    #[schema(value_type = Option<String>, pattern = "^(none|auto)$")]
+    pub align: Option<Align>,
+}
+
+/// Query of `POST /v1/recordings` (a CSV body names its plan here; a JSON body may too).
+#[derive(Clone, Debug, Default, Deserialize, IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct RecordingQuery {
+    /// A stored plan the vehicle flew.
+    pub plan_id: Option<String>,
+    /// A stored flight whose plan the vehicle flew.
+    pub flight_id: Option<String>,
+    /// `none` (default) or `auto`.
+    #[param(pattern = "^(none|auto)$")]
+    pub align: Option<String>,
+    /// The API token, for clients that cannot send an Authorization header.
+    pub token: Option<String>,
+}
+
+/// The answer: the stored flight, and the time offset applied.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct RecordedFlight {
+    /// The flight, `completed`, source `recorded`.
+    #[serde(flatten)]
+    pub flight: FlightResource,
+    /// The offset subtracted from the log's time to get trajectory time (s).
+    pub align_offset_s: f64,
+}
+
+fn plan_of(
+    plan_id: Option<String>,
+    flight_id: Option<String>,
+    flight: Option<FlightDocument>,
+) -> ApiResult<RecordedPlan> {
+    match (plan_id, flight_id, flight) {
+        (Some(p), None, None) => Ok(RecordedPlan::Plan(p)),
+        (None, Some(f), None) => Ok(RecordedPlan::Flight(f)),
+        (None, None, Some(d)) => Ok(RecordedPlan::Document(Box::new(d))),
+        (None, None, None) => Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_combination",
+            "name the plan the vehicle flew: plan_id, flight_id or flight",
+        )
+        .field("plan_id")),
+        _ => Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_combination",
+            "give one of plan_id, flight_id or flight",
+        )
+        .field("plan_id")),
+    }
+}
+
+/// Import a recorded flight (a CSV with a header row, or JSON columns) against the plan
+/// the vehicle flew. The answer is a flight like any other, of source `recorded`: its
+/// report has the simulated flights' metrics and its telemetry is served and replayed by
+/// the same routes. A CSV that `GET /v1/flights/{id}/telemetry?format=csv` produced is
+/// accepted as it is.
+#[utoipa::path(
+    post,
+    path = "/v1/recordings",
+    tag = "flights",
+    params(RecordingQuery),
+    request_body(
+        description = "A CSV log (text/csv, a header row naming the columns) or a RecordingDocument (application/json)",
+        content(
+            (RecordingDocument = "application/json"),
+            (String = "text/csv"),
+        )
+    ),
+    responses(
+        (status = 201, description = "The recorded flight", body = RecordedFlight,
+            headers(("Location" = String, description = "URL of the flight"))),
+        (status = 400, description = "Malformed JSON or query", body = ErrorBody),
+        (status = 413, description = "Body too large", body = ErrorBody),
+        (status = 415, description = "Neither JSON nor CSV", body = ErrorBody),
+        (status = 422, description = "A bad recording, naming the column and row, or an unknown plan", body = ErrorBody),
+        (status = 503, description = "Store unavailable", body = ErrorBody),
+    )
+)]
+pub async fn create_recording(
+    State(state): State<AppState>,
+    ApiQuery(q): ApiQuery<RecordingQuery>,
+    headers: HeaderMap,
+    req: axum::extract::Request,
+) -> ApiResult<impl IntoResponse> {
+    // a log of 10 minutes at 1 kHz is tens of megabytes: recordings have their own limit
+    let body: Bytes = axum::body::to_bytes(req.into_body(), MAX_RECORDING_BYTES)
+        .await
+        .map_err(|_| {
+            ApiError::new(
+                StatusCode::PAYLOAD_TOO_LARGE,
+                "payload_too_large",
+                format!("a recording may be at most {MAX_RECORDING_BYTES} bytes"),
+            )
+        })?;
+    let ct = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("");
+    let mime = ct
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .to_ascii_lowercase();
+    let align = match q.align.as_deref() {
+        None | Some("none") => None,
+        Some("auto") => Some(Align::Auto),
+        Some(other) => {
+            return Err(ApiError::bad_request(
+                "invalid_parameter",
+                format!("align must be none or auto, got {other:?}"),
+            )
+            .field("align"));
+        }
+    };
+    let (plan, columns, csv, align): (RecordedPlan, Columns, bool, Align) = if mime == "text/csv" {
+        let text = std::str::from_utf8(&body)
+            .map_err(|_| ApiError::bad_request("unreadable_body", "the CSV is not UTF-8 text"))?;
+        let columns = parse_csv(text).map_err(|e| {
+            ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_combination", e.message)
+                .field(e.field)
+        })?;
+        (
+            plan_of(q.plan_id, q.flight_id, None)?,
+            columns,
+            true,
+            align.unwrap_or_default(),
+        )
+    } else if mime == "application/json" || mime.ends_with("+json") {
+        let doc: RecordingDocument = parse_json(&body)?;
+        let plan = plan_of(
+            doc.plan_id.or(q.plan_id),
+            doc.flight_id.or(q.flight_id),
+            doc.flight,
+        )?;
+        (plan, doc.columns, false, align.or(doc.align).unwrap_or_default())
+    } else {
+        return Err(ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported_media_type",
+            format!("expected Content-Type: text/csv or application/json, got {ct:?}"),
+        )
+        .field("Content-Type"));
+    };
+    let imported = state
+        .service
+        .import_recording(plan, columns, csv, align)
+        .await?;
+    let mut out = HeaderMap::new();
+    if let Ok(v) = HeaderValue::from_str(&format!("/v1/flights/{}", imported.record.id)) {
+        out.insert(header::LOCATION, v);
+    }
+    Ok((
+        StatusCode::CREATED,
+        out,
+        axum::Json(RecordedFlight {
+            flight: FlightResource::from_record(&imported.record, true),
+            align_offset_s: imported.offset_s,
+        }),
+    ))
+}
