@@ -895,3 +895,41 @@ fn the_documented_ranges_are_the_enforced_ones() {
         wrong.join("\n")
     );
 }
+
+/// A live client's messages are read and ignored: one of 5 000 bytes (more than the
+/// read buffer) leaves the stream running to its `done`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_large_client_message_does_not_cut_the_stream() {
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::Message;
+    let dir = tempfile::tempdir().expect("temp dir");
+    let s = serve(args(&dir.path().join("runs.db"))).await;
+    let id = s
+        .submit(&json!({"waypoints": [[0,0,0],[1,0,0]], "sim": {"realtime_factor": 2.0, "settle_time_s": 0.5}}))
+        .await;
+    s.wait_status(&id, &["running"], Duration::from_secs(10))
+        .await;
+    let (mut ws, _) = tokio_tungstenite::connect_async(s.ws_url(&format!("/v1/flights/{id}/live")))
+        .await
+        .expect("connects");
+    assert!(matches!(ws.next().await, Some(Ok(Message::Text(_)))));
+    ws.send(Message::Text("x".repeat(5000).into()))
+        .await
+        .expect("send");
+    let mut frames_after = 0;
+    loop {
+        match tokio::time::timeout(Duration::from_secs(20), ws.next()).await {
+            Ok(Some(Ok(Message::Text(t)))) => {
+                let v: Value = serde_json::from_str(&t).expect("json");
+                if v["type"] == "done" {
+                    break;
+                }
+                frames_after += usize::from(v["type"] == "frame");
+            }
+            Ok(Some(Ok(_))) => {}
+            other => panic!("the stream ended before done: {other:?}"),
+        }
+    }
+    assert!(frames_after > 10, "{frames_after} frames after the message");
+    s.server.shutdown().await;
+}

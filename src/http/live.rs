@@ -13,7 +13,7 @@ use super::resources::{FlightResource, RateQuery, Status};
 use crate::flight::Frame;
 use crate::jobs::{LiveEvent, frame_message};
 use crate::store::{FlightStatus, StoreError};
-use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade, close_code};
 use axum::extract::{Path, State};
 use axum::response::Response;
 use serde_json::json;
@@ -28,9 +28,12 @@ const SEND_TIMEOUT: Duration = Duration::from_secs(10);
 /// Frames of the backlog read and sent at a time.
 const BACKLOG_BATCH: usize = 256;
 
-/// Read buffer and largest message accepted from a live client (bytes); a larger one ends
-/// the connection.
-const CLIENT_MESSAGE_LIMIT: usize = 4096;
+/// Read buffer for a live client's messages (bytes).
+const CLIENT_READ_BUFFER: usize = 4096;
+
+/// Largest message accepted from a live client (bytes): read and ignored, the stream goes
+/// on. A larger one breaks the connection's framing and ends it.
+const CLIENT_MESSAGE_LIMIT: usize = 64 * 1024;
 
 /// Follow a flight live over WebSocket.
 #[utoipa::path(
@@ -75,13 +78,39 @@ pub async fn live(
     // a live client only sends close, ping and pong: tungstenite's default 128 KiB read
     // buffer (zero-filled on the first read) would be most of an idle connection's memory
     let ws = ws
-        .read_buffer_size(CLIENT_MESSAGE_LIMIT)
+        .read_buffer_size(CLIENT_READ_BUFFER)
         .max_message_size(CLIENT_MESSAGE_LIMIT)
         .max_frame_size(CLIENT_MESSAGE_LIMIT);
-    Ok(ws.on_upgrade(move |socket| async move {
+    Ok(ws.on_upgrade(move |mut socket| async move {
         let _permit = permit;
-        if let Err(e) = stream(state, id, rate, socket).await {
+        if let Err(e) = stream(state, id, rate, &mut socket).await {
             tracing::debug!(error = %e, "live stream ended");
+            // say why before going, when the socket still takes a frame
+            let (code, reason) = match e {
+                StreamError::SendTimedOut => (
+                    close_code::POLICY,
+                    format!(
+                        "too slow: a message waited {} s to be sent",
+                        SEND_TIMEOUT.as_secs()
+                    ),
+                ),
+                StreamError::ClientMessage => (
+                    close_code::SIZE,
+                    format!(
+                        "client messages are limited to {CLIENT_MESSAGE_LIMIT} bytes (a live \
+                         stream reads and ignores them)"
+                    ),
+                ),
+                _ => (
+                    close_code::ERROR,
+                    "the stream failed on the server".to_string(),
+                ),
+            };
+            let close = Message::Close(Some(CloseFrame {
+                code,
+                reason: reason.into(),
+            }));
+            let _ = tokio::time::timeout(Duration::from_secs(1), socket.send(close)).await;
         }
     }))
 }
@@ -120,6 +149,9 @@ enum StreamError {
     /// One message took longer than [`SEND_TIMEOUT`] to send.
     #[error("send timed out")]
     SendTimedOut,
+    /// The client sent what the stream cannot read (over [`CLIENT_MESSAGE_LIMIT`]).
+    #[error("the client sent a message the stream cannot read")]
+    ClientMessage,
     /// The store could not say what the flight is.
     #[error("reading the flight failed: {0}")]
     Store(#[source] StoreError),
@@ -214,7 +246,7 @@ async fn stream(
     state: AppState,
     id: String,
     rate: Option<f64>,
-    mut socket: WebSocket,
+    socket: &mut WebSocket,
 ) -> Result<(), StreamError> {
     let mut gate = Gate {
         period: rate.map_or(0.0, |r| 1.0 / r),
@@ -227,15 +259,15 @@ async fn stream(
         }
         match state.service.store().get_flight(&id).await {
             Ok(Some(r)) if r.status.is_finished() => {
-                return replay(&state, &mut socket, &id, &mut gate).await;
+                return replay(&state, socket, &id, &mut gate).await;
             }
             Ok(Some(_)) => tokio::time::sleep(Duration::from_millis(100)).await,
-            Ok(None) => return done(&state, &mut socket, &id).await,
+            Ok(None) => return done(&state, socket, &id).await,
             Err(e) => return Err(StreamError::Store(e)),
         }
     };
     let mut att = live.attach();
-    send(&mut socket, status_message(&id, att.status)).await?;
+    send(socket, status_message(&id, att.status)).await?;
     // the backlog in batches: a late joiner holds one batch, not a copy of the flight
     let mut next = 0;
     while next < att.backlog {
@@ -245,7 +277,7 @@ async fn stream(
         }
         next += batch.len();
         for f in batch.iter().filter(|f| gate.pass(f.t)) {
-            send(&mut socket, frame_message(f).to_string()).await?;
+            send(socket, frame_message(f).to_string()).await?;
         }
     }
     drop(live);
@@ -254,17 +286,19 @@ async fn stream(
             ev = att.rx.recv() => match ev {
                 Ok(LiveEvent::Frame(lf)) => {
                     if gate.pass(lf.frame.t) {
-                        send(&mut socket, lf.json().to_string()).await?;
+                        send(socket, lf.json().to_string()).await?;
                     }
                 }
-                Ok(LiveEvent::Status(s)) => send(&mut socket, status_message(&id, s)).await?,
-                Ok(LiveEvent::Done) | Err(RecvError::Closed) => return done(&state, &mut socket, &id).await,
+                Ok(LiveEvent::Status(s)) => send(socket, status_message(&id, s)).await?,
+                Ok(LiveEvent::Done) | Err(RecvError::Closed) => return done(&state, socket, &id).await,
                 Err(RecvError::Lagged(n)) => {
-                    send(&mut socket, json!({"type": "lagged", "skipped": n}).to_string()).await?;
+                    send(socket, json!({"type": "lagged", "skipped": n}).to_string()).await?;
                 }
             },
             msg = socket.recv() => match msg {
-                Some(Ok(Message::Close(_))) | None | Some(Err(_)) => return Ok(()),
+                Some(Ok(Message::Close(_))) | None => return Ok(()),
+                // an oversized message breaks the connection's framing: close saying so
+                Some(Err(_)) => return Err(StreamError::ClientMessage),
                 Some(Ok(_)) => {}
             },
         }
