@@ -12,6 +12,11 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{Semaphore, watch};
 
+/// How long an idempotency key is remembered.
+pub const IDEMPOTENCY_KEEP: Duration = Duration::from_secs(24 * 3600);
+/// How often forgotten keys are purged.
+pub const IDEMPOTENCY_PURGE_EVERY: Duration = Duration::from_secs(3600);
+
 /// A running server (used by `serve` and by tests, which bind port 0).
 pub struct Server {
     /// The address actually bound.
@@ -77,6 +82,19 @@ pub async fn start(args: &ServeArgs, extras: Extras) -> anyhow::Result<Server> {
         .recover()
         .await
         .context("re-queueing unfinished flights")?;
+    // idempotency keys are kept a day, checked hourly
+    let purging = service.clone();
+    tokio::spawn(async move {
+        let mut every = tokio::time::interval(IDEMPOTENCY_PURGE_EVERY);
+        loop {
+            every.tick().await;
+            match purging.purge_idempotency_keys(IDEMPOTENCY_KEEP).await {
+                Ok(n) if n > 0 => tracing::info!(keys = n, "forgot old idempotency keys"),
+                Ok(_) => {}
+                Err(e) => tracing::warn!(error = %e, "purging idempotency keys failed"),
+            }
+        }
+    });
     let listener = tokio::net::TcpListener::bind(config.addr)
         .await
         .with_context(|| format!("binding {}", config.addr))?;

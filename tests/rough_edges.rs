@@ -5,6 +5,7 @@ mod common;
 
 use common::*;
 use serde_json::{Value, json};
+use std::time::Duration;
 
 async fn fresh() -> (tempfile::TempDir, TestServer) {
     let dir = tempfile::tempdir().expect("temp dir");
@@ -289,5 +290,24 @@ async fn an_idempotency_key_makes_a_retry_safe() {
     assert_eq!(ids.len(), 1, "{ids:?}");
     let (_, all) = s.get("/v1/flights?limit=50").await;
     assert_eq!(all["items"].as_array().expect("items").len(), 3);
+    // keys are forgotten after their time: the same key then makes a new flight
+    let service = &s.server.state.service;
+    assert_eq!(
+        service
+            .purge_idempotency_keys(Duration::from_secs(3600))
+            .await
+            .expect("purge"),
+        0
+    );
+    assert_eq!(
+        service
+            .purge_idempotency_keys(Duration::ZERO)
+            .await
+            .expect("purge"),
+        3
+    );
+    let (c5, after) = post(json!({"waypoints": [[0,0,0],[2,0,0]]}), "retry-1").await;
+    assert_eq!(c5, 202, "{after}");
+    assert_ne!(after["id"], first["id"]);
     s.server.shutdown().await;
 }

@@ -261,6 +261,13 @@ impl Service {
         })
     }
 
+    /// Forgets idempotency keys stored more than `keep` ago (of flights and studies);
+    /// returns how many. A retry with a forgotten key makes a new flight.
+    pub async fn purge_idempotency_keys(&self, keep: std::time::Duration) -> ServiceResult<u64> {
+        let cutoff = OffsetDateTime::now_utc() - keep;
+        Ok(self.store.purge_idempotency(cutoff).await?)
+    }
+
     /// The answer to a repeated idempotency key.
     async fn replayed(
         &self,
