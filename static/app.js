@@ -222,6 +222,18 @@ function flightLabel(id, name) {
   return name || shortId(id);
 }
 
+/** Where a flight's telemetry came from: `simulated` (flown here) or `recorded` (imported
+ * from a real vehicle's log). A server from before recordings sends no source. */
+function sourceOf(f) {
+  return f && f.source === 'recorded' ? 'recorded' : 'simulated';
+}
+
+/** The small "recorded" badge of an imported flight, or null for a simulated one. */
+function sourceBadge(source) {
+  if (source !== 'recorded') return null;
+  return el('span', { class: 'badge src-recorded', title: "Recorded: imported from a real vehicle's log, not simulated", text: 'recorded' });
+}
+
 // ---------------------------------------------------------------- API access
 class Offline extends Error {}
 
@@ -841,10 +853,11 @@ function stat(label, value, cls) {
 }
 
 // ---------------------------------------------------------------- flying
-function newFlight(id, mode, request, name = null) {
+function newFlight(id, mode, request, name = null, source = 'simulated') {
   return {
     id,
     name: name || nameOf({ request }),
+    source,
     mode, // 'live' | 'replay'
     request,
     status: 'queued',
@@ -878,6 +891,7 @@ function leaveFlight() {
   $('cancel-btn').hidden = true;
   $('scrub').disabled = true;
   probe.flightId = null;
+  probe.source = null;
   probe.status = null;
   probe.mode = null;
   probe.done = false;
@@ -934,6 +948,7 @@ function follow(fl) {
   state.flight = fl;
   state.cursorT = null;
   probe.flightId = fl.id;
+  probe.source = fl.source;
   probe.mode = fl.mode;
   probe.status = fl.status;
   probe.done = false;
@@ -1109,7 +1124,7 @@ function renderFlightStatus() {
     box.textContent = state.plan ? 'Planned, not flown. Press Fly to fly this plan.' : 'No flight yet.';
     return;
   }
-  const key = [fl.id, fl.name, fl.status, fl.done, fl.frames.length, fl.skipped, fl.error, fl.note, fl.mode].join('|');
+  const key = [fl.id, fl.name, fl.source, fl.status, fl.done, fl.frames.length, fl.skipped, fl.error, fl.note, fl.mode].join('|');
   if (key === statusKey) return;
   statusKey = key;
   const parts = [];
@@ -1119,6 +1134,7 @@ function renderFlightStatus() {
   parts.push(fl.mode === 'replay' ? 'Replay of ' : fl.done ? 'Finished: ' : 'Live: ');
   if (fl.name) parts.push(el('strong', { class: 'fname', text: fl.name }), ' ');
   parts.push(idCode(fl.id, null));
+  if (fl.source === 'recorded') parts.push(' ', sourceBadge(fl.source));
   if (fl.frames.length) parts.push(` · t = ${fmt(fl.lastT)} s · ${fl.frames.length} frames`);
   else if (fl.status === 'queued') parts.push(' · waiting for a worker…');
   if (fl.skipped) parts.push(` · ${fl.skipped} frames skipped (client fell behind)`);
@@ -1218,7 +1234,7 @@ function fillReportTable(table, rows) {
     {},
     rows.map((row) => {
       const r = row.report;
-      const label = el('th', { scope: 'row', title: row.title || null }, row.color ? el('span', { class: 'sw', style: `background:${row.color}`, 'aria-hidden': 'true' }) : null, row.label);
+      const label = el('th', { scope: 'row', title: row.title || null }, row.color ? el('span', { class: 'sw', style: `background:${row.color}`, 'aria-hidden': 'true' }) : null, row.label, row.source === 'recorded' ? [' ', sourceBadge(row.source)] : null);
       if (!r) return el('tr', {}, label, el('td', { colspan: String(cols.length), text: row.error || 'no report' }));
       const v = verdictOf(row.status || 'completed', r);
       return el(
@@ -1237,7 +1253,7 @@ function fillReportTable(table, rows) {
 }
 
 function renderReport(fl) {
-  fillReportTable($('report-table'), [{ label: flightLabel(fl.id, fl.name), title: fl.id, status: fl.status, report: fl.report, error: fl.error || `flight ${fl.status}` }]);
+  fillReportTable($('report-table'), [{ label: flightLabel(fl.id, fl.name), title: fl.id, source: fl.source, status: fl.status, report: fl.report, error: fl.error || `flight ${fl.status}` }]);
   $('report').hidden = false;
 }
 
@@ -1277,7 +1293,8 @@ function renderHistory() {
         const v = verdictOf(f.status, f.report);
         const active = f.status === 'queued' || f.status === 'running';
         const when = fmtTime(f.created_at);
-        const who = `${nameOf(f) ? `“${nameOf(f)}” ` : ''}${shortId(f.id)} of ${when}`;
+        const src = sourceOf(f);
+        const who = `${src === 'recorded' ? 'recorded ' : ''}${nameOf(f) ? `“${nameOf(f)}” ` : ''}${shortId(f.id)} of ${when}`;
         const cb = el('input', {
           type: 'checkbox',
           'aria-label': `Select the flight ${who} for comparison`,
@@ -1291,7 +1308,7 @@ function renderHistory() {
         });
         return el(
           'tr',
-          { 'data-id': f.id, 'data-verdict': v.kind, class: state.flight && state.flight.id === f.id ? 'current' : null },
+          { 'data-id': f.id, 'data-verdict': v.kind, 'data-source': src, class: state.flight && state.flight.id === f.id ? 'current' : null },
           el('td', {}, cb),
           el(
             'td',
@@ -1300,6 +1317,7 @@ function renderHistory() {
             el('br'),
             nameOf(f) ? [el('span', { class: 'fname', text: nameOf(f) }), ' '] : null,
             idCode(f.id),
+            src === 'recorded' ? [' ', sourceBadge(src)] : null,
             tagsOf(f).length ? el('span', { class: 'tags' }, tagsOf(f).map((t) => el('span', { class: 'tag', text: t }))) : null,
           ),
           el('td', {}, statusBadge(f.status, f.report)),
@@ -1350,11 +1368,13 @@ async function openFlight(id) {
   const summary = $('plan-summary');
   summary.dataset.ready = 'false';
   summary.replaceChildren(
-    el('p', { class: 'muted' }, `Showing stored flight `, nameOf(f) ? [el('strong', { text: nameOf(f) }), ' '] : null, idCode(id, null), ` (${f.status}). Its desired trajectory is drawn in blue; the waypoints it was given are marked. Press Plan to plan the editor's path instead.`),
+    sourceOf(f) === 'recorded'
+      ? el('p', { class: 'muted' }, `Showing recorded flight `, nameOf(f) ? [el('strong', { text: nameOf(f) }), ' '] : null, idCode(id, null), ' ', sourceBadge('recorded'), ` (${f.status}): a real vehicle's log, imported against its plan. The plan's desired trajectory is drawn in blue and the logged positions in red; the waypoints of the plan are marked. Press Plan to plan the editor's path instead.`)
+      : el('p', { class: 'muted' }, `Showing stored flight `, nameOf(f) ? [el('strong', { text: nameOf(f) }), ' '] : null, idCode(id, null), ` (${f.status}). Its desired trajectory is drawn in blue; the waypoints it was given are marked. Press Plan to plan the editor's path instead.`),
   );
   refreshStale();
   const active = f.status === 'queued' || f.status === 'running';
-  const fl = newFlight(id, active ? 'live' : 'replay', req, nameOf(f));
+  const fl = newFlight(id, active ? 'live' : 'replay', req, nameOf(f), sourceOf(f));
   fl.report = f.report || null; // coloured by its verdict while the replay loads
   if (!active) fl.status = f.status;
   follow(fl);
@@ -1393,13 +1413,81 @@ async function onCompare() {
     cap.textContent = shortId(ids[i]);
     cap.title = ids[i];
     $(`cmp-name-${'ab'[i]}`).textContent = nameOf(meta) || '';
-    items.push({ label: `${'AB'[i]} ${flightLabel(ids[i], nameOf(meta))}`, title: ids[i], color: colors[i], report: meta.report, status: meta.status, error: meta.error || meta.status, actual, desired, err });
+    $(`cmp-src-${'ab'[i]}`).replaceChildren(...[sourceBadge(sourceOf(meta))].filter(Boolean));
+    items.push({ label: `${'AB'[i]} ${flightLabel(ids[i], nameOf(meta))}`, title: ids[i], source: sourceOf(meta), color: colors[i], report: meta.report, status: meta.status, error: meta.error || meta.status, actual, desired, err });
   }
   state.compare = { items };
+  probe.compare = items.map((it) => ({ id: it.title, source: it.source, frames: it.actual.n }));
   fillReportTable($('compare-table'), items);
   box.dataset.ready = 'true';
   scheduleDraw();
   box.scrollIntoView({ behavior: 'smooth', block: 'nearest' });
+}
+
+// ---------------------------------------------------------------- importing a recording
+/**
+ * The plan a recording is imported against: the flight on show (its plan, by `flight_id`),
+ * else the plan on show (`plan_id`), else none.
+ */
+function importTarget() {
+  const fl = state.flight;
+  if (fl) return { key: 'flight_id', id: fl.id, text: `the plan of flight ${flightLabel(fl.id, fl.name)}` };
+  if (state.plan && state.plan.id && !state.planStale) return { key: 'plan_id', id: state.plan.id, text: `the plan ${shortId(state.plan.id)}` };
+  return null;
+}
+
+function updateImportHint() {
+  const t = importTarget();
+  $('import-label').title = t ? `Import a real vehicle's log (CSV with a header row, or JSON columns) flown against ${t.text}` : 'Show a flight or a plan first: a recording is imported against its plan';
+}
+
+/** POST a log file to /v1/recordings against the plan on show; open the flight it makes. */
+async function onImportFile(ev) {
+  const file = ev.target.files && ev.target.files[0];
+  ev.target.value = '';
+  if (!file) return;
+  const strip = $('err-general');
+  strip.textContent = '';
+  const target = importTarget();
+  if (!target) {
+    strip.textContent = 'Import recording: show a flight (Replay one from the history) or Plan first; the recording is read against that plan.';
+    return;
+  }
+  const json = /\.json$/i.test(file.name) || file.type === 'application/json';
+  const q = new URLSearchParams({ [target.key]: target.id });
+  if ($('import-align').checked) q.set('align', 'auto');
+  const headers = { 'Content-Type': json ? 'application/json' : 'text/csv', Accept: 'application/json' };
+  const token = apiToken();
+  if (token) headers.Authorization = `Bearer ${token}`;
+  $('hist-note').textContent = `Importing ${file.name} against ${target.text}…`;
+  probe.importing = true;
+  let resp;
+  let data = null;
+  try {
+    const body = await file.text();
+    resp = await fetch(`/v1/recordings?${q}`, { method: 'POST', headers, body, cache: 'no-store' });
+    data = await resp.json().catch(() => null);
+  } catch {
+    probe.importing = false;
+    goOffline();
+    strip.textContent = `Import recording (${file.name}): the server is unreachable.`;
+    updateCompareButton();
+    return;
+  }
+  probe.importing = false;
+  if (!resp.ok) {
+    const err = apiError({ status: resp.status, data, retryAfter: resp.headers.get('retry-after') });
+    probe.lastImportError = { code: err.code, field: err.field, message: err.message, status: resp.status };
+    strip.textContent = `Import recording (${file.name}) failed: ${err.field ? `${err.field}: ` : ''}${err.message}`;
+    $('hist-note').textContent = strip.textContent;
+    strip.scrollIntoView({ behavior: 'smooth', block: 'nearest' });
+    return;
+  }
+  probe.lastImport = { id: data.id, source: data.source, align_offset_s: data.align_offset_s };
+  await loadHistory();
+  await openFlight(data.id);
+  const off = Number(data.align_offset_s);
+  $('hist-note').textContent = `Imported ${file.name} as recorded flight ${shortId(data.id)}${Number.isFinite(off) && off !== 0 ? ` (aligned: log time − ${fmt(off, 3)} s)` : ''}.`;
 }
 
 // ---------------------------------------------------------------- rotors
@@ -1865,6 +1953,9 @@ function init() {
   $('refresh-btn').addEventListener('click', () => loadHistory());
   $('more-btn').addEventListener('click', () => loadHistory(true));
   $('compare-btn').addEventListener('click', onCompare);
+  $('import-file').addEventListener('change', onImportFile);
+  $('import-label').addEventListener('pointerenter', updateImportHint);
+  $('import-label').addEventListener('focusin', updateImportHint);
   $('banner-retry').addEventListener('click', () => {
     stopHealthTimers();
     checkHealth();

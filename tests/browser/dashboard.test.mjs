@@ -279,6 +279,165 @@ test('two flights compare side by side', { timeout: 60000 }, async () => {
   assert.ok((await countColor(page, 'c-cmp-err', A_RGB)) > 30 && (await countColor(page, 'c-cmp-err', B_RGB)) > 30, 'both errors drawn in the comparison');
 });
 
+// ---------------------------------------------------------------- recorded flights
+// A real vehicle's log, imported with POST /v1/recordings, is a flight like any other of
+// source `recorded`. The simulated square's own CSV telemetry stands in for a log here.
+const DESIRED_RGB = [0x1f, 0x5f, 0xbf];
+const ACTUAL_RGB = [0xd6, 0x27, 0x28];
+let recordedId;
+
+async function csvOf(id) {
+  const r = await fetch(`${BASE}/v1/flights/${encodeURIComponent(id)}/telemetry?format=csv`);
+  assert.equal(r.status, 200);
+  assert.match(r.headers.get('content-type') || '', /csv/);
+  return r.text();
+}
+
+async function importCsv(query, csv) {
+  const r = await fetch(`${BASE}/v1/recordings?${new URLSearchParams(query)}`, { method: 'POST', headers: { 'Content-Type': 'text/csv' }, body: csv });
+  const body = await r.json();
+  return { status: r.status, body };
+}
+
+test('a recorded flight is listed with its badge and replays desired against actual', { timeout: 60000 }, async () => {
+  const csv = await csvOf(flownId);
+  const { status, body: rec } = await importCsv({ flight_id: flownId }, csv);
+  assert.equal(status, 201, JSON.stringify(rec));
+  assert.equal(rec.source, 'recorded');
+  assert.equal(rec.status, 'completed');
+  assert.equal(typeof rec.align_offset_s, 'number');
+  recordedId = rec.id;
+  const sim = await (await fetch(`${BASE}/v1/flights/${flownId}`)).json();
+  assert.equal(sim.source, 'simulated');
+  // the log is the simulated flight's own: the same path, so the same error
+  assert.ok(Math.abs(rec.report.position_rms_error_m - sim.report.position_rms_error_m) < 1e-3, `RMS ${rec.report.position_rms_error_m} vs ${sim.report.position_rms_error_m}`);
+
+  await page.click('#refresh-btn');
+  const row = page.locator(`#history-body tr[data-id="${recordedId}"]`);
+  await row.waitFor({ timeout: 10000 });
+  assert.equal(await page.locator('#history-body tr').first().getAttribute('data-id'), recordedId, 'newest first');
+  assert.equal(await row.getAttribute('data-source'), 'recorded');
+  assert.equal((await row.locator('td.who .badge.src-recorded').textContent()).trim(), 'recorded', 'the recorded badge next to the id');
+  assert.match(await row.textContent(), /completed/);
+  const simRow = page.locator(`#history-body tr[data-id="${flownId}"]`);
+  assert.equal(await simRow.getAttribute('data-source'), 'simulated');
+  assert.equal(await simRow.locator('.src-recorded').count(), 0, 'no badge on a simulated flight');
+  assert.match(await row.locator('button.open-btn').getAttribute('aria-label'), /recorded/);
+
+  await row.locator('button.open-btn').click();
+  await waitProbe((id) => window.__quadflight.flightId === id && window.__quadflight.mode === 'replay' && window.__quadflight.done, recordedId, 30000);
+  const p = await probe();
+  assert.equal(p.source, 'recorded');
+  assert.equal(p.status, 'completed');
+  const frames = await telemetryOf(recordedId);
+  assert.equal(p.framesDrawn, frames.length, 'every recorded frame is drawn');
+  assert.ok(frames.length > 300, `a recorded ~11 s flight has many frames (${frames.length})`);
+  assert.equal(await page.locator('#flight-status .src-recorded').count(), 1, 'the status says recorded');
+  assert.match(await page.textContent('#plan-summary'), /Showing recorded flight/);
+  assert.match(await page.textContent('#report-table tbody tr'), /completed/);
+  assert.equal(await page.locator('#report-table tbody th .src-recorded').count(), 1);
+  await page.waitForTimeout(100);
+  for (const c of ['c-xy', 'c-xz', 'c-pos']) {
+    assert.ok((await countColor(page, c, DESIRED_RGB)) > 50, `${c}: desired (blue) drawn`);
+    assert.ok((await countColor(page, c, ACTUAL_RGB)) > 50, `${c}: actual (red) drawn`);
+  }
+  assert.ok((await countColor(page, 'c-err', ERROR_RGB)) > 100, 'the tracking error is drawn');
+  const worst = frames.reduce((a, f) => (errOf(f) > errOf(a) ? f : a), frames[0]);
+  const shown = await scrubTo(worst.t, frames);
+  const e = errOf(shown);
+  const expect = e >= 1 ? `${e.toFixed(2)} m` : e >= 0.01 ? `${(e * 100).toFixed(1)} cm` : `${(e * 1000).toFixed(1)} mm`;
+  assert.equal(await page.textContent('#ro-err'), expect, `error readout of the recorded flight at t = ${shown.t}`);
+  await page.evaluate(() => document.querySelector('#flight-h').scrollIntoView({ block: 'start' }));
+  await page.screenshot({ path: join(ART, 'dashboard-recorded.png') });
+});
+
+test('a recorded flight compares side by side with the simulated flight of its plan', { timeout: 60000 }, async () => {
+  for (const cb of await page.$$('#history-body input[type=checkbox]:checked')) await cb.uncheck();
+  assert.equal(await page.locator('#compare-btn').isEnabled(), false);
+  await page.check(`#history-body tr[data-id="${flownId}"] input[type=checkbox]`);
+  await page.check(`#history-body tr[data-id="${recordedId}"] input[type=checkbox]`);
+  await page.click('#compare-btn');
+  await waitProbe((ids) => {
+    const c = window.__quadflight.compare;
+    return c && c.length === 2 && ids.every((id) => c.some((x) => x.id === id)) && document.querySelector('#compare').dataset.ready === 'true';
+  }, [flownId, recordedId], 15000);
+  const cmp = (await probe()).compare;
+  const bySource = Object.fromEntries(cmp.map((c) => [c.source, c]));
+  assert.equal(bySource.recorded.id, recordedId);
+  assert.equal(bySource.simulated.id, flownId);
+  assert.ok(cmp.every((c) => c.frames > 300), `both telemetries loaded (${cmp.map((c) => c.frames)})`);
+  assert.equal(await page.locator('#compare-table tbody tr').count(), 2);
+  const recRow = page.locator(`#compare-table tbody th[title="${recordedId}"]`);
+  assert.equal(await recRow.locator('.src-recorded').count(), 1, 'the recorded row is marked');
+  assert.equal(await page.locator(`#compare-table tbody th[title="${flownId}"] .src-recorded`).count(), 0);
+  const caps = await page.textContent('#compare .compare-panels');
+  assert.ok(caps.includes(short(flownId)) && caps.includes(short(recordedId)), `both captioned: ${caps}`);
+  assert.equal(await page.locator('#compare .compare-panels figcaption .src-recorded').count(), 1, 'the recorded one is captioned recorded');
+  // the same log: the same RMS error in both rows
+  const rms = await page.$$eval('#compare-table tbody tr', (rs) => rs.map((r) => r.querySelector('td[data-col="RMS error (m)"]').textContent));
+  assert.equal(rms[0], rms[1], `RMS ${rms}`);
+  for (const c of ['c-cmp-a', 'c-cmp-b']) {
+    assert.ok((await countColor(page, c, DESIRED_RGB)) > 30, `${c}: desired drawn`);
+    assert.ok((await countColor(page, c, ACTUAL_RGB)) > 30, `${c}: actual drawn`);
+  }
+  // B is drawn over A and the two errors coincide: B shows, and between them there is a curve
+  const a = await countColor(page, 'c-cmp-err', A_RGB);
+  const b = await countColor(page, 'c-cmp-err', B_RGB);
+  assert.ok(b > 30 && a + b > 60, `errors drawn in the comparison (A ${a}, B ${b})`);
+  await page.locator('#compare').scrollIntoViewIfNeeded();
+  await page.screenshot({ path: join(ART, 'dashboard-compare-recorded.png') });
+  for (const cb of await page.$$('#history-body input[type=checkbox]:checked')) await cb.uncheck();
+});
+
+test('Import recording uploads a CSV against the flight on show, and shows a bad one\'s error', { timeout: 60000 }, async () => {
+  // the simulated square on show: its plan is the one the log is read against
+  await page.locator(`#history-body tr[data-id="${flownId}"] button.open-btn`).click();
+  await waitProbe((id) => window.__quadflight.flightId === id && window.__quadflight.done, flownId, 30000);
+  const csv = await csvOf(flownId);
+  const sent = [];
+  const onReq = (req) => req.method() === 'POST' && new URL(req.url()).pathname === '/v1/recordings' && sent.push({ url: new URL(req.url()), type: req.headers()['content-type'] });
+  page.on('request', onReq);
+  try {
+    await page.setInputFiles('#import-file', { name: 'square-log.csv', mimeType: 'text/csv', buffer: Buffer.from(csv) });
+    await waitProbe((id) => window.__quadflight.lastImport && window.__quadflight.flightId === window.__quadflight.lastImport.id && window.__quadflight.done, null, 30000);
+    assert.equal(sent.length, 1);
+    assert.equal(sent[0].url.searchParams.get('flight_id'), flownId, 'read against the plan of the flight on show');
+    assert.match(sent[0].type, /^text\/csv/);
+    const p = await probe();
+    assert.equal(p.lastImport.source, 'recorded');
+    assert.equal(p.source, 'recorded', 'the imported flight is opened');
+    assert.ok(p.framesDrawn > 300);
+    assert.match(await page.textContent('#hist-note'), /Imported square-log\.csv as recorded flight/);
+    await page.locator(`#history-body tr[data-id="${p.lastImport.id}"] .src-recorded`).waitFor({ timeout: 10000 });
+    assert.equal(await page.textContent('#err-general'), '');
+
+    // a bad log: 422 naming the row and column, shown in the error strip
+    allow4xx = true;
+    await page.setInputFiles('#import-file', { name: 'bad.csv', mimeType: 'text/csv', buffer: Buffer.from('t,x,y,z\n0,0,0,1\n0.1,0,zero,1\n') });
+    await page.waitForFunction(() => /failed/.test(document.querySelector('#err-general').textContent), null, { timeout: 15000 });
+    const msg = await page.textContent('#err-general');
+    assert.match(msg, /^Import recording \(bad\.csv\) failed: rows\[1\]\.y: /);
+    assert.equal(await page.locator('#err-general').isVisible(), true);
+    const e = (await probe()).lastImportError;
+    assert.equal(e.status, 422);
+    assert.equal(e.field, 'rows[1].y');
+    // a log without z
+    await page.setInputFiles('#import-file', { name: 'noz.csv', mimeType: 'text/csv', buffer: Buffer.from('t,x,y\n0,0,0\n0.1,0,0\n') });
+    await page.waitForFunction(() => /noz\.csv\) failed: z: /.test(document.querySelector('#err-general').textContent), null, { timeout: 15000 });
+    assert.equal((await probe()).lastImportError.field, 'z');
+  } finally {
+    allow4xx = false;
+    page.off('request', onReq);
+  }
+  assert.equal(sent.length, 3);
+  await page.screenshot({ path: join(ART, 'dashboard-import-error.png') });
+  // the next good action clears the strip (Plan clears errors)
+  await selectExample('hop');
+  await page.click('#plan-btn');
+  await page.waitForSelector('#plan-summary[data-ready="true"][data-stale="false"]', { timeout: 15000 });
+  assert.equal(await page.textContent('#err-general'), '');
+});
+
 test('bad input is shown next to the field it concerns', { timeout: 30000 }, async () => {
   allow4xx = true;
   try {
