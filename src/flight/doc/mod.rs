@@ -619,7 +619,7 @@ pub struct InitialStateDoc {
     pub velocity: Option<[f64; 3]>,
     /// Yaw (rad); default the first waypoint's.
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = -1000.0, maximum = 1000.0)]
+    #[schema(minimum = -10000.0, maximum = 10000.0)]
     pub yaw: Option<f64>,
 }
 

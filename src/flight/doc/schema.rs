@@ -6,7 +6,7 @@
 use super::validate::{MAX_YAW_RAD, MIN_REALTIME_FACTOR};
 use crate::model::VehicleParams;
 use utoipa::openapi::schema::{
-    ArrayBuilder, ArrayItems, ObjectBuilder, OneOfBuilder, Schema, SchemaType, Type,
+    ArrayBuilder, ObjectBuilder, OneOfBuilder, Schema, SchemaType, Type,
 };
 use utoipa::openapi::{KnownFormat, RefOr, SchemaFormat};
 
@@ -133,26 +133,21 @@ impl utoipa::PartialSchema for Vector3 {
 }
 impl utoipa::ToSchema for Vector3 {}
 
+// a waypoint row's one element schema bounds its coordinates and its yaw alike
+const _: () = assert!(MAX_YAW_RAD == MAX_COORDINATE_M);
+
 /// `[x, y, z]` or `[x, y, z, yaw]`.
 pub(super) struct WaypointRow;
 impl utoipa::PartialSchema for WaypointRow {
     fn schema() -> RefOr<Schema> {
-        let c = MAX_COORDINATE_M;
-        let axis = |d: &str| number(-c, c, false).description(Some(d)).build();
+        // one schema for every element, not a 3.1 tuple (`prefixItems`), which many
+        // client generators cannot read; coordinates and yaw share their bound
         ArrayBuilder::new()
             .description(Some(
                 "A waypoint: `[x, y, z]` or `[x, y, z, yaw]`, coordinates in metres \
-                 (world frame, z up), yaw in radians.",
+                 (world frame, z up), yaw in radians (default 0).",
             ))
-            .prefix_items([
-                axis("x (m)"),
-                axis("y (m)"),
-                axis("z (m)"),
-                number(-MAX_YAW_RAD, MAX_YAW_RAD, false)
-                    .description(Some("yaw (rad); default 0"))
-                    .build(),
-            ])
-            .items(ArrayItems::False)
+            .items(number(-MAX_COORDINATE_M, MAX_COORDINATE_M, false).build())
             .min_items(Some(3))
             .max_items(Some(4))
             .build()

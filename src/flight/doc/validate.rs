@@ -114,7 +114,7 @@ impl Default for Caps {
 }
 
 /// Largest absolute yaw of a waypoint or of the initial state (rad).
-pub(super) const MAX_YAW_RAD: f64 = 1e3;
+pub(super) const MAX_YAW_RAD: f64 = 1e4;
 
 fn finite_in(field: &str, v: f64, lo: f64, hi: f64, lo_open: bool) -> Result<f64, SpecError> {
     let low_ok = if lo_open { v > lo } else { v >= lo };
