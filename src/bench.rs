@@ -42,6 +42,23 @@ pub fn ten_second_flight() -> FlightSpec {
         .unwrap_or_else(|e| unreachable!("the built-in flight is valid: {e}"))
 }
 
+/// [`ten_second_flight`] with the models of issue #20 all on: a battery at full charge,
+/// a 3 m/s crosswind with moderate Dryden turbulence (acting through body drag, which
+/// makes the dynamics the general RK4 of the air-relative velocity), and a reference
+/// that waits.
+pub fn ten_second_flight_with_battery_wind_and_time_scaling() -> FlightSpec {
+    let doc: FlightDocument = serde_json::from_value(serde_json::json!({
+        "waypoints": [[0,0,0],[2,0,0],[2,2,0],[2,2,2],[0,2,2],[0,0,2]],
+        "planner": {"segment_times": [2.0, 2.0, 2.0, 2.0, 2.0]},
+        "vehicle": {"battery": {}, "body_drag": {"quadratic": [6e-4, 6e-4, 6e-4]}},
+        "controller": {"time_scaling": {"enabled": true}},
+        "sim": {"wind": {"mean": [0, 3, 0], "turbulence": "moderate", "seed": 11}}
+    }))
+    .unwrap_or_default();
+    doc.to_spec(&crate::flight::Caps::default())
+        .unwrap_or_else(|e| unreachable!("the built-in flight is valid: {e}"))
+}
+
 /// Median of `reps` timings of `f`, in seconds.
 pub fn median_secs<F: FnMut()>(reps: usize, mut f: F) -> f64 {
     let mut times: Vec<f64> = (0..reps.max(1))
@@ -123,6 +140,21 @@ pub struct WorldFlightFigure {
     pub ratio: f64,
 }
 
+/// The cost of the battery, wind and time-scaling models.
+#[derive(Debug, Serialize)]
+pub struct FeaturesFlightFigure {
+    /// Median time of the built-in flight (ms).
+    pub default_ms: f64,
+    /// Median time of the same waypoints with battery, wind and time scaling (ms).
+    pub with_features_ms: f64,
+    /// Simulated time of that flight, stretched by the time scaling (s).
+    pub with_features_sim_time_s: f64,
+    /// with / default, measured alternately in the same minute (target at most 1.5).
+    pub ratio: f64,
+    /// with / default per simulated second.
+    pub ratio_per_sim_second: f64,
+}
+
 /// Everything `quadflight bench` measures.
 #[derive(Debug, Serialize)]
 pub struct BenchReport {
@@ -134,6 +166,8 @@ pub struct BenchReport {
     pub routes: Vec<RouteFigure>,
     /// A flight checked against 100 blocks.
     pub world_flight: WorldFlightFigure,
+    /// A flight with battery, wind and time scaling against the default flight.
+    pub features_flight: FeaturesFlightFigure,
 }
 
 /// Route search and planning on the benchmark maze, `refine` times finer than 0.1 m:
@@ -344,7 +378,35 @@ pub fn run(quick: bool) -> BenchReport {
         v[v.len() / 2]
     };
     let (w, wo) = (median(&mut with), median(&mut without));
+
+    // with and without battery, wind and time scaling, alternately
+    let featured = ten_second_flight_with_battery_wind_and_time_scaling();
+    let featured_plan =
+        plan_flight(&featured).unwrap_or_else(|e| unreachable!("built-in plan: {e}"));
+    let time_one = |spec: &FlightSpec, plan: &crate::planner::Plan| {
+        let t = Instant::now();
+        let mut frames: Vec<Frame> = Vec::with_capacity(2600);
+        let r = fly(spec, plan, &mut frames);
+        std::hint::black_box((&r, &frames));
+        (t.elapsed().as_secs_f64(), r.map_or(0.0, |r| r.sim_time_s))
+    };
+    let (mut with_f, mut plain) = (Vec::new(), Vec::new());
+    let mut featured_sim_time = 0.0;
+    for _ in 0..reps {
+        plain.push(time_one(&spec, &plan).0);
+        let (t, sim) = time_one(&featured, &featured_plan);
+        with_f.push(t);
+        featured_sim_time = sim;
+    }
+    let (fw, fp) = (median(&mut with_f), median(&mut plain));
     BenchReport {
+        features_flight: FeaturesFlightFigure {
+            default_ms: fp * 1e3,
+            with_features_ms: fw * 1e3,
+            with_features_sim_time_s: featured_sim_time,
+            ratio: fw / fp,
+            ratio_per_sim_second: (fw / featured_sim_time.max(1e-9)) / (fp / sim_time),
+        },
         routes,
         world_flight: WorldFlightFigure {
             blocks: 100,
@@ -410,6 +472,16 @@ pub fn render(r: &BenchReport) -> String {
     s.push_str(&format!(
         "flight in a world of {} blocks: {:.3} ms vs {:.3} ms without ({:.2}x)\n",
         w.blocks, w.with_world_ms, w.without_world_ms, w.ratio
+    ));
+    let f = &r.features_flight;
+    s.push_str(&format!(
+        "flight with battery, wind (moderate turbulence) and time scaling: {:.3} ms vs {:.3} ms \
+         ({:.2}x; {:.1} s simulated, {:.2}x per simulated second)\n",
+        f.with_features_ms,
+        f.default_ms,
+        f.ratio,
+        f.with_features_sim_time_s,
+        f.ratio_per_sim_second
     ));
     s
 }

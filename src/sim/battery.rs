@@ -248,6 +248,14 @@ impl Battery {
     /// The rotor speeds, loaded voltage and current for `cmd` at open-circuit voltage
     /// `ocv`, consistent with each other (steps 2–4 of the module docs).
     pub fn solve(&self, ocv: f64, cmd: &Vec4) -> (Vec4, u32, Load) {
+        let (w, n, load, _) = self.solve_with_top_speed(ocv, cmd);
+        (w, n, load)
+    }
+
+    /// [`solve`](Self::solve), and the highest rotor speed at the loaded voltage when the
+    /// common path already knows it (`None` otherwise).
+    #[inline]
+    fn solve_with_top_speed(&self, ocv: f64, cmd: &Vec4) -> (Vec4, u32, Load, Option<f64>) {
         let at = |v: f64| {
             let (w, n) = self.speeds_at(cmd, v);
             (w, n, self.load(ocv, self.motor_power(&w)))
@@ -255,8 +263,9 @@ impl Battery {
         if self.params.compensation {
             // the common case: the command is within reach at the voltage it causes
             let full = self.load(ocv, self.motor_power(cmd));
-            if cmd.max() <= self.max_rotor_speed(full.voltage_v) {
-                return (*cmd, 0, full);
+            let top = self.max_rotor_speed(full.voltage_v);
+            if cmd.max() <= top {
+                return (*cmd, 0, full, Some(top));
             }
         }
         // h(V) = V_load(speeds(V)) − V falls with V: faster rotors, more current, lower
@@ -300,7 +309,8 @@ impl Battery {
             }
         }
         // the lower end: speeds that the voltage they cause can indeed deliver
-        at(lo)
+        let (w, n, load) = at(lo);
+        (w, n, load, None)
     }
 
     /// Advance by `dt` seconds with rotor-speed command `cmd` (rad/s, already within the
@@ -308,7 +318,7 @@ impl Battery {
     /// state of charge falls by I·dt / capacity.
     pub fn step(&mut self, cmd: &Vec4, dt: f64) -> BatteryStep {
         let ocv = open_circuit_voltage(self.soc);
-        let (w, limited, load) = self.solve(ocv, cmd);
+        let (w, limited, load, top) = self.solve_with_top_speed(ocv, cmd);
         let i = load.current_a;
         self.voltage = load.voltage_v;
         self.current = i;
@@ -319,7 +329,7 @@ impl Battery {
         BatteryStep {
             rotor_speeds: w,
             limited,
-            max_rotor_speed: self.max_rotor_speed(load.voltage_v),
+            max_rotor_speed: top.unwrap_or_else(|| self.max_rotor_speed(load.voltage_v)),
             voltage_v: load.voltage_v,
             current_a: i,
         }
