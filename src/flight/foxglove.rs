@@ -803,6 +803,55 @@ mod tests {
     }
 
     #[test]
+    fn telemetry_carries_the_optional_models_only_when_a_frame_has_them() {
+        let plain: Value = serde_json::from_slice(
+            &frame_payload(ChannelKind::Telemetry, "a", &frame(0.5), 0).expect("payload"),
+        )
+        .expect("json");
+        let schema = ChannelKind::Telemetry.schema();
+        for k in [
+            "battery_voltage_v",
+            "battery_current_a",
+            "battery_soc",
+            "wind",
+            "time_scale",
+            "trajectory_time_s",
+        ] {
+            assert!(plain.get(k).is_none(), "{k}");
+            assert!(
+                schema["properties"].get(k).is_some(),
+                "{k} not in the schema"
+            );
+            assert!(
+                !schema["required"]
+                    .as_array()
+                    .expect("required")
+                    .iter()
+                    .any(|r| r == k),
+                "{k} required"
+            );
+        }
+        let f = Frame {
+            battery_voltage_v: Some(3.7),
+            battery_current_a: Some(2.1),
+            battery_soc: Some(0.4),
+            wind: Some([0.0, 3.0, 0.5]),
+            time_scale: Some(0.6),
+            trajectory_time_s: Some(1.25),
+            ..frame(0.5)
+        };
+        let tel: Value = serde_json::from_slice(
+            &frame_payload(ChannelKind::Telemetry, "a", &f, 0).expect("payload"),
+        )
+        .expect("json");
+        assert_eq!(tel["battery_voltage_v"], 3.7);
+        assert_eq!(tel["battery_soc"], 0.4);
+        assert_eq!(tel["wind"]["y"], 3.0);
+        assert_eq!(tel["time_scale"], 0.6);
+        assert_eq!(tel["trajectory_time_s"], 1.25);
+    }
+
+    #[test]
     fn every_payload_has_every_required_field_of_its_schema() {
         fn check(schema: &Value, v: &Value, path: &str) {
             if let Some(req) = schema["required"].as_array() {

@@ -427,3 +427,40 @@ pub struct Collision {
     /// Index of the block touched (into the world's `blocks`), or null for the bounds.
     pub block: Option<usize>,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reports_stored_before_the_optional_models_still_read_and_write_as_they_were() {
+        let doc: crate::flight::FlightDocument =
+            serde_json::from_value(serde_json::json!({"waypoints": [[0, 0, 0], [1, 0, 0]]}))
+                .expect("document");
+        let spec = doc.to_spec(&crate::flight::Caps::default()).expect("spec");
+        let plan = crate::flight::plan_flight(&spec).expect("plan");
+        let report = crate::flight::fly(&spec, &plan, &mut crate::flight::Discard).expect("flies");
+        let mut stored = serde_json::to_value(&report).expect("json");
+        let keys = [
+            "battery_soc_end",
+            "battery_min_voltage_v",
+            "energy_used_j",
+            "wind_mean_mps",
+            "time_stretch",
+            "time_scaling_active_fraction",
+        ];
+        for k in keys {
+            assert!(stored.get(k).is_none(), "{k} written for a plain flight");
+        }
+        let back: FlightReport = serde_json::from_value(stored.clone()).expect("reads");
+        assert_eq!(back, report);
+        // and with them
+        let obj = stored.as_object_mut().expect("object");
+        for (i, k) in keys.iter().enumerate() {
+            obj.insert((*k).to_string(), serde_json::json!(i as f64 + 0.5));
+        }
+        let with: FlightReport = serde_json::from_value(stored).expect("reads");
+        assert_eq!(with.battery_soc_end, Some(0.5));
+        assert_eq!(with.time_scaling_active_fraction, Some(5.5));
+    }
+}
