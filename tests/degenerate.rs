@@ -550,7 +550,7 @@ async fn wildly_different_lengths_and_the_coordinate_bounds() {
     for (row, field) in [
         (json!([1e4 + 1e-3, 0, 0]), "waypoints[1][0]"),
         (json!([0, -1e4 - 1e-3, 0]), "waypoints[1][1]"),
-        (json!([0, 0, 0, 1000.001]), "waypoints[1][3]"),
+        (json!([0, 0, 0, 10_000.001]), "waypoints[1][3]"),
     ] {
         let doc = json!({"waypoints": [[0, 0, 0], row]});
         for path in ["/v1/plans", "/v1/flights"] {
@@ -705,21 +705,47 @@ async fn tiny_and_extreme_times() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_flight_whose_state_turns_non_finite_reports_finite_numbers() {
+async fn absurd_vehicles_are_refused_naming_the_field() {
     let (_d, s) = fresh().await;
-    // absurd but valid vehicles: the state is NaN within a few steps. The report used to
-    // carry NaN as its distance, which made `report` null on a completed flight.
-    for vehicle in [
-        json!({"inertia": [1e-300, 1.43e-5, 2.89e-5]}),
-        json!({"motor_time_constant_s": 1e-300}),
-        json!({"rotor_drag": true, "k_d": 1e300, "k_z": 1e300}),
+    // vehicles whose state turns NaN within a few steps, and ones that never move: no
+    // real multirotor is like them (the engine's survival of NaN is a library test)
+    for (vehicle, field) in [
+        (
+            json!({"inertia": [1e-300, 1.43e-5, 2.89e-5]}),
+            "vehicle.inertia[0]",
+        ),
+        (
+            json!({"motor_time_constant_s": 1e-300}),
+            "vehicle.motor_time_constant_s",
+        ),
+        (
+            json!({"rotor_drag": true, "k_d": 1e300, "k_z": 1e300}),
+            "vehicle.k_d",
+        ),
+        (json!({"mass_kg": 1e-300}), "vehicle.mass_kg"),
+        (json!({"k_f": 1e-300}), "vehicle.k_f"),
     ] {
-        let id = s
-            .submit(&json!({"waypoints": [[0, 0, 1], [1, 0, 1], [1, 1, 1]], "vehicle": vehicle}))
+        let (code, body) = s
+            .post(
+                "/v1/flights",
+                &json!({"waypoints": [[0, 0, 1], [1, 0, 1], [1, 1, 1]], "vehicle": vehicle}),
+            )
             .await;
-        let f = check_flight(&s, &id).await;
-        assert_eq!(f["report"]["outcome"], "diverged", "{vehicle}");
-        assert_eq!(f["report"]["divergence"], "non_finite", "{vehicle}");
+        assert_eq!(code, 422, "{vehicle}: {body}");
+        assert_eq!(body["error"]["code"], "invalid_value", "{body}");
+        assert_eq!(body["error"]["field"], field, "{body}");
     }
+    // gains of zero fly nowhere: refused too
+    let (code, body) = s
+        .post(
+            "/v1/flights",
+            &json!({"waypoints": [[0, 0, 1], [1, 0, 1]], "controller": {"kp": [0, 0, 0]}}),
+        )
+        .await;
+    assert_eq!(
+        (code, &body["error"]["field"]),
+        (422, &json!("controller.kp[0]")),
+        "{body}"
+    );
     s.server.shutdown().await;
 }

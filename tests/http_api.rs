@@ -436,7 +436,7 @@ async fn errors_have_one_json_shape() {
         // each value in range, but the thrust limit k_f·ω_max² is subnormal: the plan's
         // thrust ratio would be infinite (found by schemathesis: it was served as null)
         (
-            "{\"waypoints\": [[0,0,0],[1,0,0]], \"vehicle\": {\"k_f\": 5e-324}}",
+            "{\"waypoints\": [[0,0,0],[1,0,0]], \"vehicle\": {\"k_f\": 1e-12, \"rotor_speed_max\": 1e-154}}",
             "application/json",
             422,
             "invalid_combination",

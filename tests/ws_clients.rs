@@ -440,9 +440,9 @@ async fn thousands_of_clients_that_vanish_leave_nothing_behind() {
         Ok(())
     );
 
-    // a client that sends more than a live stream ever reads is disconnected
+    // a client that sends more than a live stream reads (64 KiB a message) is disconnected
     let mut ws = connect(addr, &format!("/v1/flights/{}/live", flights[1]), false).await;
-    ws.send(Message::Text("x".repeat(64 * 1024).into()))
+    ws.send(Message::Text("x".repeat(64 * 1024 + 1).into()))
         .await
         .expect("send");
     let ended = tokio::time::timeout(Duration::from_secs(10), async {
@@ -451,7 +451,7 @@ async fn thousands_of_clients_that_vanish_leave_nothing_behind() {
     .await;
     assert!(
         ended.is_ok(),
-        "the server ends a connection that sends 64 KiB"
+        "the server ends a connection that sends over 64 KiB"
     );
     drop(ws);
     assert_eq!(

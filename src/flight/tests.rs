@@ -312,19 +312,29 @@ fn gravity_factor_raises_hover_thrust_and_height() {
 
 #[test]
 fn a_non_finite_divergence_reports_finite_numbers() {
-    // absurd but valid vehicles whose state turns NaN within a few steps: the diverging
-    // step must not add NaN to the distance flown (and so the average speed), since JSON
-    // cannot carry NaN and the stored report would be lost
-    for vehicle in [
+    // absurd vehicles whose state turns NaN within a few steps (the documents refuse them,
+    // the engine must still survive them): the diverging step must not add NaN to the
+    // distance flown (and so the average speed), since JSON cannot carry NaN and the
+    // stored report would be lost
+    let base = spec(serde_json::json!({"waypoints": [[0, 0, 1], [1, 0, 1], [1, 1, 1]]}));
+    let absurd: [(&str, fn(&mut crate::model::VehicleParams)); 3] = [
         // Euler's gyroscopic coefficient (I_z − I_y)/I_x overflows with the first rates
-        serde_json::json!({"inertia": [1e-300, 1.43e-5, 2.89e-5]}),
-        serde_json::json!({"motor_time_constant_s": 1e-300}),
-        serde_json::json!({"rotor_drag": true, "k_d": 1e300, "k_z": 1e300}),
-    ] {
-        let (r, _) = run(serde_json::json!({
-            "waypoints": [[0, 0, 1], [1, 0, 1], [1, 1, 1]],
-            "vehicle": vehicle,
-        }));
+        ("inertia 1e-300", |v| v.inertia.x = 1e-300),
+        ("motor time constant 1e-300", |v| {
+            v.motor_time_constant_s = Some(1e-300)
+        }),
+        ("rotor drag 1e300", |v| {
+            v.rotor_drag = Some(crate::model::RotorDrag {
+                k_d: 1e300,
+                k_z: 1e300,
+            })
+        }),
+    ];
+    for (vehicle, make) in absurd {
+        let mut s = base.clone();
+        make(&mut s.vehicle);
+        let plan = plan_flight(&s).expect("plannable");
+        let r = fly(&s, &plan, &mut Vec::new()).expect("flyable");
         assert_eq!(r.outcome, Outcome::Diverged, "{vehicle}");
         assert_eq!(r.divergence, Some(Divergence::NonFinite));
         let v = serde_json::to_value(&r).expect("json");

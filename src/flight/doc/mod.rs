@@ -205,25 +205,25 @@ pub struct VehicleDoc {
     /// Rotor layout, `plus` or `x`; default the preset's.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub layout: Option<LayoutDoc>,
-    /// Mass (kg), at most 1000.
+    /// Mass (kg), 0.001–1000: a gram to a tonne.
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
+    #[schema(minimum = 0.001, maximum = 1000.0)]
     pub mass_kg: Option<f64>,
-    /// Principal inertia [Ixx, Iyy, Izz] (kg·m²), each at most 1000.
+    /// Principal inertia [Ixx, Iyy, Izz] (kg·m²), each 1e-9–1000.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Option<[schema::Inertia; 3]>, inline, min_items = 3, max_items = 3)]
     pub inertia: Option<[f64; 3]>,
-    /// Arm length (m), at most 10.
+    /// Arm length (m), 0.005–10.
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(exclusive_minimum = 0.0, maximum = 10.0)]
+    #[schema(minimum = 0.005, maximum = 10.0)]
     pub arm_length_m: Option<f64>,
-    /// Thrust coefficient (N/(rad/s)²).
+    /// Thrust coefficient (N/(rad/s)²), 1e-12–0.01 (the Crazyflie's is 6.1e-8).
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(exclusive_minimum = 0.0)]
+    #[schema(minimum = 1e-12, maximum = 0.01)]
     pub k_f: Option<f64>,
-    /// Yaw-moment coefficient (N·m/(rad/s)²).
+    /// Yaw-moment coefficient (N·m/(rad/s)²), 1e-14–0.001 (the Crazyflie's is 1.5e-9).
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(exclusive_minimum = 0.0)]
+    #[schema(minimum = 1e-14, maximum = 0.001)]
     pub k_m: Option<f64>,
     /// Lowest rotor speed (rad/s), 0–100 000 and below `rotor_speed_max`.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -240,20 +240,20 @@ pub struct VehicleDoc {
     /// Model first-order motor lag.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub motor_lag: Option<bool>,
-    /// Motor time constant (s), at most 10; implies `motor_lag` unless it is false.
+    /// Motor time constant (s), 0.0001–10; implies `motor_lag` unless it is false.
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(exclusive_minimum = 0.0, maximum = 10.0)]
+    #[schema(minimum = 0.0001, maximum = 10.0)]
     pub motor_time_constant_s: Option<f64>,
     /// Model rotor drag.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rotor_drag: Option<bool>,
-    /// In-plane rotor drag coefficient.
+    /// In-plane rotor drag coefficient (N·s/m per rad/s), 0–0.01.
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = 0.0)]
+    #[schema(minimum = 0.0, maximum = 0.01)]
     pub k_d: Option<f64>,
-    /// Axial rotor drag coefficient.
+    /// Axial rotor drag coefficient (N·s/m per rad/s), 0–0.01.
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(minimum = 0.0)]
+    #[schema(minimum = 0.0, maximum = 0.01)]
     pub k_z: Option<f64>,
     /// Radius of the sphere that must not touch a block or leave a world's bounds (m),
     /// at most 10. Default 0.1 (the Crazyflie 2.0 with propellers spans about 0.07 m
@@ -345,19 +345,20 @@ pub enum LayoutDoc {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerDoc {
-    /// K_p diagonal (1/s²). Default [10, 10, 15]. Each 0–10 000.
+    /// K_p diagonal (1/s²). Default [10, 10, 15]. Each above 0, at most 10 000.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Option<[schema::Gain; 3]>, inline, min_items = 3, max_items = 3)]
     pub kp: Option<[f64; 3]>,
-    /// K_d diagonal (1/s). Default 0.7·K_p (eq. 24), also when only `kp` is given. Each 0–10 000.
+    /// K_d diagonal (1/s). Default 0.7·K_p (eq. 24), also when only `kp` is given. Each
+    /// above 0, at most 10 000.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Option<[schema::Gain; 3]>, inline, min_items = 3, max_items = 3)]
     pub kd: Option<[f64; 3]>,
-    /// K_R diagonal (1/s²). Default [180, 180, 180]. Each 0–100 000.
+    /// K_R diagonal (1/s²). Default [180, 180, 180]. Each above 0, at most 100 000.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Option<[schema::AttitudeGain; 3]>, inline, min_items = 3, max_items = 3)]
     pub kr: Option<[f64; 3]>,
-    /// K_ω diagonal (1/s). Default [10, 10, 10]. Each 0–10 000.
+    /// K_ω diagonal (1/s). Default [10, 10, 10]. Each above 0, at most 10 000.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Option<[schema::Gain; 3]>, inline, min_items = 3, max_items = 3)]
     pub kw: Option<[f64; 3]>,

@@ -3,7 +3,7 @@
 //! (the ranges are the defaults of [`super::Caps`] where a cap applies; `tests/http_api.rs`
 //! checks that the document and the server agree).
 
-use super::validate::{MAX_YAW_RAD, MIN_REALTIME_FACTOR};
+use super::validate::{MAX_YAW_RAD, MIN_INERTIA, MIN_REALTIME_FACTOR};
 use crate::model::VehicleParams;
 use utoipa::openapi::schema::{
     ArrayBuilder, ObjectBuilder, OneOfBuilder, Schema, SchemaType, Type,
@@ -55,15 +55,15 @@ schema_type!(
 );
 schema_type!(
     /// A position, velocity or rate gain.
-    Gain = number(0.0, 1e4, false).build()
+    Gain = number(0.0, 1e4, true).build()
 );
 schema_type!(
     /// An attitude gain.
-    AttitudeGain = number(0.0, 1e5, false).build()
+    AttitudeGain = number(0.0, 1e5, true).build()
 );
 schema_type!(
     /// A principal moment of inertia (kg·m²).
-    Inertia = number(0.0, 1e3, true).build()
+    Inertia = number(MIN_INERTIA, 1e3, false).build()
 );
 schema_type!(
     /// A segment duration (s).

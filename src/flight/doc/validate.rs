@@ -116,6 +116,9 @@ impl Default for Caps {
 /// Largest absolute yaw of a waypoint or of the initial state (rad).
 pub(super) const MAX_YAW_RAD: f64 = 1e4;
 
+/// Smallest principal inertia (kg·m²): far below a 1-gram vehicle's.
+pub(super) const MIN_INERTIA: f64 = 1e-9;
+
 fn finite_in(field: &str, v: f64, lo: f64, hi: f64, lo_open: bool) -> Result<f64, SpecError> {
     let low_ok = if lo_open { v > lo } else { v >= lo };
     if v.is_finite() && low_ok && v <= hi {
@@ -307,10 +310,12 @@ impl VehicleDoc {
             v.map(|x| finite_in(&format!("vehicle.{field}"), x, lo, hi, lo_open))
                 .transpose()
         };
-        let mass_kg = check("mass_kg", self.mass_kg, 0.0, 1e3, true)?;
-        let arm_length_m = check("arm_length_m", self.arm_length_m, 0.0, 10.0, true)?;
-        let k_f = check("k_f", self.k_f, 0.0, f64::MAX, true)?;
-        let k_m = check("k_m", self.k_m, 0.0, f64::MAX, true)?;
+        // what a real multirotor can be: a gram to a tonne, a thrust coefficient from a
+        // nano drone's to a heavy lifter's; outside, a vehicle that "flies" is nonsense
+        let mass_kg = check("mass_kg", self.mass_kg, 1e-3, 1e3, false)?;
+        let arm_length_m = check("arm_length_m", self.arm_length_m, 5e-3, 10.0, false)?;
+        let k_f = check("k_f", self.k_f, 1e-12, 1e-2, false)?;
+        let k_m = check("k_m", self.k_m, 1e-14, 1e-3, false)?;
         let speed_min = check("rotor_speed_min", self.rotor_speed_min, 0.0, 1e5, false)?;
         let speed_max = check("rotor_speed_max", self.rotor_speed_max, 0.0, 1e5, true)?;
         let gravity = check("gravity", self.gravity, 0.0, 100.0, true)?;
@@ -325,12 +330,12 @@ impl VehicleDoc {
         let tau = check(
             "motor_time_constant_s",
             self.motor_time_constant_s,
-            0.0,
+            1e-4,
             10.0,
-            true,
+            false,
         )?;
-        let k_d = check("k_d", self.k_d, 0.0, f64::MAX, false)?;
-        let k_z = check("k_z", self.k_z, 0.0, f64::MAX, false)?;
+        let k_d = check("k_d", self.k_d, 0.0, 1e-2, false)?;
+        let k_z = check("k_z", self.k_z, 0.0, 1e-2, false)?;
         let set = |v: Option<f64>, slot: &mut f64| {
             if let Some(x) = v {
                 *slot = x;
@@ -343,7 +348,7 @@ impl VehicleDoc {
         set(speed_max, &mut p.rotor_speed_max);
         set(gravity, &mut p.gravity);
         if let Some(i) = self.inertia {
-            p.inertia = vec3_in("vehicle.inertia", i, 0.0, 1e3, true)?;
+            p.inertia = vec3_in("vehicle.inertia", i, MIN_INERTIA, 1e3, false)?;
         }
         let was_x = p.rotors == x_layout(p.arm_length_m);
         set(arm_length_m, &mut p.arm_length_m);
@@ -578,17 +583,17 @@ impl ControllerDoc {
     pub fn to_gains(&self) -> Result<Gains, SpecError> {
         let mut g = Gains::default();
         if let Some(kp) = self.kp {
-            g.kp = vec3_in("controller.kp", kp, 0.0, 1e4, false)?;
+            g.kp = vec3_in("controller.kp", kp, 0.0, 1e4, true)?;
             g.kd = g.kp * 0.7;
         }
         if let Some(kd) = self.kd {
-            g.kd = vec3_in("controller.kd", kd, 0.0, 1e4, false)?;
+            g.kd = vec3_in("controller.kd", kd, 0.0, 1e4, true)?;
         }
         if let Some(kr) = self.kr {
-            g.kr = vec3_in("controller.kr", kr, 0.0, 1e5, false)?;
+            g.kr = vec3_in("controller.kr", kr, 0.0, 1e5, true)?;
         }
         if let Some(kw) = self.kw {
-            g.kw = vec3_in("controller.kw", kw, 0.0, 1e4, false)?;
+            g.kw = vec3_in("controller.kw", kw, 0.0, 1e4, true)?;
         }
         if let Some(f) = self.gravity_factor {
             g.gravity_factor = finite_in("controller.gravity_factor", f, 0.0, 10.0, false)?;
