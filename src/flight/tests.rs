@@ -317,7 +317,8 @@ fn a_non_finite_divergence_reports_finite_numbers() {
     // distance flown (and so the average speed), since JSON cannot carry NaN and the
     // stored report would be lost
     let base = spec(serde_json::json!({"waypoints": [[0, 0, 1], [1, 0, 1], [1, 1, 1]]}));
-    let absurd: [(&str, fn(&mut crate::model::VehicleParams)); 3] = [
+    type Make = fn(&mut crate::model::VehicleParams);
+    let absurd: [(&str, Make); 3] = [
         // Euler's gyroscopic coefficient (I_z − I_y)/I_x overflows with the first rates
         ("inertia 1e-300", |v| v.inertia.x = 1e-300),
         ("motor time constant 1e-300", |v| {

@@ -166,8 +166,12 @@ pub async fn create_recording(
         let text = std::str::from_utf8(&body)
             .map_err(|_| ApiError::bad_request("unreadable_body", "the CSV is not UTF-8 text"))?;
         let columns = parse_csv(text).map_err(|e| {
-            ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_combination", e.message)
-                .field(e.field)
+            ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid_combination",
+                e.message,
+            )
+            .field(e.field)
         })?;
         (
             plan_of(q.plan_id, q.flight_id, None)?,
@@ -182,7 +186,12 @@ pub async fn create_recording(
             doc.flight_id.or(q.flight_id),
             doc.flight,
         )?;
-        (plan, doc.columns, false, align.or(doc.align).unwrap_or_default())
+        (
+            plan,
+            doc.columns,
+            false,
+            align.or(doc.align).unwrap_or_default(),
+        )
     } else {
         return Err(ApiError::new(
             StatusCode::UNSUPPORTED_MEDIA_TYPE,
