@@ -308,6 +308,19 @@ fn table(r: &FlightReport) -> String {
         text += &format!("{:<26} {c:.4}\n", "min clearance [m]");
     }
     text += &format!("{:<26} {}\n", "stopped at goal", r.stopped_at_goal);
+    // the figures of the opt-in models, when the flight had them
+    for (name, value) in [
+        ("battery charge at end", r.battery_soc_end),
+        ("battery min voltage [V]", r.battery_min_voltage_v),
+        ("energy used [J]", r.energy_used_j),
+        ("mean wind [m/s]", r.wind_mean_mps),
+        ("time stretch", r.time_stretch),
+        ("time scaling active", r.time_scaling_active_fraction),
+    ] {
+        if let Some(v) = value {
+            text += &format!("{name:<26} {v:.4}\n");
+        }
+    }
     text
 }
 
@@ -492,7 +505,7 @@ fn run_study(
     if let RowFormat::Csv = format {
         let header: Vec<String> = std::iter::once("index".to_string())
             .chain(paths.iter().cloned())
-            .chain(std::iter::once("outcome".to_string()))
+            .chain(["outcome".to_string(), "tracked".to_string()])
             .chain(REPORT_METRICS.iter().map(|m| m.to_string()))
             .map(|h| csv_field(&h))
             .collect();
@@ -535,6 +548,11 @@ fn run_study(
                                 })
                             }))
                             .chain(std::iter::once(row.outcome.clone()))
+                            .chain(std::iter::once(
+                                report
+                                    .get("tracked")
+                                    .map_or(String::new(), ToString::to_string),
+                            ))
                             .chain(REPORT_METRICS.iter().map(|m| {
                                 report
                                     .get(m)

@@ -62,7 +62,12 @@ fn rows_come_in_run_order_and_do_not_depend_on_the_thread_count() {
         assert_eq!(cells[2], (9 + i % 2).to_string(), "{l}");
     }
     // the two seeds of one point fly the same plan with different noise
-    let rms = |l: &str| l.split(',').nth(8).expect("rms").to_string();
+    let col = lines[0]
+        .split(',')
+        .position(|h| h == "position_rms_error_m")
+        .expect("an RMS column");
+    assert_eq!(lines[0].split(',').nth(4), Some("tracked"));
+    let rms = |l: &str| l.split(',').nth(col).expect("rms").to_string();
     assert_ne!(rms(lines[1]), rms(lines[2]));
 }
 
