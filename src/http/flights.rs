@@ -76,14 +76,7 @@ pub async fn list_flights(
     State(state): State<AppState>,
     ApiQuery(q): ApiQuery<ListQuery>,
 ) -> ApiResult<Response> {
-    let limit = q.limit.unwrap_or(20);
-    if !(1..=500).contains(&limit) {
-        return Err(ApiError::bad_request(
-            "invalid_parameter",
-            format!("limit must be from 1 to 500, got {limit}"),
-        )
-        .field("limit"));
-    }
+    let limit = super::resources::page_limit(q.limit)?;
     let page = state
         .service
         .list_flights(

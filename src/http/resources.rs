@@ -122,6 +122,19 @@ impl FlightResource {
     }
 }
 
+/// A listing's page size: `limit`, 1–500, default 20.
+pub fn page_limit(limit: Option<u32>) -> super::error::ApiResult<u32> {
+    let limit = limit.unwrap_or(20);
+    if !(1..=500).contains(&limit) {
+        return Err(super::error::ApiError::bad_request(
+            "invalid_parameter",
+            format!("limit must be from 1 to 500, got {limit}"),
+        )
+        .field("limit"));
+    }
+    Ok(limit)
+}
+
 /// A page of flights, newest first.
 #[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
 pub struct FlightPageResource {

@@ -172,14 +172,7 @@ pub async fn list_worlds(
     State(state): State<AppState>,
     ApiQuery(q): ApiQuery<WorldListQuery>,
 ) -> ApiResult<axum::Json<WorldPageResource>> {
-    let limit = q.limit.unwrap_or(20);
-    if !(1..=500).contains(&limit) {
-        return Err(ApiError::bad_request(
-            "invalid_parameter",
-            format!("limit must be from 1 to 500, got {limit}"),
-        )
-        .field("limit"));
-    }
+    let limit = super::resources::page_limit(q.limit)?;
     let page = state
         .service
         .list_worlds(limit, q.cursor.as_deref())
