@@ -104,20 +104,14 @@ impl Service {
                 .into());
             }
         }
+        let planned = pd.into_flight_document();
         Ok(FlightDocument {
-            waypoints: (!pd.waypoints.is_empty()).then_some(pd.waypoints),
-            plan_id: None,
-            planner: pd.planner,
-            vehicle: doc.vehicle.clone().or(pd.vehicle),
+            vehicle: doc.vehicle.clone().or(planned.vehicle.clone()),
             controller: doc.controller.clone(),
             sim: doc.sim.clone(),
             name: doc.name.clone(),
             tags: doc.tags.clone(),
-            world: pd.world,
-            world_id: pd.world_id,
-            start: pd.start,
-            goal: pd.goal,
-            route: pd.route,
+            ..planned
         })
     }
 

@@ -50,16 +50,7 @@ impl Service {
                 })?;
                 let pd: PlanDocument = serde_json::from_str(&rec.request)
                     .map_err(|e| ServiceError::internal("stored plan request unreadable", e))?;
-                FlightDocument {
-                    waypoints: (!pd.waypoints.is_empty()).then_some(pd.waypoints),
-                    planner: pd.planner,
-                    vehicle: pd.vehicle,
-                    world: pd.world,
-                    start: pd.start,
-                    goal: pd.goal,
-                    route: pd.route,
-                    ..FlightDocument::default()
-                }
+                pd.into_flight_document()
             }
             RecordedPlan::Flight(id) => {
                 let rec = self.store.get_flight(id).await?.ok_or_else(|| {

@@ -907,6 +907,22 @@ impl WorldFields<'_> {
 }
 
 impl PlanDocument {
+    /// The flight document that flies this plan (the inverse of
+    /// [`FlightDocument::plan_document`]); the flight's own fields are left unset.
+    pub fn into_flight_document(self) -> FlightDocument {
+        FlightDocument {
+            waypoints: (!self.waypoints.is_empty()).then_some(self.waypoints),
+            planner: self.planner,
+            vehicle: self.vehicle,
+            world: self.world,
+            world_id: self.world_id,
+            start: self.start,
+            goal: self.goal,
+            route: self.route,
+            ..FlightDocument::default()
+        }
+    }
+
     fn world_fields(&self) -> WorldFields<'_> {
         WorldFields {
             waypoints: &self.waypoints,
