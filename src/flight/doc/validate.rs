@@ -2,7 +2,7 @@
 //! value against its documented range, then the rules across fields, within the service's
 //! [`Caps`].
 
-use super::world::{RouteDoc, WorldDocument, WorldSpec, route_point, world_spec};
+use super::world::{WorldFields, WorldSpec};
 use super::{
     BatteryDoc, BoundsDoc, ContinuityDoc, ControllerDoc, DEFAULT_COLLISION_RADIUS_M,
     FlightDocument, FlightSpec, FlightWorld, LayoutDoc, PlanDocument, PlannerDoc, SimDoc,
@@ -795,115 +795,6 @@ pub struct PlanParts {
     pub vehicle: VehicleParams,
     /// The world and route settings, if the plan is made in one.
     pub world: Option<WorldSpec>,
-}
-
-/// The world-related fields of a plan or flight document.
-struct WorldFields<'a> {
-    waypoints: &'a [WaypointRow],
-    world: Option<&'a WorldDocument>,
-    world_id: Option<&'a str>,
-    start: Option<[f64; 3]>,
-    goal: Option<[f64; 3]>,
-    route: Option<&'a RouteDoc>,
-}
-
-impl WorldFields<'_> {
-    /// The plan's input and world: waypoints without a world; with one, the waypoints
-    /// if given, else a route between `start` and `goal` (each defaulting to the
-    /// world's own).
-    fn resolve(&self, caps: &Caps) -> Result<(PlanInput, Option<WorldSpec>), SpecError> {
-        // each value against its range first, then the rules across fields
-        for (field, v) in [("start", self.start), ("goal", self.goal)] {
-            if let Some(p) = v {
-                route_point(field, p)?;
-            }
-        }
-        let world = self.world.map(|w| world_spec(w, self.route)).transpose()?;
-        if let (None, Some(r)) = (&world, self.route) {
-            // the options alone, against an empty world
-            let empty = WorldDocument {
-                bounds: super::WorldBoundsDoc {
-                    extents: [0.0, 1.0, 0.0, 1.0, 0.0, 1.0],
-                },
-                blocks: Vec::new(),
-                start: None,
-                goal: None,
-                resolution: None,
-                margin: None,
-            };
-            world_spec(&empty, Some(r))?;
-        }
-        if self.world.is_some() && self.world_id.is_some() {
-            return Err(SpecError::combination(
-                "world_id",
-                "give either world or world_id, not both",
-            ));
-        }
-        if self.world_id.is_some() {
-            return Err(SpecError::combination(
-                "world_id",
-                "stored worlds can only be used through the service",
-            ));
-        }
-        let (Some(world), Some(spec)) = (self.world, world) else {
-            for (field, v) in [("start", self.start), ("goal", self.goal)] {
-                if v.is_some() {
-                    return Err(SpecError::combination(
-                        field,
-                        "start and goal need a world (world or world_id) to search a route in",
-                    ));
-                }
-            }
-            if self.route.is_some() {
-                return Err(SpecError::combination(
-                    "route",
-                    "route options need a world (world or world_id)",
-                ));
-            }
-            if self.waypoints.is_empty() {
-                return Err(SpecError::combination(
-                    "waypoints",
-                    "is required, unless a world (world or world_id) gives start and goal",
-                ));
-            }
-            return Ok((
-                PlanInput::Waypoints(waypoints_from_rows(self.waypoints, caps)?),
-                None,
-            ));
-        };
-        if !self.waypoints.is_empty() {
-            for field in ["start", "goal"] {
-                let given = if field == "start" {
-                    self.start
-                } else {
-                    self.goal
-                };
-                if given.is_some() {
-                    return Err(SpecError::combination(
-                        field,
-                        "give either waypoints or start and goal, not both",
-                    ));
-                }
-            }
-            return Ok((
-                PlanInput::Waypoints(waypoints_from_rows(self.waypoints, caps)?),
-                Some(spec),
-            ));
-        }
-        let point = |field: &str, own: Option<[f64; 3]>, world_own: Option<[f64; 3]>| match (
-            own, world_own,
-        ) {
-            (Some(p), _) => route_point(field, p),
-            (None, Some(p)) => route_point(&format!("world.{field}"), p),
-            (None, None) => Err(SpecError::new(
-                field,
-                format!("is required: give waypoints, or {field} (here or in the world)"),
-            )),
-        };
-        let start = point("start", self.start, world.start)?;
-        let goal = point("goal", self.goal, world.goal)?;
-        Ok((PlanInput::Route { start, goal }, Some(spec)))
-    }
 }
 
 impl PlanDocument {

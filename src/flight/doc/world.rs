@@ -7,8 +7,9 @@
 //! `algorithms`, ...). Errors name their field from the plan or flight document's root
 //! (`world.blocks[1].extents`, `route.margin`).
 
-use super::SpecError;
 use super::schema;
+use super::validate::waypoints_from_rows;
+use super::{Caps, PlanInput, SpecError, WaypointRow};
 use crate::math::Vec3;
 use crate::world::{Aabb, Algorithm, Block, MAX_BLOCKS, MAX_EXTENT_M, World, WorldError};
 use serde::{Deserialize, Serialize};
@@ -299,6 +300,115 @@ pub fn world_spec(world: &WorldDocument, route: Option<&RouteDoc>) -> Result<Wor
         },
         allow_unsafe: route.allow_unsafe.unwrap_or(false),
     })
+}
+
+/// The world-related fields of a plan or flight document.
+pub(super) struct WorldFields<'a> {
+    pub(super) waypoints: &'a [WaypointRow],
+    pub(super) world: Option<&'a WorldDocument>,
+    pub(super) world_id: Option<&'a str>,
+    pub(super) start: Option<[f64; 3]>,
+    pub(super) goal: Option<[f64; 3]>,
+    pub(super) route: Option<&'a RouteDoc>,
+}
+
+impl WorldFields<'_> {
+    /// The plan's input and world: waypoints without a world; with one, the waypoints
+    /// if given, else a route between `start` and `goal` (each defaulting to the
+    /// world's own).
+    pub(super) fn resolve(&self, caps: &Caps) -> Result<(PlanInput, Option<WorldSpec>), SpecError> {
+        // each value against its range first, then the rules across fields
+        for (field, v) in [("start", self.start), ("goal", self.goal)] {
+            if let Some(p) = v {
+                route_point(field, p)?;
+            }
+        }
+        let world = self.world.map(|w| world_spec(w, self.route)).transpose()?;
+        if let (None, Some(r)) = (&world, self.route) {
+            // the options alone, against an empty world
+            let empty = WorldDocument {
+                bounds: super::WorldBoundsDoc {
+                    extents: [0.0, 1.0, 0.0, 1.0, 0.0, 1.0],
+                },
+                blocks: Vec::new(),
+                start: None,
+                goal: None,
+                resolution: None,
+                margin: None,
+            };
+            world_spec(&empty, Some(r))?;
+        }
+        if self.world.is_some() && self.world_id.is_some() {
+            return Err(SpecError::combination(
+                "world_id",
+                "give either world or world_id, not both",
+            ));
+        }
+        if self.world_id.is_some() {
+            return Err(SpecError::combination(
+                "world_id",
+                "stored worlds can only be used through the service",
+            ));
+        }
+        let (Some(world), Some(spec)) = (self.world, world) else {
+            for (field, v) in [("start", self.start), ("goal", self.goal)] {
+                if v.is_some() {
+                    return Err(SpecError::combination(
+                        field,
+                        "start and goal need a world (world or world_id) to search a route in",
+                    ));
+                }
+            }
+            if self.route.is_some() {
+                return Err(SpecError::combination(
+                    "route",
+                    "route options need a world (world or world_id)",
+                ));
+            }
+            if self.waypoints.is_empty() {
+                return Err(SpecError::combination(
+                    "waypoints",
+                    "is required, unless a world (world or world_id) gives start and goal",
+                ));
+            }
+            return Ok((
+                PlanInput::Waypoints(waypoints_from_rows(self.waypoints, caps)?),
+                None,
+            ));
+        };
+        if !self.waypoints.is_empty() {
+            for field in ["start", "goal"] {
+                let given = if field == "start" {
+                    self.start
+                } else {
+                    self.goal
+                };
+                if given.is_some() {
+                    return Err(SpecError::combination(
+                        field,
+                        "give either waypoints or start and goal, not both",
+                    ));
+                }
+            }
+            return Ok((
+                PlanInput::Waypoints(waypoints_from_rows(self.waypoints, caps)?),
+                Some(spec),
+            ));
+        }
+        let point = |field: &str, own: Option<[f64; 3]>, world_own: Option<[f64; 3]>| match (
+            own, world_own,
+        ) {
+            (Some(p), _) => route_point(field, p),
+            (None, Some(p)) => route_point(&format!("world.{field}"), p),
+            (None, None) => Err(SpecError::new(
+                field,
+                format!("is required: give waypoints, or {field} (here or in the world)"),
+            )),
+        };
+        let start = point("start", self.start, world.start)?;
+        let goal = point("goal", self.goal, world.goal)?;
+        Ok((PlanInput::Route { start, goal }, Some(spec)))
+    }
 }
 
 #[cfg(test)]
