@@ -10,8 +10,9 @@ use super::idempotency::format_key_ts;
 use super::{
     DeleteOutcome, DeleteWorldOutcome, Finish, FlightFilter, FlightPage, FlightRecord,
     FlightStatus, IdemOutcome, IdemRecord, InsertOutcome, NewFlight, PlanRecord, RunStore,
-    SCOPE_FLIGHTS, StoreError, UnavailableReason, WorldHeader, WorldPage, WorldRecord, blob_len,
-    clamp_limit, decode_cursor, format_ts, into_page, to_utc,
+    SCOPE_FLIGHTS, StoreError, StudyPage, StudyRecord, StudyRunPage, StudyRunRecord, StudyStatus,
+    UnavailableReason, WorldHeader, WorldPage, WorldRecord, blob_len, clamp_limit, decode_cursor,
+    format_ts, into_page, to_utc,
 };
 
 /// The data behind the lock.
@@ -35,6 +36,14 @@ struct Inner {
     last_world_seq: i64,
     /// Idempotency keys by (scope, key).
     idem: BTreeMap<(String, String), IdemRecord>,
+    /// Studies keyed by their insertion number.
+    studies: BTreeMap<i64, StudyRecord>,
+    /// Study id to its insertion number.
+    study_by_id: BTreeMap<String, i64>,
+    /// Last study insertion number handed out.
+    last_study_seq: i64,
+    /// Runs by (study, index).
+    study_runs: BTreeMap<(String, i64), StudyRunRecord>,
 }
 
 impl Inner {
@@ -401,5 +410,183 @@ impl RunStore for MemoryStore {
         let before = inner.idem.len();
         inner.idem.retain(|_, r| r.created_at >= older_than);
         Ok((before - inner.idem.len()) as u64)
+    }
+
+    async fn insert_study(&self, study: &StudyRecord) -> Result<(), StoreError> {
+        format_ts(study.header.created_at)?;
+        let mut inner = self.lock()?;
+        if inner.study_by_id.contains_key(&study.header.id) {
+            return Err(StoreError::Duplicate {
+                kind: "study",
+                id: study.header.id.clone(),
+            });
+        }
+        let seq = inner.last_study_seq + 1;
+        inner.last_study_seq = seq;
+        let mut stored = study.clone();
+        stored.header.created_at = to_utc(stored.header.created_at);
+        stored.header.started_at = stored.header.started_at.map(to_utc);
+        stored.header.finished_at = stored.header.finished_at.map(to_utc);
+        inner.study_by_id.insert(study.header.id.clone(), seq);
+        inner.studies.insert(seq, stored);
+        Ok(())
+    }
+
+    async fn get_study(&self, id: &str) -> Result<Option<StudyRecord>, StoreError> {
+        let inner = self.lock()?;
+        Ok(inner
+            .study_by_id
+            .get(id)
+            .and_then(|seq| inner.studies.get(seq))
+            .cloned())
+    }
+
+    async fn list_studies(
+        &self,
+        limit: u32,
+        cursor: Option<&str>,
+    ) -> Result<StudyPage, StoreError> {
+        let before = match cursor {
+            Some(c) => decode_cursor(c)?,
+            None => i64::MAX,
+        };
+        let inner = self.lock()?;
+        let rows: Vec<_> = inner
+            .studies
+            .range(..before)
+            .rev()
+            .take(clamp_limit(limit) + 1)
+            .map(|(seq, s)| (*seq, s.header.clone()))
+            .collect();
+        let (rows, next_cursor) = into_page(rows, limit, |(seq, _)| *seq);
+        Ok(StudyPage {
+            items: rows.into_iter().map(|(_, h)| h).collect(),
+            next_cursor,
+        })
+    }
+
+    async fn set_study_status(
+        &self,
+        id: &str,
+        to: StudyStatus,
+        at: OffsetDateTime,
+        error: Option<&str>,
+    ) -> Result<bool, StoreError> {
+        format_ts(at)?;
+        let mut inner = self.lock()?;
+        let Some(seq) = inner.study_by_id.get(id).copied() else {
+            return Ok(false);
+        };
+        let Some(h) = inner.studies.get_mut(&seq).map(|s| &mut s.header) else {
+            return Ok(false);
+        };
+        match (h.status, to) {
+            (StudyStatus::Queued, StudyStatus::Running) => {
+                h.status = to;
+                h.started_at = Some(to_utc(at));
+            }
+            (StudyStatus::Queued | StudyStatus::Running, t) if t.is_finished() => {
+                h.status = t;
+                h.finished_at = Some(to_utc(at));
+                h.error = error.map(str::to_string);
+            }
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+
+    async fn add_study_runs(&self, id: &str, runs: &[StudyRunRecord]) -> Result<u64, StoreError> {
+        let mut inner = self.lock()?;
+        let Some(seq) = inner.study_by_id.get(id).copied() else {
+            return Err(StoreError::Missing {
+                kind: "study",
+                id: id.to_string(),
+            });
+        };
+        let (mut stored, mut failed) = (0i64, 0i64);
+        for r in runs {
+            let key = (id.to_string(), r.index);
+            if inner.study_runs.contains_key(&key) {
+                continue;
+            }
+            stored += 1;
+            failed += i64::from(r.failed);
+            inner.study_runs.insert(
+                key,
+                StudyRunRecord {
+                    flight_id: None,
+                    ..r.clone()
+                },
+            );
+        }
+        if let Some(s) = inner.studies.get_mut(&seq) {
+            s.header.runs_done += stored;
+            s.header.runs_failed += failed;
+        }
+        Ok(stored as u64)
+    }
+
+    async fn list_study_runs(
+        &self,
+        id: &str,
+        limit: u32,
+        cursor: Option<&str>,
+    ) -> Result<StudyRunPage, StoreError> {
+        let from = super::studies::after_run_cursor(cursor)?;
+        let inner = self.lock()?;
+        let items: Vec<StudyRunRecord> = inner
+            .study_runs
+            .range((id.to_string(), from)..=(id.to_string(), i64::MAX))
+            .take(clamp_limit(limit) + 1)
+            .map(|(_, r)| r.clone())
+            .collect();
+        Ok(super::studies::into_run_page(items, limit))
+    }
+
+    async fn get_study_run(
+        &self,
+        id: &str,
+        index: i64,
+    ) -> Result<Option<StudyRunRecord>, StoreError> {
+        let inner = self.lock()?;
+        Ok(inner.study_runs.get(&(id.to_string(), index)).cloned())
+    }
+
+    async fn set_study_run_flight(
+        &self,
+        id: &str,
+        index: i64,
+        flight_id: &str,
+    ) -> Result<bool, StoreError> {
+        let mut inner = self.lock()?;
+        match inner.study_runs.get_mut(&(id.to_string(), index)) {
+            Some(r) => {
+                r.flight_id = Some(flight_id.to_string());
+                Ok(true)
+            }
+            None => Ok(false),
+        }
+    }
+
+    async fn delete_study(&self, id: &str) -> Result<bool, StoreError> {
+        let mut inner = self.lock()?;
+        let Some(seq) = inner.study_by_id.remove(id) else {
+            return Ok(false);
+        };
+        inner.studies.remove(&seq);
+        inner
+            .study_runs
+            .retain(|(study, _), _| study.as_str() != id);
+        Ok(true)
+    }
+
+    async fn unfinished_studies(&self) -> Result<Vec<StudyRecord>, StoreError> {
+        let inner = self.lock()?;
+        Ok(inner
+            .studies
+            .values()
+            .filter(|s| !s.header.status.is_finished())
+            .cloned()
+            .collect())
     }
 }

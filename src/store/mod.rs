@@ -15,7 +15,8 @@
 //! [`connect`] picks the backend from the database URL's scheme.
 //!
 //! Besides plans and flights the store keeps worlds (obstacle maps flights refer to
-//! by id, see [`WorldRecord`]) and idempotency keys (see [`idempotency`]).
+//! by id, see [`WorldRecord`]), studies and their runs (see [`StudyRecord`]) and
+//! idempotency keys (see [`idempotency`]).
 //!
 //! Timestamps are normalised to UTC when stored; values read back compare
 //! equal (same instant, nanosecond precision) to what was written.
@@ -26,6 +27,7 @@ pub mod idempotency;
 mod memory;
 mod postgres;
 mod sqlite;
+mod studies;
 #[cfg(test)]
 mod tests;
 mod worlds;
@@ -42,6 +44,7 @@ pub use idempotency::{IdemOutcome, IdemRecord, InsertOutcome, SCOPE_FLIGHTS, SCO
 pub use memory::MemoryStore;
 pub use postgres::PostgresStore;
 pub use sqlite::SqliteStore;
+pub use studies::{StudyHeader, StudyPage, StudyRecord, StudyRunPage, StudyRunRecord, StudyStatus};
 pub use worlds::{DeleteWorldOutcome, WorldHeader, WorldPage, WorldRecord};
 
 /// Largest page size honoured by [`RunStore::list_flights`] and
@@ -461,6 +464,67 @@ pub trait RunStore: Send + Sync + 'static {
     /// Deletes the idempotency keys (of every scope) stored before `older_than`;
     /// returns how many.
     async fn purge_idempotency(&self, older_than: OffsetDateTime) -> Result<u64, StoreError>;
+
+    /// Stores a study as given (normally [`StudyRecord::new`]: queued, nothing done).
+    /// A duplicate id is an error.
+    async fn insert_study(&self, study: &StudyRecord) -> Result<(), StoreError>;
+
+    /// Fetches a study by id, with its document.
+    async fn get_study(&self, id: &str) -> Result<Option<StudyRecord>, StoreError>;
+
+    /// Lists studies newest first, without their documents. `limit` and `cursor`
+    /// work as for [`RunStore::list_flights`].
+    async fn list_studies(&self, limit: u32, cursor: Option<&str>)
+    -> Result<StudyPage, StoreError>;
+
+    /// Moves a study to `to`: from queued to running (setting `started_at`), or from
+    /// queued or running to a final state (setting `finished_at`, and `error`).
+    /// Returns false, changing nothing, for any other move or a missing study.
+    async fn set_study_status(
+        &self,
+        id: &str,
+        to: StudyStatus,
+        at: OffsetDateTime,
+        error: Option<&str>,
+    ) -> Result<bool, StoreError>;
+
+    /// Stores runs of a study and moves its counters by the runs actually stored,
+    /// atomically. A run whose index is already stored is skipped (its first row
+    /// stays). Returns how many were stored; a missing study is
+    /// [`StoreError::Missing`].
+    async fn add_study_runs(&self, id: &str, runs: &[StudyRunRecord]) -> Result<u64, StoreError>;
+
+    /// Lists a study's runs by index, ascending; `limit` is clamped as for
+    /// [`RunStore::list_flights`], and `cursor` comes from a previous page.
+    async fn list_study_runs(
+        &self,
+        id: &str,
+        limit: u32,
+        cursor: Option<&str>,
+    ) -> Result<StudyRunPage, StoreError>;
+
+    /// Fetches one run of a study.
+    async fn get_study_run(
+        &self,
+        id: &str,
+        index: i64,
+    ) -> Result<Option<StudyRunRecord>, StoreError>;
+
+    /// Records the stored flight that flew a run again with its telemetry. Returns
+    /// false if the run is not stored.
+    async fn set_study_run_flight(
+        &self,
+        id: &str,
+        index: i64,
+        flight_id: &str,
+    ) -> Result<bool, StoreError>;
+
+    /// Deletes a study and its runs (the flights its runs kept stay). Returns false if
+    /// no study has this id.
+    async fn delete_study(&self, id: &str) -> Result<bool, StoreError>;
+
+    /// All queued or running studies, oldest first (for resuming at start).
+    async fn unfinished_studies(&self) -> Result<Vec<StudyRecord>, StoreError>;
 }
 
 /// Prefix of the cursors produced by this module (versioned so the format can

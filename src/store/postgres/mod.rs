@@ -17,6 +17,7 @@
 
 mod idempotency;
 mod rows;
+mod studies;
 mod worlds;
 
 use std::collections::HashSet;
@@ -467,6 +468,74 @@ impl RunStore for PostgresStore {
 
     async fn purge_idempotency(&self, older_than: OffsetDateTime) -> Result<u64, StoreError> {
         self.purge_idempotency_impl(older_than).await
+    }
+
+    async fn insert_study(&self, study: &super::StudyRecord) -> Result<(), StoreError> {
+        self.insert_study_impl(study).await
+    }
+
+    async fn get_study(&self, id: &str) -> Result<Option<super::StudyRecord>, StoreError> {
+        self.get_study_impl(id).await
+    }
+
+    async fn list_studies(
+        &self,
+        limit: u32,
+        cursor: Option<&str>,
+    ) -> Result<super::StudyPage, StoreError> {
+        self.list_studies_impl(limit, cursor).await
+    }
+
+    async fn set_study_status(
+        &self,
+        id: &str,
+        to: super::StudyStatus,
+        at: OffsetDateTime,
+        error: Option<&str>,
+    ) -> Result<bool, StoreError> {
+        self.set_study_status_impl(id, to, at, error).await
+    }
+
+    async fn add_study_runs(
+        &self,
+        id: &str,
+        runs: &[super::StudyRunRecord],
+    ) -> Result<u64, StoreError> {
+        self.add_study_runs_impl(id, runs).await
+    }
+
+    async fn list_study_runs(
+        &self,
+        id: &str,
+        limit: u32,
+        cursor: Option<&str>,
+    ) -> Result<super::StudyRunPage, StoreError> {
+        self.list_study_runs_impl(id, limit, cursor).await
+    }
+
+    async fn get_study_run(
+        &self,
+        id: &str,
+        index: i64,
+    ) -> Result<Option<super::StudyRunRecord>, StoreError> {
+        self.get_study_run_impl(id, index).await
+    }
+
+    async fn set_study_run_flight(
+        &self,
+        id: &str,
+        index: i64,
+        flight_id: &str,
+    ) -> Result<bool, StoreError> {
+        self.set_study_run_flight_impl(id, index, flight_id).await
+    }
+
+    async fn delete_study(&self, id: &str) -> Result<bool, StoreError> {
+        self.delete_study_impl(id).await
+    }
+
+    async fn unfinished_studies(&self) -> Result<Vec<super::StudyRecord>, StoreError> {
+        self.unfinished_studies_impl().await
     }
 }
 

@@ -11,6 +11,7 @@ mod idempotency;
 mod memory_store;
 mod pg;
 mod sqlite;
+mod studies;
 mod tags;
 mod worlds;
 
