@@ -15,7 +15,10 @@ CREATE TABLE studies (
     started_at  TEXT,
     finished_at TEXT,
     error       TEXT,
-    document    TEXT   NOT NULL
+    document    TEXT   NOT NULL,
+    -- What the service last wrote of the study's results (its aggregate and front):
+    -- JSON text, opaque to the store.
+    results     TEXT
 );
 
 INSERT INTO store_counters (name, value) VALUES ('study_seq', 0);

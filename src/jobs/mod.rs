@@ -13,12 +13,15 @@
 //! once.
 //!
 //! - this module: the pool ([`JobPool`]), its queue places ([`Reservation`]) and settings;
+//! - `background`: work taken only when no flight waits (studies' runs);
 //! - `hub`: the live side of each flight and the fan-out to subscribers;
 //! - `worker`: the simulation threads.
 
+mod background;
 mod hub;
 mod worker;
 
+pub use background::{Background, Task, TaskSource};
 pub use hub::{
     Attachment, HUB_CHANNEL_CAPACITY, HubEvent, LIVE_CHANNEL_CAPACITY, LiveEvent, LiveFlight,
     LiveFrame, LiveHub, frame_message,
@@ -107,6 +110,8 @@ pub struct JobPool {
     /// Finished flights whose result is being stored (see `Worker::run_job`), at most
     /// [`storing_permits`] of the workers.
     storing: Arc<Semaphore>,
+    /// Background work (studies' runs), taken when no flight waits.
+    background: Arc<Background>,
 }
 
 /// Finished flights per worker that may wait for the store. Each holds its frames and
@@ -146,6 +151,7 @@ impl JobPool {
             abort: Arc::new(AtomicBool::new(false)),
             threads: Mutex::new(Vec::new()),
             storing: Arc::new(Semaphore::new(storing_permits(workers))),
+            background: Arc::new(Background::default()),
         });
         let rt = tokio::runtime::Handle::current();
         let mut threads = Vec::new();
@@ -160,6 +166,7 @@ impl JobPool {
                 fault: config.fault_hook.clone(),
                 storing: pool.storing.clone(),
                 rt: rt.clone(),
+                background: pool.background.clone(),
             };
             let spawned = std::thread::Builder::new()
                 .name(format!("quadflight-sim-{i}"))
@@ -223,6 +230,11 @@ impl JobPool {
                 .lock()
                 .map(|t| t.iter().all(|h| !h.is_finished()))
                 .unwrap_or(false)
+    }
+
+    /// Background work the workers take when no flight waits.
+    pub fn background(&self) -> &Arc<Background> {
+        &self.background
     }
 
     /// The live hub.

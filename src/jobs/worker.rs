@@ -1,6 +1,7 @@
 //! The simulation threads: each takes the next job from the queue, flies it on its own
 //! thread at a lower priority, and hands the result to an async task that stores it.
 
+use super::background::Background;
 use super::hub::{LiveEvent, LiveFlight, LiveHub};
 use super::{FaultHook, Job, PoolStats};
 use crate::flight::{FlightReport, FlightSpec, Frame, Outcome, TelemetrySink, fly};
@@ -53,6 +54,14 @@ pub(super) struct Worker {
     pub(super) storing: Arc<Semaphore>,
     /// The runtime the worker's async work (store writes, waiting for a job) runs on.
     pub(super) rt: tokio::runtime::Handle,
+    /// Work to do when no flight waits.
+    pub(super) background: Arc<Background>,
+}
+
+/// What a worker takes next.
+enum Next {
+    Flight(Box<Job>),
+    Task(super::background::Task),
 }
 
 /// How a simulation ended.
@@ -99,21 +108,49 @@ fn now() -> OffsetDateTime {
 
 impl Worker {
     /// The worker thread: take a job (a queued one is taken at once, with no hand-off
-    /// between threads), fly it, pass its result on, repeat until shutdown.
+    /// between threads), fly it, pass its result on, repeat until shutdown. With no
+    /// flight waiting it takes a background task (a study's run) instead, so a flight
+    /// waits for at most the task in hand.
     pub(super) fn run(mut self) {
         lower_priority();
         loop {
-            let (rx, shutdown) = (self.rx.clone(), &mut self.shutdown);
-            let job = self.rt.block_on(async move {
-                let mut rx = rx.lock().await;
-                tokio::select! {
-                    biased;
-                    _ = shutdown.wait_for(|s| *s) => None,
-                    j = rx.recv() => j,
+            let (rx, shutdown, background) =
+                (self.rx.clone(), &mut self.shutdown, &self.background);
+            let next = self.rt.block_on(async move {
+                loop {
+                    // registered before looking, so a wake between the look and the wait
+                    // is not lost
+                    let woken = background.notified();
+                    tokio::pin!(woken);
+                    woken.as_mut().enable();
+                    if *shutdown.borrow() {
+                        return None;
+                    }
+                    if let Ok(mut rx) = rx.try_lock()
+                        && let Ok(job) = rx.try_recv()
+                    {
+                        return Some(Next::Flight(Box::new(job)));
+                    }
+                    if let Some(task) = background.take() {
+                        return Some(Next::Task(task));
+                    }
+                    tokio::select! {
+                        biased;
+                        _ = shutdown.wait_for(|s| *s) => return None,
+                        j = async { rx.lock().await.recv().await } => return j.map(|j| Next::Flight(Box::new(j))),
+                        _ = &mut woken => continue,
+                    }
                 }
             });
-            let Some(job) = job else { break };
-            self.run_job(job);
+            match next {
+                None => break,
+                Some(Next::Flight(job)) => self.run_job(*job),
+                Some(Next::Task(task)) => {
+                    if std::panic::catch_unwind(std::panic::AssertUnwindSafe(task)).is_err() {
+                        tracing::error!("a background task panicked");
+                    }
+                }
+            }
         }
     }
 

@@ -495,7 +495,12 @@ impl RunStore for MemoryStore {
         Ok(true)
     }
 
-    async fn add_study_runs(&self, id: &str, runs: &[StudyRunRecord]) -> Result<u64, StoreError> {
+    async fn add_study_runs(
+        &self,
+        id: &str,
+        runs: &[StudyRunRecord],
+        results: Option<&str>,
+    ) -> Result<u64, StoreError> {
         let mut inner = self.lock()?;
         let Some(seq) = inner.study_by_id.get(id).copied() else {
             return Err(StoreError::Missing {
@@ -522,6 +527,9 @@ impl RunStore for MemoryStore {
         if let Some(s) = inner.studies.get_mut(&seq) {
             s.header.runs_done += stored;
             s.header.runs_failed += failed;
+            if let Some(r) = results {
+                s.results = Some(r.to_string());
+            }
         }
         Ok(stored as u64)
     }

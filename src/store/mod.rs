@@ -488,11 +488,16 @@ pub trait RunStore: Send + Sync + 'static {
         error: Option<&str>,
     ) -> Result<bool, StoreError>;
 
-    /// Stores runs of a study and moves its counters by the runs actually stored,
-    /// atomically. A run whose index is already stored is skipped (its first row
-    /// stays). Returns how many were stored; a missing study is
-    /// [`StoreError::Missing`].
-    async fn add_study_runs(&self, id: &str, runs: &[StudyRunRecord]) -> Result<u64, StoreError>;
+    /// Stores runs of a study, moves its counters by the runs actually stored and,
+    /// when given, replaces its results, atomically. A run whose index is already
+    /// stored is skipped (its first row stays). Returns how many were stored; a
+    /// missing study is [`StoreError::Missing`].
+    async fn add_study_runs(
+        &self,
+        id: &str,
+        runs: &[StudyRunRecord],
+        results: Option<&str>,
+    ) -> Result<u64, StoreError>;
 
     /// Lists a study's runs by index, ascending; `limit` is clamped as for
     /// [`RunStore::list_flights`], and `cursor` comes from a previous page.

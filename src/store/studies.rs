@@ -105,6 +105,8 @@ pub struct StudyRecord {
     pub header: StudyHeader,
     /// The study document: JSON text, opaque to the store.
     pub document: String,
+    /// The results last stored with a batch of runs: JSON text, opaque to the store.
+    pub results: Option<String>,
 }
 
 impl StudyRecord {
@@ -130,6 +132,7 @@ impl StudyRecord {
                 error: None,
             },
             document,
+            results: None,
         }
     }
 }
@@ -200,7 +203,7 @@ pub(super) mod sql {
     pub const GET: &str = concat!(
         "SELECT ",
         header_cols!(),
-        ", document FROM studies WHERE id = $1"
+        ", document, results FROM studies WHERE id = $1"
     );
     /// A page of studies before `seq` `$1`, newest first.
     pub const LIST: &str = concat!(
@@ -212,7 +215,7 @@ pub(super) mod sql {
     pub const UNFINISHED: &str = concat!(
         "SELECT ",
         header_cols!(),
-        ", document FROM studies WHERE status IN ('queued', 'running') ORDER BY seq"
+        ", document, results FROM studies WHERE status IN ('queued', 'running') ORDER BY seq"
     );
     /// Moves a queued study to running.
     pub const MARK_RUNNING: &str = "UPDATE studies SET status = 'running', started_at = $2 \
@@ -220,9 +223,9 @@ pub(super) mod sql {
     /// Moves an unfinished study to a final state.
     pub const FINISH: &str = "UPDATE studies SET status = $2, finished_at = $3, error = $4 \
          WHERE id = $1 AND status IN ('queued', 'running')";
-    /// Moves the counters by a batch of runs stored.
+    /// Moves the counters by a batch of runs stored, and keeps the results given.
     pub const COUNT_RUNS: &str = "UPDATE studies SET runs_done = runs_done + $2, \
-         runs_failed = runs_failed + $3 WHERE id = $1";
+         runs_failed = runs_failed + $3, results = COALESCE($4, results) WHERE id = $1";
     /// The head of the insert of a batch of runs (values follow).
     pub const INSERT_RUNS: &str = "INSERT INTO study_runs (study_id, idx, failed, row_json) ";
     /// The tail of that insert: a run already stored is skipped, and the ones stored

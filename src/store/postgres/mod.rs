@@ -500,8 +500,9 @@ impl RunStore for PostgresStore {
         &self,
         id: &str,
         runs: &[super::StudyRunRecord],
+        results: Option<&str>,
     ) -> Result<u64, StoreError> {
-        self.add_study_runs_impl(id, runs).await
+        self.add_study_runs_impl(id, runs, results).await
     }
 
     async fn list_study_runs(

@@ -52,6 +52,9 @@ impl PostgresStore {
                 document: r
                     .try_get("document")
                     .map_err(|e| StoreError::corrupt("column document", e))?,
+                results: r
+                    .try_get("results")
+                    .map_err(|e| StoreError::corrupt("column results", e))?,
             })
         })
         .transpose()
@@ -113,8 +116,9 @@ impl PostgresStore {
         &self,
         id: &str,
         runs: &[StudyRunRecord],
+        results: Option<&str>,
     ) -> Result<u64, StoreError> {
-        if runs.is_empty() {
+        if runs.is_empty() && results.is_none() {
             return Ok(0);
         }
         let mut tx = self.pool.begin().await.map_err(map_err)?;
@@ -150,6 +154,7 @@ impl PostgresStore {
             .bind(id)
             .bind(stored)
             .bind(failed)
+            .bind(results)
             .execute(&mut *tx)
             .await
             .map_err(map_err)?;
@@ -229,6 +234,9 @@ impl PostgresStore {
                     document: r
                         .try_get("document")
                         .map_err(|e| StoreError::corrupt("column document", e))?,
+                    results: r
+                        .try_get("results")
+                        .map_err(|e| StoreError::corrupt("column results", e))?,
                 })
             })
             .collect()

@@ -67,6 +67,9 @@ impl SqliteStore {
                 document: r
                     .try_get("document")
                     .map_err(|e| StoreError::corrupt("column document", e))?,
+                results: r
+                    .try_get("results")
+                    .map_err(|e| StoreError::corrupt("column results", e))?,
             })
         })
         .transpose()
@@ -134,11 +137,12 @@ impl SqliteStore {
         &self,
         id: &str,
         runs: &[StudyRunRecord],
+        results: Option<&str>,
     ) -> Result<u64, StoreError> {
-        if runs.is_empty() {
+        if runs.is_empty() && results.is_none() {
             return Ok(0);
         }
-        let (id, runs) = (id.to_string(), runs.to_vec());
+        let (id, runs, results) = (id.to_string(), runs.to_vec(), results.map(str::to_string));
         self.writer
             .write(move |c| {
                 Box::pin(async move {
@@ -174,6 +178,7 @@ impl SqliteStore {
                         .bind(id.as_str())
                         .bind(stored)
                         .bind(failed)
+                        .bind(results)
                         .execute(&mut *c)
                         .await
                         .map_err(map_err)?;
@@ -269,6 +274,9 @@ impl SqliteStore {
                     document: r
                         .try_get("document")
                         .map_err(|e| StoreError::corrupt("column document", e))?,
+                    results: r
+                        .try_get("results")
+                        .map_err(|e| StoreError::corrupt("column results", e))?,
                 })
             })
             .collect()

@@ -195,7 +195,8 @@ async fn postgres_migrations_idempotent_and_schema() {
         assert_eq!(raw_count(&store, "SELECT COUNT(*) FROM flights").await, 1);
         assert_eq!(
             raw_count(&store, "SELECT COUNT(*) FROM store_counters").await,
-            2
+            3,
+            "flight_seq, world_seq and study_seq"
         );
         store.close().await;
     }

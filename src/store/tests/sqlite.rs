@@ -90,7 +90,8 @@ async fn sqlite_migrations_idempotent() {
         assert_eq!(raw_count(&store, "SELECT COUNT(*) FROM flights").await, 1);
         assert_eq!(
             raw_count(&store, "SELECT COUNT(*) FROM store_counters").await,
-            2
+            3,
+            "flight_seq, world_seq and study_seq"
         );
         store.close().await;
     }

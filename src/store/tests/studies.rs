@@ -105,12 +105,42 @@ async fn study_runs_are_stored_once(store: Store) {
         .expect("insert");
     // a batch larger than one insert statement, every third run failed
     let batch: Vec<StudyRunRecord> = (0..700).map(|i| run(i, i % 3 == 0)).collect();
-    assert_eq!(store.add_study_runs("s-2", &batch).await.expect("add"), 700);
+    assert_eq!(
+        store
+            .add_study_runs("s-2", &batch, None)
+            .await
+            .expect("add"),
+        700
+    );
     // again, overlapping: only the new ones count, and the first rows stay
     let mut again: Vec<StudyRunRecord> = (650..900).map(|i| run(i, true)).collect();
     again[0].row = "{\"changed\": true}".into();
-    assert_eq!(store.add_study_runs("s-2", &again).await.expect("add"), 200);
-    assert_eq!(store.add_study_runs("s-2", &[]).await.expect("empty"), 0);
+    assert_eq!(
+        store
+            .add_study_runs("s-2", &again, None)
+            .await
+            .expect("add"),
+        200
+    );
+    assert_eq!(
+        store.add_study_runs("s-2", &[], None).await.expect("empty"),
+        0
+    );
+    assert_eq!(
+        store
+            .add_study_runs("s-2", &[], Some("{\"front\": []}"))
+            .await
+            .expect("results"),
+        0
+    );
+    assert_eq!(
+        store
+            .add_study_runs("s-2", &[run(0, false)], None)
+            .await
+            .expect("again"),
+        0,
+        "results are kept when a batch has none"
+    );
     let h = store
         .get_study("s-2")
         .await
@@ -172,7 +202,7 @@ async fn study_runs_are_stored_once(store: Store) {
         .expect("run");
     assert_eq!(r.flight_id.as_deref(), Some("f-9"));
 
-    let missing = store.add_study_runs("nope", &[run(0, false)]).await;
+    let missing = store.add_study_runs("nope", &[run(0, false)], None).await;
     assert!(
         matches!(&missing, Err(StoreError::Missing { kind: "study", id }) if id == "nope"),
         "{missing:?}"
@@ -205,7 +235,7 @@ async fn concurrent_batches_count_each_run_once(store: Store) {
                 .collect::<Vec<_>>()
                 .chunks(50)
             {
-                n += store.add_study_runs("s-3", chunk).await.expect("add");
+                n += store.add_study_runs("s-3", chunk, None).await.expect("add");
             }
             n
         }));
