@@ -429,46 +429,8 @@ fn main() -> ExitCode {
     }
 }
 
-/// One run of a study, flown as the service would: planned with its validation, flown
-/// with telemetry discarded.
-fn fly_run(study: &quadflight::study::Study, i: usize) -> quadflight::study::RunRow {
-    let caps = Caps::default();
-    let row = |parameters: Vec<(String, serde_json::Value)>, outcome: String, report, error| {
-        quadflight::study::RunRow {
-            index: i,
-            parameters: parameters.into_iter().collect(),
-            outcome,
-            report,
-            error,
-        }
-    };
-    let (parameters, doc) = match study.run(i, &caps) {
-        Ok(r) => r,
-        Err(e) => return row(Vec::new(), "error".into(), None, Some(e.to_string())),
-    };
-    let flown = doc.to_spec(&caps).and_then(|spec| {
-        let planned = quadflight::service::plan_document(&doc.plan_document(), &caps)?;
-        flight::fly(&spec, &planned.0.plan, &mut flight::Discard)
-    });
-    match flown {
-        Ok(report) => row(
-            parameters,
-            report.outcome.as_str().to_string(),
-            Some(report),
-            None,
-        ),
-        Err(e) => row(parameters, "error".into(), None, Some(e.to_string())),
-    }
-}
-
-fn csv_field(text: &str) -> String {
-    if text.contains([',', '"', '\n']) {
-        format!("\"{}\"", text.replace('"', "\"\""))
-    } else {
-        text.to_string()
-    }
-}
-
+/// `quadflight study`: every run on `threads` threads (the service's own run function),
+/// rows written in run order, the aggregate and the front built as the rows pass.
 fn run_study(
     file: &Path,
     out_file: Option<&Path>,
@@ -476,7 +438,7 @@ fn run_study(
     front_file: Option<&Path>,
     threads: Option<std::num::NonZeroUsize>,
 ) -> Result<(), Failure> {
-    use quadflight::study::{Aggregate, Front, REPORT_METRICS, Study, StudyDocument};
+    use quadflight::study::{AggregateBuilder, Study, StudyDocument};
     use std::io::Write;
     use std::sync::atomic::{AtomicUsize, Ordering};
     let text = read_checked(file)?;
@@ -503,18 +465,15 @@ fn run_study(
         }
     };
     if let RowFormat::Csv = format {
-        let header: Vec<String> = std::iter::once("index".to_string())
-            .chain(paths.iter().cloned())
-            .chain(["outcome".to_string(), "tracked".to_string()])
-            .chain(REPORT_METRICS.iter().map(|m| m.to_string()))
-            .map(|h| csv_field(&h))
-            .collect();
-        writeln!(sink, "{}", header.join(",")).map_err(write_err)?;
+        writeln!(sink, "{}", quadflight::study::csv_header(&paths)).map_err(write_err)?;
     }
     let next = AtomicUsize::new(0);
     let (tx, rx) = std::sync::mpsc::channel();
     let t0 = std::time::Instant::now();
-    let mut rows = Vec::with_capacity(runs);
+    // the aggregate and the front are built as the rows pass: memory does not grow
+    // with the runs
+    let mut aggregate = AggregateBuilder::new(&study.objectives);
+    let mut front = study.front_builder();
     std::thread::scope(|scope| -> Result<(), Failure> {
         for _ in 0..threads.min(runs.max(1)) {
             let tx = tx.clone();
@@ -522,7 +481,15 @@ fn run_study(
             scope.spawn(move || {
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
-                    if i >= runs || tx.send(fly_run(study, i)).is_err() {
+                    if i >= runs
+                        || tx
+                            .send(quadflight::service::fly_study_run(
+                                study,
+                                i,
+                                &Caps::default(),
+                            ))
+                            .is_err()
+                    {
                         break;
                     }
                 }
@@ -538,34 +505,15 @@ fn run_study(
             while let Some(row) = pending.remove(&written) {
                 let line = match format {
                     RowFormat::Jsonl => to_json_line(&row)?,
-                    RowFormat::Csv => {
-                        let report = serde_json::to_value(&row.report).unwrap_or_default();
-                        let cells: Vec<String> = std::iter::once(row.index.to_string())
-                            .chain(paths.iter().map(|p| {
-                                row.parameters.get(p).map_or(String::new(), |v| match v {
-                                    serde_json::Value::String(s) => s.clone(),
-                                    other => other.to_string(),
-                                })
-                            }))
-                            .chain(std::iter::once(row.outcome.clone()))
-                            .chain(std::iter::once(
-                                report
-                                    .get("tracked")
-                                    .map_or(String::new(), ToString::to_string),
-                            ))
-                            .chain(REPORT_METRICS.iter().map(|m| {
-                                report
-                                    .get(m)
-                                    .filter(|v| !v.is_null())
-                                    .map_or(String::new(), ToString::to_string)
-                            }))
-                            .map(|c| csv_field(&c))
-                            .collect();
-                        cells.join(",")
-                    }
+                    RowFormat::Csv => quadflight::study::csv_line(&row, &paths),
                 };
                 writeln!(sink, "{line}").map_err(write_err)?;
-                rows.push(row);
+                let report = row
+                    .report
+                    .as_ref()
+                    .and_then(|r| serde_json::to_value(r).ok());
+                aggregate.add(&row.outcome, report.as_ref());
+                front.add(row);
                 written += 1;
             }
             if shown.elapsed().as_secs_f64() > 0.5 || written == runs {
@@ -579,13 +527,8 @@ fn run_study(
     })?;
     eprintln!();
     sink.flush().map_err(write_err)?;
-    let seed_path = doc
-        .parameters
-        .iter()
-        .find(|p| p.seeds.is_some())
-        .map(|p| p.path.as_str());
-    let front = Front::of(&rows, &study.objectives, |i| study.point_of(i), seed_path);
-    let aggregate = Aggregate::of(&rows, &study.objectives);
+    let front = front.finish();
+    let aggregate = aggregate.aggregate();
     let secs = t0.elapsed().as_secs_f64();
     eprintln!(
         "{runs} runs in {secs:.1} s ({:.0} runs/s on {threads} threads); outcomes {:?}",

@@ -13,6 +13,7 @@ mod flights;
 mod plans;
 mod recordings;
 mod recover;
+mod studies;
 mod worlds;
 
 pub use error::ServiceError;
@@ -20,6 +21,10 @@ pub use flights::{Cancelled, SubmittedFlight};
 pub use plans::{INLINE_WAYPOINTS, MAX_SAMPLES, plan_document};
 pub use recordings::{ImportedRecording, RecordedPlan};
 pub use recover::Recovered;
+pub use studies::{
+    MAX_KEPT_RUNS, MAX_STUDY_NAME_CHARS, StudyProgress, StudyResults, StudyView, SubmittedStudy,
+    WINDOW as STUDY_WINDOW, fly_study_run,
+};
 pub use worlds::MAX_WORLD_NAME_CHARS;
 
 use crate::flight::Caps;
@@ -27,19 +32,33 @@ use crate::jobs::JobPool;
 use crate::store::RunStore;
 use std::sync::Arc;
 
-/// The application: the store, the worker pool and the limits every request is held to.
-/// Cheap to clone (three shared handles).
+/// The application: the store, the worker pool, the studies being flown and the limits
+/// every request is held to. Cheap to clone (shared handles).
 #[derive(Clone)]
 pub struct Service {
     store: Arc<dyn RunStore>,
     pool: Arc<JobPool>,
     caps: Caps,
+    studies: Arc<studies::StudyRegistry>,
+    max_study_runs: usize,
 }
 
 impl Service {
     /// A service over a store and a running pool.
     pub fn new(store: Arc<dyn RunStore>, pool: Arc<JobPool>, caps: Caps) -> Self {
-        Service { store, pool, caps }
+        Service {
+            store,
+            pool,
+            caps,
+            studies: Arc::default(),
+            max_study_runs: crate::study::DEFAULT_MAX_RUNS,
+        }
+    }
+
+    /// The same service with another cap on the runs of one study.
+    pub fn with_max_study_runs(mut self, max: usize) -> Self {
+        self.max_study_runs = max.max(1);
+        self
     }
 
     /// The run store.

@@ -352,6 +352,21 @@ impl Study {
         i / self.seeds.as_ref().map_or(1, |s| s.1 as usize)
     }
 
+    /// Runs per parameter point (the Monte Carlo seeds; 1 without).
+    pub fn seeds_per_point(&self) -> usize {
+        self.seeds.as_ref().map_or(1, |s| s.1 as usize)
+    }
+
+    /// The path the Monte Carlo seed is written to, if the study has one.
+    pub fn seed_path(&self) -> Option<&str> {
+        self.seeds.as_ref().map(|s| s.0.as_str())
+    }
+
+    /// An empty front of this study's objectives and points.
+    pub fn front_builder(&self) -> super::FrontBuilder {
+        super::FrontBuilder::new(&self.objectives, self.seeds_per_point(), self.seed_path())
+    }
+
     /// The parameter paths, in order (the seed's last).
     pub fn paths(&self) -> Vec<String> {
         self.factors
@@ -413,8 +428,24 @@ impl Study {
             message: format!("run {i}: {}", e.message),
             run: Some(i),
         };
-        let flight: FlightDocument =
-            serde_json::from_value(doc).map_err(|e| refuse(SpecError::new("", e.to_string())))?;
+        let flight: FlightDocument = serde_json::from_value(doc).map_err(|e| {
+            // a document the base alone makes is fine, so a parameter's value or path
+            // broke it: name the parameter whose field the message quotes
+            let message = e.to_string();
+            let field = values
+                .iter()
+                .position(|(path, _)| {
+                    path.rsplit('.')
+                        .next()
+                        .is_some_and(|last| message.contains(&format!("`{last}`")))
+                })
+                .map_or_else(|| "base".to_string(), |k| format!("parameters[{k}].path"));
+            StudyError {
+                field,
+                message: format!("run {i}: {message}"),
+                run: Some(i),
+            }
+        })?;
         flight.to_spec(caps).map_err(refuse)?;
         Ok((values, flight))
     }

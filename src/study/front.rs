@@ -6,6 +6,7 @@ use crate::flight::FlightReport;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::collections::BTreeMap;
+use utoipa::ToSchema;
 
 /// The report's numeric fields an objective may name. Fields a flight only has with a
 /// feature (a world's clearance, a battery's energy) count only for runs that have them.
@@ -95,11 +96,12 @@ impl Objective {
 }
 
 /// One run of a study: its parameters and what came of it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct RunRow {
     /// The run's index in the study.
     pub index: usize,
     /// Its parameter values by path.
+    #[schema(value_type = Object)]
     pub parameters: BTreeMap<String, Value>,
     /// The report's outcome, or `error` when the flight could not be planned.
     pub outcome: String,
@@ -111,7 +113,7 @@ pub struct RunRow {
 }
 
 /// Statistics of one objective over the completed runs.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct ObjectiveStats {
     /// The report field.
     pub name: String,
@@ -128,7 +130,7 @@ pub struct ObjectiveStats {
 }
 
 /// A study's aggregate: outcome counts and each objective's statistics.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Aggregate {
     /// Runs by outcome.
     pub outcomes: BTreeMap<String, usize>,
@@ -137,7 +139,7 @@ pub struct Aggregate {
 }
 
 impl Aggregate {
-    /// The aggregate of `rows`.
+    /// The exact aggregate of `rows` (every value kept and sorted).
     pub fn of(rows: &[RunRow], objectives: &[Objective]) -> Aggregate {
         let mut outcomes = BTreeMap::new();
         for r in rows {
@@ -160,7 +162,7 @@ impl Aggregate {
                     if v.is_empty() {
                         0.0
                     } else {
-                        v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)]
+                        v[rank(q, v.len())]
                     }
                 };
                 ObjectiveStats {
@@ -180,13 +182,167 @@ impl Aggregate {
     }
 }
 
+/// The index of quantile `q` among `n` sorted values.
+fn rank(q: f64, n: usize) -> usize {
+    ((q * (n - 1) as f64).round() as usize).min(n - 1)
+}
+
+/// Relative accuracy of [`Sketch`]'s quantiles.
+pub const SKETCH_RELATIVE_ACCURACY: f64 = 0.005;
+
+/// A quantile sketch of bounded size: values counted in logarithmic buckets, each
+/// [`SKETCH_RELATIVE_ACCURACY`] wide on either side of its centre, so a quantile is
+/// known to that relative accuracy whatever the number of values, and memory grows only
+/// with the logarithm of the values' range. (The idea of DDSketch, Masson, Rim and Lee,
+/// VLDB 2019.) The smallest and largest values are exact.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Sketch {
+    positive: BTreeMap<i32, u64>,
+    negative: BTreeMap<i32, u64>,
+    zeros: u64,
+    count: u64,
+    min: f64,
+    max: f64,
+}
+
+/// Values this close to zero are counted as zero.
+const SKETCH_ZERO: f64 = 1e-300;
+
+fn gamma_ln() -> f64 {
+    let a = SKETCH_RELATIVE_ACCURACY;
+    ((1.0 + a) / (1.0 - a)).ln()
+}
+
+impl Sketch {
+    /// Count one value (non-finite values are ignored).
+    pub fn add(&mut self, x: f64) {
+        if !x.is_finite() {
+            return;
+        }
+        if self.count == 0 {
+            (self.min, self.max) = (x, x);
+        } else {
+            self.min = self.min.min(x);
+            self.max = self.max.max(x);
+        }
+        self.count += 1;
+        let bucket = |v: f64| (v.ln() / gamma_ln()).ceil() as i32;
+        if x > SKETCH_ZERO {
+            *self.positive.entry(bucket(x)).or_insert(0) += 1;
+        } else if x < -SKETCH_ZERO {
+            *self.negative.entry(bucket(-x)).or_insert(0) += 1;
+        } else {
+            self.zeros += 1;
+        }
+    }
+
+    /// Values counted.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// The value at quantile `q` (0 without values), within the relative accuracy.
+    pub fn quantile(&self, q: f64) -> f64 {
+        if self.count == 0 {
+            return 0.0;
+        }
+        let want = rank(q, self.count as usize) as u64;
+        if want == 0 {
+            return self.min;
+        }
+        if want + 1 == self.count {
+            return self.max;
+        }
+        let g = gamma_ln().exp();
+        let centre = |k: i32| 2.0 * g.powi(k) / (g + 1.0);
+        let mut seen = 0u64;
+        for (k, n) in self.negative.iter().rev() {
+            seen += n;
+            if seen > want {
+                return (-centre(*k)).clamp(self.min, self.max);
+            }
+        }
+        seen += self.zeros;
+        if seen > want {
+            return 0.0;
+        }
+        for (k, n) in &self.positive {
+            seen += n;
+            if seen > want {
+                return centre(*k).clamp(self.min, self.max);
+            }
+        }
+        self.max
+    }
+}
+
+/// An aggregate built one run at a time, in memory that does not grow with the runs:
+/// outcome counts are exact, and each objective's median and 95th percentile come from
+/// a [`Sketch`] (the minimum and maximum are exact).
+#[derive(Clone, Debug, PartialEq)]
+pub struct AggregateBuilder {
+    objectives: Vec<Objective>,
+    outcomes: BTreeMap<String, usize>,
+    sketches: Vec<Sketch>,
+}
+
+impl AggregateBuilder {
+    /// An empty aggregate of these objectives.
+    pub fn new(objectives: &[Objective]) -> Self {
+        AggregateBuilder {
+            objectives: objectives.to_vec(),
+            outcomes: BTreeMap::new(),
+            sketches: vec![Sketch::default(); objectives.len()],
+        }
+    }
+
+    /// Count a run (its report as JSON, when it has one).
+    pub fn add(&mut self, outcome: &str, report: Option<&Value>) {
+        *self.outcomes.entry(outcome.to_string()).or_insert(0) += 1;
+        if outcome != "completed" {
+            return;
+        }
+        let Some(report) = report else { return };
+        for (o, s) in self.objectives.iter().zip(&mut self.sketches) {
+            if let Some(v) = report.get(&o.name).and_then(Value::as_f64) {
+                s.add(v);
+            }
+        }
+    }
+
+    /// The aggregate so far.
+    pub fn aggregate(&self) -> Aggregate {
+        Aggregate {
+            outcomes: self.outcomes.clone(),
+            objectives: self
+                .objectives
+                .iter()
+                .zip(&self.sketches)
+                .map(|(o, s)| ObjectiveStats {
+                    name: o.name.clone(),
+                    count: s.count() as usize,
+                    min: s.quantile(0.0),
+                    median: s.quantile(0.5),
+                    p95: s.quantile(0.95),
+                    max: s.quantile(1.0),
+                })
+                .collect(),
+        }
+    }
+}
+
 /// One point of a front: a run (or, over seeds, a parameter point) and its objectives.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct FrontPoint {
     /// The run (for a Monte Carlo study, the point's first run).
     pub index: usize,
     /// Its parameters (the seed left out over seeds).
+    #[schema(value_type = Object)]
     pub parameters: BTreeMap<String, Value>,
+    /// Its outcome (`completed`: only completed runs make a front).
+    pub outcome: String,
+    /// The run's report (for a Monte Carlo study, the point's first run's).
+    pub report: Option<FlightReport>,
     /// Objective values as reported (mean over the point's seeds).
     pub objectives: BTreeMap<String, f64>,
     /// Their standard deviation over the seeds (empty for one seed).
@@ -198,7 +354,7 @@ pub struct FrontPoint {
 
 /// The non-dominated set: no other point is at least as good on every objective and
 /// better on one.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Front {
     /// The points, by index.
     pub items: Vec<FrontPoint>,
@@ -209,81 +365,131 @@ fn dominates(a: &[f64], b: &[f64]) -> bool {
 }
 
 impl Front {
-    /// The front of `rows`: over the runs whose outcome is `completed`; with several
-    /// seeds per point (`point_of` maps a run to its point, `seed_path` names the seed
-    /// parameter), over each point's mean, a point counting only when every one of its
-    /// runs completed.
+    /// The front of `rows`: over the runs whose outcome is `completed`; with
+    /// `seeds` runs per point (consecutive indices, the seed parameter at `seed_path`),
+    /// over each point's mean, a point counting only when every one of its runs
+    /// completed.
     pub fn of(
         rows: &[RunRow],
         objectives: &[Objective],
-        point_of: impl Fn(usize) -> usize,
+        seeds: usize,
         seed_path: Option<&str>,
     ) -> Front {
-        // (costs per run) grouped by point
-        let mut groups: BTreeMap<usize, (Vec<&RunRow>, bool)> = BTreeMap::new();
+        let mut b = FrontBuilder::new(objectives, seeds, seed_path);
         for r in rows {
-            let g = groups
-                .entry(point_of(r.index))
-                .or_insert((Vec::new(), true));
-            g.0.push(r);
-            g.1 &= r.outcome == "completed";
+            b.add(r.clone());
         }
-        let mut candidates: Vec<(Vec<f64>, FrontPoint)> = Vec::new();
-        for (runs, all_completed) in groups.values() {
-            if !all_completed {
-                continue;
-            }
-            let reports: Vec<Value> = runs
-                .iter()
-                .filter_map(|r| serde_json::to_value(&r.report).ok())
-                .collect();
-            let mut costs = Vec::new();
-            let mut shown = BTreeMap::new();
-            let mut spread = BTreeMap::new();
-            let mut complete = true;
-            for o in objectives {
-                let c: Vec<f64> = reports.iter().filter_map(|r| o.cost(r)).collect();
-                if c.len() != reports.len() || c.is_empty() {
-                    complete = false;
-                    break;
-                }
-                let n = c.len() as f64;
-                let mean = c.iter().sum::<f64>() / n;
-                costs.push(mean);
-                shown.insert(o.name.clone(), if o.maximise { -mean } else { mean });
-                if c.len() > 1 {
-                    let var = c.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1.0);
-                    spread.insert(o.name.clone(), var.sqrt());
-                }
-            }
-            if !complete {
-                continue;
-            }
-            let first = runs[0];
-            let mut parameters = first.parameters.clone();
-            if runs.len() > 1
-                && let Some(p) = seed_path
-            {
-                parameters.remove(p);
-            }
-            candidates.push((
-                costs,
-                FrontPoint {
-                    index: first.index,
-                    parameters,
-                    objectives: shown,
-                    spread,
-                    seeds: runs.len(),
-                },
-            ));
+        b.finish()
+    }
+}
+
+/// A front built one run at a time. A point's runs are held until all its seeds are
+/// in, then the point joins the front or is dropped: memory holds the front and the
+/// points still open, not the runs.
+#[derive(Clone, Debug)]
+pub struct FrontBuilder {
+    objectives: Vec<Objective>,
+    seeds: usize,
+    seed_path: Option<String>,
+    open: BTreeMap<usize, Vec<RunRow>>,
+    items: Vec<(Vec<f64>, FrontPoint)>,
+}
+
+impl FrontBuilder {
+    /// An empty front of `objectives`, over points of `seeds` consecutive runs.
+    pub fn new(objectives: &[Objective], seeds: usize, seed_path: Option<&str>) -> Self {
+        FrontBuilder {
+            objectives: objectives.to_vec(),
+            seeds: seeds.max(1),
+            seed_path: seed_path.map(str::to_string),
+            open: BTreeMap::new(),
+            items: Vec::new(),
         }
-        let mut items: Vec<FrontPoint> = candidates
+    }
+
+    /// Add a run; its point closes when its last seed is in.
+    pub fn add(&mut self, row: RunRow) {
+        let point = row.index / self.seeds;
+        let runs = self.open.entry(point).or_default();
+        runs.push(row);
+        if runs.len() >= self.seeds
+            && let Some(runs) = self.open.remove(&point)
+        {
+            self.close(runs);
+        }
+    }
+
+    /// Points waiting for more of their seeds.
+    pub fn open_points(&self) -> usize {
+        self.open.len()
+    }
+
+    fn close(&mut self, mut runs: Vec<RunRow>) {
+        if runs.iter().any(|r| r.outcome != "completed") {
+            return;
+        }
+        runs.sort_by_key(|r| r.index);
+        let reports: Vec<Value> = runs
             .iter()
-            .filter(|(c, _)| !candidates.iter().any(|(d, _)| dominates(d, c)))
-            .map(|(_, p)| p.clone())
+            .filter_map(|r| serde_json::to_value(&r.report).ok())
             .collect();
+        let mut costs = Vec::new();
+        let mut shown = BTreeMap::new();
+        let mut spread = BTreeMap::new();
+        for o in &self.objectives {
+            let c: Vec<f64> = reports.iter().filter_map(|r| o.cost(r)).collect();
+            if c.len() != reports.len() || c.is_empty() {
+                return;
+            }
+            let n = c.len() as f64;
+            let mean = c.iter().sum::<f64>() / n;
+            costs.push(mean);
+            shown.insert(o.name.clone(), if o.maximise { -mean } else { mean });
+            if c.len() > 1 {
+                let var = c.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1.0);
+                spread.insert(o.name.clone(), var.sqrt());
+            }
+        }
+        if self.items.iter().any(|(d, _)| dominates(d, &costs)) {
+            return;
+        }
+        self.items.retain(|(d, _)| !dominates(&costs, d));
+        let seeds = runs.len();
+        let first = runs.swap_remove(0);
+        let mut parameters = first.parameters;
+        if seeds > 1
+            && let Some(p) = &self.seed_path
+        {
+            parameters.remove(p);
+        }
+        self.items.push((
+            costs,
+            FrontPoint {
+                index: first.index,
+                parameters,
+                outcome: first.outcome,
+                report: first.report,
+                objectives: shown,
+                spread,
+                seeds,
+            },
+        ));
+    }
+
+    /// The front of the points closed so far, by index.
+    pub fn front(&self) -> Front {
+        let mut items: Vec<FrontPoint> = self.items.iter().map(|(_, p)| p.clone()).collect();
         items.sort_by_key(|p| p.index);
         Front { items }
+    }
+
+    /// Close the points still open (with the seeds they have) and return the front.
+    pub fn finish(mut self) -> Front {
+        let open = std::mem::take(&mut self.open);
+        for runs in open.into_values() {
+            self.close(runs);
+        }
+        self.front()
     }
 }
 

@@ -14,18 +14,35 @@
 mod design;
 mod front;
 mod path;
+mod table;
 
 pub use design::{Design, Factor, Study, StudyError};
-pub use front::{Aggregate, Front, FrontPoint, Objective, ObjectiveStats, REPORT_METRICS, RunRow};
+pub use front::{
+    Aggregate, AggregateBuilder, Front, FrontBuilder, FrontPoint, Objective, ObjectiveStats,
+    REPORT_METRICS, RunRow, SKETCH_RELATIVE_ACCURACY, Sketch,
+};
 pub use path::set_path;
+pub use table::{csv_field, csv_header, csv_line};
 
 use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// The objectives' pattern in the API schema: a name of [`REPORT_METRICS`], `-` before
+/// it to maximise (a test keeps the two lists equal).
+pub const OBJECTIVE_PATTERN: &str = "^-?(distance_flown_m|planned_distance_m|flight_time_s|average_speed_mps|position_rms_error_m|position_max_error_m|waypoint_max_miss_m|final_position_error_m|saturated_fraction|envelope_excess_m|sim_time_s|trajectory_duration_s|physics_steps|control_steps|saturated_steps|frames|waypoints_kept|max_speed_mps|max_tilt_deg|peak_thrust_n|planned_peak_thrust_n|min_clearance_m|energy_used_j|battery_soc_end|battery_min_voltage_v|wind_mean_mps|time_stretch|time_scaling_active_fraction|replans)$";
+
+/// An objective as the API schema states it.
+#[derive(ToSchema)]
+#[schema(
+    pattern = "^-?(distance_flown_m|planned_distance_m|flight_time_s|average_speed_mps|position_rms_error_m|position_max_error_m|waypoint_max_miss_m|final_position_error_m|saturated_fraction|envelope_excess_m|sim_time_s|trajectory_duration_s|physics_steps|control_steps|saturated_steps|frames|waypoints_kept|max_speed_mps|max_tilt_deg|peak_thrust_n|planned_peak_thrust_n|min_clearance_m|energy_used_j|battery_soc_end|battery_min_voltage_v|wind_mean_mps|time_stretch|time_scaling_active_fraction|replans)$"
+)]
+pub struct ObjectiveName(pub String);
 
 /// Most runs one study may have unless the service is configured otherwise.
 pub const DEFAULT_MAX_RUNS: usize = 100_000;
 
 /// How the parameters are combined.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum DesignDoc {
     /// Every combination of every parameter's values (full factorial; default).
@@ -39,7 +56,7 @@ pub enum DesignDoc {
 }
 
 /// A distribution to draw a parameter from (`random` and `latin_hypercube` designs).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum DistributionDoc {
     /// Uniform on `[low, high]`.
@@ -64,7 +81,7 @@ pub enum DistributionDoc {
 
 /// One parameter: a path into the flight document and the values it takes. Give
 /// exactly one of `values`, `range` (with `steps`), `distribution` or `seeds`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ParameterDoc {
     /// Dot path of a field of the flight document; array elements by index
@@ -72,12 +89,15 @@ pub struct ParameterDoc {
     pub path: String,
     /// The values, as JSON (numbers, arrays, strings, ...).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Vec<Object>>, min_items = 1)]
     pub values: Option<Vec<serde_json::Value>>,
     /// `[low, high]`: numbers, or arrays of numbers of one length, stepped together.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Vec<Object>>, min_items = 2, max_items = 2)]
     pub range: Option<[serde_json::Value; 2]>,
     /// Points of `range`, both ends included (at least 2).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 2)]
     pub steps: Option<u32>,
     /// A distribution (random and Latin hypercube designs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -85,11 +105,12 @@ pub struct ParameterDoc {
     /// Repeat every point over this many independent seeds, written to `path` (a noise
     /// or wind seed): a Monte Carlo study.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1)]
     pub seeds: Option<u32>,
 }
 
 /// Which runs keep their telemetry.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum KeepTelemetryDoc {
     /// Reports only (default).
@@ -102,25 +123,44 @@ pub enum KeepTelemetryDoc {
 }
 
 /// A study: the base flight document, the parameters, the design and the objectives.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StudyDocument {
     /// A flight document (JSON), world and all; every run starts from it.
+    #[schema(value_type = crate::flight::FlightDocument)]
     pub base: serde_json::Value,
     /// What to vary.
+    #[schema(min_items = 1)]
     pub parameters: Vec<ParameterDoc>,
     /// `grid` (default), `random` or `latin_hypercube`.
     #[serde(default)]
     pub design: DesignDoc,
     /// Points of a `random` or `latin_hypercube` design.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1)]
     pub samples: Option<u64>,
     /// Seed of the design's draws and of `seeds` (default 0).
     #[serde(default)]
     pub seed: u64,
     /// Report fields to minimise (`-name` to maximise); at least one.
+    #[schema(min_items = 1, value_type = Vec<ObjectiveName>)]
     pub objectives: Vec<String>,
     /// Which runs keep their telemetry.
     #[serde(default)]
     pub keep_telemetry: KeepTelemetryDoc,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_objective_pattern_names_exactly_the_report_metrics() {
+        let inner = OBJECTIVE_PATTERN
+            .strip_prefix("^-?(")
+            .and_then(|p| p.strip_suffix(")$"))
+            .expect("pattern shape");
+        let named: Vec<&str> = inner.split('|').collect();
+        assert_eq!(named, REPORT_METRICS);
+    }
 }
