@@ -69,7 +69,7 @@ pub async fn start(args: &ServeArgs, extras: Extras) -> anyhow::Result<Server> {
         store.clone(),
     )
     .context("starting the simulation threads")?;
-    let service = Service::new(store, pool, config.caps);
+    let service = Service::new(store, pool, config.caps).with_max_study_runs(config.max_study_runs);
     let state = AppState {
         service: service.clone(),
         http_metrics: Arc::default(),
@@ -82,6 +82,10 @@ pub async fn start(args: &ServeArgs, extras: Extras) -> anyhow::Result<Server> {
         .recover()
         .await
         .context("re-queueing unfinished flights")?;
+    service
+        .resume_studies()
+        .await
+        .context("resuming unfinished studies")?;
     // idempotency keys are kept a day, checked hourly
     let purging = service.clone();
     tokio::spawn(async move {

@@ -32,6 +32,8 @@ pub mod defaults {
     pub const MAX_WAYPOINTS: u32 = crate::flight::Caps::DEFAULT.max_waypoints as u32;
     /// Longest simulated flight (s) (the default of [`crate::flight::Caps`]).
     pub const MAX_SIM_TIME_S: u32 = crate::flight::Caps::DEFAULT.max_sim_time_s as u32;
+    /// Most runs in one study.
+    pub const MAX_STUDY_RUNS: u32 = crate::study::DEFAULT_MAX_RUNS as u32;
 }
 
 /// Log output format.
@@ -97,6 +99,10 @@ pub struct ServeArgs {
     #[arg(long, env = "QUADFLIGHT_MAX_LIVE_CONNECTIONS", default_value_t = defaults::MAX_LIVE_CONNECTIONS,
           value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
     pub max_live_connections: u32,
+    /// Most runs in one study; a larger study is refused with 422.
+    #[arg(long, env = "QUADFLIGHT_MAX_STUDY_RUNS", default_value_t = defaults::MAX_STUDY_RUNS,
+          value_parser = clap::value_parser!(u32).range(1..=100_000_000))]
+    pub max_study_runs: u32,
 }
 
 impl Default for ServeArgs {
@@ -117,6 +123,7 @@ impl Default for ServeArgs {
             metrics_auth: false,
             max_concurrent_requests: defaults::MAX_CONCURRENT_REQUESTS,
             max_live_connections: defaults::MAX_LIVE_CONNECTIONS,
+            max_study_runs: defaults::MAX_STUDY_RUNS,
         }
     }
 }
@@ -147,6 +154,8 @@ pub struct Config {
     pub shutdown_grace: Duration,
     /// Log format.
     pub log_format: LogFormat,
+    /// Most runs in one study.
+    pub max_study_runs: usize,
 }
 
 impl ServeArgs {
@@ -190,6 +199,7 @@ impl ServeArgs {
             },
             shutdown_grace: Duration::from_secs(u64::from(self.shutdown_grace_s)),
             log_format: self.log_format,
+            max_study_runs: self.max_study_runs as usize,
         }
     }
 }

@@ -237,3 +237,131 @@ async fn an_unusable_store_is_503_and_the_service_recovers() {
     );
     s.server.shutdown().await;
 }
+
+/// A study's rows read back through the API, every page.
+async fn study_rows(client: &reqwest::Client, base: &str, id: &str) -> Vec<Value> {
+    let mut rows = Vec::new();
+    let mut cursor: Option<String> = None;
+    loop {
+        let url = match &cursor {
+            Some(c) => format!("{base}/v1/studies/{id}/runs?limit=500&cursor={c}"),
+            None => format!("{base}/v1/studies/{id}/runs?limit=500"),
+        };
+        let page = get_json(client, &url).await;
+        rows.extend(page["items"].as_array().expect("items").iter().cloned());
+        match page["next_cursor"].as_str() {
+            Some(c) => cursor = Some(c.to_string()),
+            None => return rows,
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_study_killed_with_sigkill_resumes_and_stores_each_run_once() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let db = dir.path().join("runs.db");
+    let client = reqwest::Client::new();
+    let doc = json!({
+        "base": {
+            "waypoints": [[0, 0, 1], [1, 0, 1], [1, 1, 1]],
+            "sim": {"settle_time_s": 0.2, "noise": {"position_std_m": 0.02}}
+        },
+        "parameters": [
+            {"path": "planner.k_t", "values": [0.5, 1.0]},
+            {"path": "sim.noise.seed", "seeds": 200}
+        ],
+        "objectives": ["flight_time_s", "position_rms_error_m"]
+    });
+    let port = free_port();
+    let base = format!("http://127.0.0.1:{port}");
+    let mut server = spawn_server(&db, port);
+    wait_healthy(&client, &base).await;
+    let r: Value = client
+        .post(format!("{base}/v1/studies"))
+        .json(&doc)
+        .send()
+        .await
+        .expect("submit")
+        .json()
+        .await
+        .expect("json");
+    let id = r["id"].as_str().expect("id").to_string();
+    // SIGKILL once some runs are stored and many are not
+    let t0 = Instant::now();
+    loop {
+        let st = get_json(&client, &format!("{base}/v1/studies/{id}")).await;
+        let done = st["runs_done"].as_u64().unwrap_or(0);
+        if done >= 30 {
+            assert!(done < 400, "the study ran too fast to interrupt: {st}");
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "{st}");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    server.0.kill().expect("SIGKILL");
+    let _ = server.0.wait();
+    drop(server);
+
+    let port = free_port();
+    let base = format!("http://127.0.0.1:{port}");
+    let _server = spawn_server(&db, port);
+    wait_healthy(&client, &base).await;
+    let t0 = Instant::now();
+    let done = loop {
+        let st = get_json(&client, &format!("{base}/v1/studies/{id}")).await;
+        if st["status"] == "completed" {
+            break st;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "not finished after the restart: {st}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert_eq!(done["runs_done"], 400, "{done}");
+    let outcomes: u64 = done["aggregate"]["outcomes"]
+        .as_object()
+        .expect("outcomes")
+        .values()
+        .map(|v| v.as_u64().expect("count"))
+        .sum();
+    assert_eq!(outcomes, 400, "the aggregate counts each run once: {done}");
+    let rows = study_rows(&client, &base, &id).await;
+    let indices: Vec<u64> = rows
+        .iter()
+        .map(|r| r["index"].as_u64().expect("index"))
+        .collect();
+    assert_eq!(
+        indices,
+        (0..400).collect::<Vec<_>>(),
+        "each run once, none lost"
+    );
+
+    // the same rows as a study flown without interruption
+    let port = free_port();
+    let other = dir.path().join("other.db");
+    let fresh_base = format!("http://127.0.0.1:{port}");
+    let _fresh = spawn_server(&other, port);
+    wait_healthy(&client, &fresh_base).await;
+    let r: Value = client
+        .post(format!("{fresh_base}/v1/studies"))
+        .json(&doc)
+        .send()
+        .await
+        .expect("submit")
+        .json()
+        .await
+        .expect("json");
+    let fresh_id = r["id"].as_str().expect("id").to_string();
+    let t0 = Instant::now();
+    loop {
+        let st = get_json(&client, &format!("{fresh_base}/v1/studies/{fresh_id}")).await;
+        if st["status"] == "completed" {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(120), "{st}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let uninterrupted = study_rows(&client, &fresh_base, &fresh_id).await;
+    assert_eq!(rows, uninterrupted, "a restart changes no row");
+}

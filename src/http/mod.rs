@@ -16,6 +16,7 @@ pub mod ops;
 pub mod plans;
 pub mod recordings;
 pub mod resources;
+pub mod studies;
 pub mod worlds;
 
 use crate::service::Service;
@@ -109,6 +110,7 @@ positions and velocities are in the world frame with z up, angular velocity in t
         (name = "plans", description = "Trajectory planning"),
         (name = "flights", description = "Simulated flights, their telemetry and live stream"),
         (name = "worlds", description = "Obstacle maps that plans and flights are made in"),
+        (name = "studies", description = "Campaigns of flights: parameter sweeps, Monte Carlo, the trade-off front"),
         (name = "operations", description = "Health, readiness, metrics and this document"),
         (name = "dashboard", description = "The browser dashboard, embedded in the binary"),
     ),
@@ -120,7 +122,8 @@ positions and velocities are in the world frame with z up, angular velocity in t
         resources::ListFormat,
         resources::ExportFormatParam,
         crate::flight::crazyflie::ExportSummary,
-        resources::Status
+        resources::Status,
+        studies::RunsFormat
     ))
 )]
 struct ApiDoc;
@@ -135,6 +138,13 @@ pub fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(worlds::create_world, worlds::list_worlds))
         .routes(routes!(worlds::get_world, worlds::delete_world))
         .routes(routes!(recordings::create_recording))
+        .routes(routes!(studies::create_study, studies::list_studies))
+        .routes(routes!(studies::get_study, studies::delete_study))
+        .routes(routes!(studies::cancel_study))
+        .routes(routes!(studies::study_runs))
+        .routes(routes!(studies::study_front))
+        .routes(routes!(studies::fly_study_run))
+        .routes(routes!(studies::study_live))
         .routes(routes!(flights::create_flight, flights::list_flights))
         .routes(routes!(flights::get_flight, flights::delete_flight))
         .routes(routes!(flights::cancel_flight))
