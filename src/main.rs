@@ -384,10 +384,28 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Bench { json, quick } => {
             let r = quadflight::bench::run(quick);
+            // the study figure runs a real service: its own runtime, after the bare figures
+            let runs = if quick { 1_000 } else { 10_000 };
+            let study = tokio::runtime::Builder::new_multi_thread()
+                .enable_all()
+                .build()
+                .map_err(|e| Failure::Other(format!("starting the async runtime: {e}")))?
+                .block_on(quadflight::app::study_bench::study_figure(runs))
+                .map_err(|e| Failure::Other(format!("the study figure: {e:#}")))?;
             if json {
-                out(&format!("{}\n", to_json(&r)?))?;
+                let mut v = serde_json::to_value(&r)
+                    .map_err(|e| Failure::Other(format!("cannot encode JSON: {e}")))?;
+                if let Some(o) = v.as_object_mut() {
+                    o.insert(
+                        "study".into(),
+                        serde_json::to_value(&study)
+                            .map_err(|e| Failure::Other(format!("cannot encode JSON: {e}")))?,
+                    );
+                }
+                out(&format!("{}\n", to_json(&v)?))?;
             } else {
                 out(&quadflight::bench::render(&r))?;
+                out(&quadflight::app::study_bench::render(&study))?;
             }
             Ok(())
         }

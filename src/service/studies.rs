@@ -636,15 +636,9 @@ impl Service {
         let rec = self.study_record(id).await?;
         let doc: StudyDocument = serde_json::from_str(&rec.document)
             .map_err(|e| ServiceError::internal("stored study unreadable", e))?;
-        let (caps, max_runs) = (
-            self.caps,
-            self.max_study_runs.max(rec.header.runs_total as usize),
-        );
-        let study = self
-            .compute(false, move || {
-                Study::new(&doc, &caps, max_runs).map_err(refused)
-            })
-            .await?;
+        // validated when it was accepted; each run is checked again as it is built
+        let max_runs = (rec.header.runs_total.max(0) as usize).max(1);
+        let study = Study::accepted(&doc, max_runs).map_err(refused)?;
         let i = usize::try_from(i)
             .ok()
             .filter(|i| *i < study.runs())
@@ -800,12 +794,8 @@ impl Service {
     async fn resume(&self, rec: &StudyRecord) -> ServiceResult<()> {
         let doc: StudyDocument = serde_json::from_str(&rec.document)
             .map_err(|e| ServiceError::internal("stored study unreadable", e))?;
-        let (caps, max_runs) = (self.caps, (rec.header.runs_total.max(0) as usize).max(1));
-        let study = self
-            .compute(false, move || {
-                Study::new(&doc, &caps, max_runs).map_err(refused)
-            })
-            .await?;
+        let max_runs = (rec.header.runs_total.max(0) as usize).max(1);
+        let study = Study::accepted(&doc, max_runs).map_err(refused)?;
         let mut aggregate = AggregateBuilder::new(&study.objectives);
         let mut front = study.front_builder();
         let mut stored = vec![0u64; study.runs().div_ceil(64)];

@@ -237,6 +237,21 @@ impl Study {
     /// Expands and validates a study: every run's document must be a valid flight
     /// document within `caps`, and there are at most `max_runs` runs.
     pub fn new(doc: &StudyDocument, caps: &Caps, max_runs: usize) -> Result<Study, StudyError> {
+        let study = Study::expand(doc, max_runs)?;
+        for i in 0..study.runs() {
+            study.run(i, caps)?;
+        }
+        Ok(study)
+    }
+
+    /// Expands a study that was validated when it was accepted (by [`Study::new`]),
+    /// without validating every run again: for a study read back from the store, whose
+    /// runs are checked one by one as [`Study::run`] builds them.
+    pub fn accepted(doc: &StudyDocument, max_runs: usize) -> Result<Study, StudyError> {
+        Study::expand(doc, max_runs)
+    }
+
+    fn expand(doc: &StudyDocument, max_runs: usize) -> Result<Study, StudyError> {
         if !doc.base.is_object() {
             return Err(StudyError::new(
                 "base",
@@ -322,7 +337,7 @@ impl Study {
                     .collect(),
             ),
         };
-        let study = Study {
+        Ok(Study {
             base: doc.base.clone(),
             factors,
             seeds,
@@ -330,11 +345,7 @@ impl Study {
             points,
             seed: doc.seed,
             objectives,
-        };
-        for i in 0..runs {
-            study.run(i, caps)?;
-        }
-        Ok(study)
+        })
     }
 
     /// Runs in all.
