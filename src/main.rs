@@ -321,6 +321,9 @@ fn table(r: &FlightReport) -> String {
             text += &format!("{name:<26} {v:.4}\n");
         }
     }
+    if r.replans > 0 {
+        text += &format!("{:<26} {}\n", "replans", r.replans);
+    }
     text
 }
 

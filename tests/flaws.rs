@@ -271,3 +271,173 @@ fn the_rate_stays_within_its_bounds_and_trajectory_time_is_monotone_to_the_plans
     assert!(lowest < 0.9, "the governor never acted");
     assert_eq!(last_tau, duration);
 }
+
+/// An example's document with `controller.replan` on (and `extra` merged into `sim`).
+fn with_replan(name: &str, sim: Value) -> FlightSpec {
+    let path = format!("{}/examples/flaws/{name}", env!("CARGO_MANIFEST_DIR"));
+    let mut doc: Value =
+        serde_json::from_str(&std::fs::read_to_string(path).expect("example")).expect("json");
+    doc["controller"]["replan"] = json!({"enabled": true});
+    if let (Some(s), Some(extra)) = (doc["sim"].as_object_mut(), sim.as_object()) {
+        for (k, v) in extra {
+            s.insert(k.clone(), v.clone());
+        }
+    }
+    spec_of(doc)
+}
+
+#[test]
+fn replanning_brings_the_crosswind_flight_back_within_the_waypoint_tolerance() {
+    let open = fly_example("crosswind.json");
+    let (replanned, _) = flight(&with_replan("crosswind.json", json!({})));
+    eprintln!(
+        "crosswind open: miss {:.3} m; replanned: miss {:.3} m, {} replans, max error {:.3} m",
+        f(&open, "waypoint_max_miss_m"),
+        replanned.waypoint_max_miss_m,
+        replanned.replans,
+        replanned.position_max_error_m,
+    );
+    assert_eq!(open["replans"], 0, "off by default, and reported as 0");
+    assert_eq!(open["tracked"], false);
+    assert!(replanned.replans > 0);
+    assert_eq!(replanned.outcome, quadflight::flight::Outcome::Completed);
+    assert!(replanned.tracked);
+    assert!(replanned.waypoint_max_miss_m <= 0.1);
+    assert!(replanned.waypoint_max_miss_m < 0.6 * f(&open, "waypoint_max_miss_m"));
+
+    // as the second stage behind time scaling it still completes with every waypoint
+    // within 0.1 m, s within its bounds and τ monotone to the plan's end
+    let spec = with_replan("crosswind_time_scaling.json", json!({}));
+    let duration = plan_flight(&spec).expect("plan").trajectory.duration();
+    let (both, frames) = flight(&spec);
+    eprintln!(
+        "with time scaling: miss {:.3} m, {} replans, stretch {:.3}",
+        both.waypoint_max_miss_m,
+        both.replans,
+        both.time_stretch.unwrap_or(0.0)
+    );
+    assert!(both.replans > 0);
+    assert!(both.tracked, "{both:?}");
+    let mut last_tau = 0.0;
+    for fr in &frames {
+        let (s, tau) = (fr.time_scale.expect("s"), fr.trajectory_time_s.expect("τ"));
+        assert!((0.2..=1.0).contains(&s) && tau >= last_tau && tau <= duration);
+        last_tau = tau;
+    }
+    assert_eq!(last_tau, duration);
+}
+
+#[test]
+fn the_replanned_reference_starts_at_the_vehicles_state_and_rejoins_the_plan_continuously() {
+    use quadflight::control::replan::Replacement;
+    use quadflight::math::Vec3;
+    // every physics step a frame; no sensor noise, so the controller sees the true state
+    let spec = with_replan("crosswind.json", json!({"telemetry_rate_hz": 1000}));
+    let plan = plan_flight(&spec).expect("plan");
+    let traj = &plan.trajectory;
+    let (report, frames) = flight(&spec);
+    let v3 = |a: [f64; 3]| Vec3::new(a[0], a[1], a[2]);
+    // a re-plan puts the reference exactly on the vehicle: position, velocity and
+    // acceleration (no time scaling here, so τ = t and s = 1)
+    let switches: Vec<usize> = (1..frames.len())
+        .filter(|&i| frames[i].desired.position == frames[i].position)
+        .collect();
+    assert_eq!(switches.len() as u64, report.replans, "{switches:?}");
+    let mut rejoined = 0;
+    for (n, &i) in switches.iter().enumerate() {
+        let fr = &frames[i];
+        assert_eq!(fr.desired.velocity, fr.velocity, "velocity at {}", fr.t);
+        assert_eq!(
+            fr.desired.acceleration, fr.acceleration,
+            "acceleration at {}",
+            fr.t
+        );
+        // the rest of the segment is the closed-form quintic from that state to the
+        // plan's next waypoint, which it meets with the plan's velocity and acceleration
+        let starts = traj.segment_starts();
+        let seg = starts.partition_point(|s| *s <= fr.t) - 1;
+        let end = starts[seg] + traj.segment_durations()[seg];
+        let at_end = traj.eval(end);
+        let rep = Replacement::new(
+            fr.t,
+            end,
+            [v3(fr.position), v3(fr.velocity), v3(fr.acceleration)],
+            [at_end.position, at_end.velocity, at_end.acceleration],
+        );
+        let [p, v, a, _, _] = rep.eval(end);
+        assert!(
+            (p - at_end.position).norm() < 1e-9,
+            "position at the waypoint"
+        );
+        assert!(
+            (v - at_end.velocity).norm() < 1e-9,
+            "velocity at the waypoint"
+        );
+        assert!(
+            (a - at_end.acceleration).norm() < 1e-8,
+            "acceleration at the waypoint"
+        );
+        // and it is what the controller was given until then (control updates are every
+        // other physics step, the even frames)
+        let until = switches.get(n + 1).map_or(end, |&j| frames[j].t.min(end));
+        let mut checked = 0;
+        for g in frames.iter().skip(i).step_by(2).take_while(|g| g.t < until) {
+            let [p, v, a, _, _] = rep.eval(g.t);
+            let d = &g.desired;
+            assert!((p - v3(d.position)).norm() < 1e-12, "position at {}", g.t);
+            assert!((v - v3(d.velocity)).norm() < 1e-12, "velocity at {}", g.t);
+            assert!(
+                (a - v3(d.acceleration)).norm() < 1e-12,
+                "acceleration at {}",
+                g.t
+            );
+            checked += 1;
+        }
+        assert!(checked > 10, "{checked}");
+        // after the waypoint the plan is back, and the reference did not jump there
+        if until == end
+            && let Some(after) = frames.iter().skip(i).step_by(2).find(|g| g.t >= end)
+        {
+            let plan_now = traj.eval(after.t);
+            assert!((plan_now.position - v3(after.desired.position)).norm() < 1e-9);
+            let [p, v, a, _, _] = rep.eval(end);
+            let dt = after.t - end;
+            assert!((v3(after.desired.position) - p).norm() <= 2.0 * v.norm() * dt + 1e-9);
+            assert!((v3(after.desired.velocity) - v).norm() <= 2.0 * a.norm() * dt + 0.01);
+            rejoined += 1;
+        }
+    }
+    assert!(rejoined > 0);
+}
+
+#[test]
+fn replanning_is_off_by_default_validated_and_changes_nothing_when_off() {
+    let doc = json!({
+        "waypoints": [[0, 0, 1], [1.5, 0, 1], [1.5, 1.2, 1]],
+        "vehicle": {"rotor_drag": true},
+        "sim": {"wind": {"mean": [0, 3, 0], "turbulence": "moderate", "seed": 5}},
+        "controller": {"time_scaling": {"enabled": true}}
+    });
+    let (plain, plain_frames) = flight(&spec_of(doc.clone()));
+    let mut off = doc.clone();
+    off["controller"]["replan"] = json!({"enabled": false, "error_threshold_m": 0.01});
+    let (r_off, f_off) = flight(&spec_of(off));
+    assert_eq!(r_off, plain);
+    assert_eq!(plain.replans, 0);
+    assert_eq!(f_off, plain_frames);
+    // each option is checked, enabled or not, naming its field
+    for (field, value) in [
+        ("error_threshold_m", json!(0)),
+        ("min_interval_s", json!(-1)),
+        ("min_remaining_s", json!(1e9)),
+    ] {
+        let mut bad = doc.clone();
+        bad["controller"]["replan"] = json!({ field: value });
+        let doc: FlightDocument = serde_json::from_value(bad).expect("document");
+        let e = doc.to_spec(&Caps::default()).expect_err("rejected");
+        assert_eq!(e.field, format!("controller.replan.{field}"));
+    }
+    let mut unknown = doc;
+    unknown["controller"]["replan"] = json!({"threshold": 0.2});
+    assert!(serde_json::from_value::<FlightDocument>(unknown).is_err());
+}

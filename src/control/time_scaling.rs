@@ -186,6 +186,8 @@ pub struct Governor {
     forced: Option<f64>,
     tau_end: f64,
     now: Scale,
+    /// Highest s allowed now (1 but during a re-plan).
+    ceiling: f64,
 }
 
 impl Governor {
@@ -196,6 +198,7 @@ impl Governor {
             forced: None,
             tau_end,
             now: Scale::identity(0.0),
+            ceiling: 1.0,
         }
     }
 
@@ -217,6 +220,7 @@ impl Governor {
                 s: c,
                 ..Scale::identity(0.0)
             },
+            ceiling: 1.0,
         }
     }
 
@@ -228,6 +232,18 @@ impl Governor {
     /// The current τ, s, ṡ, s̈.
     pub fn scale(&self) -> Scale {
         self.now
+    }
+
+    /// Hold s at or below `ceiling` (clamped to [s_min, 1]) from the next update on; 1
+    /// lifts it. For a re-plan, whose new reference starts at the vehicle's own velocity
+    /// and acceleration written in τ at the present s: a faster s would make the
+    /// reference run ahead of the vehicle, a slower one only stretches it.
+    pub fn set_ceiling(&mut self, ceiling: f64) {
+        self.ceiling = if ceiling.is_nan() {
+            1.0
+        } else {
+            ceiling.clamp(self.params.s_min, 1.0)
+        };
     }
 
     /// The reference is slowed (s < 1).
@@ -268,19 +284,21 @@ impl Governor {
         let (s, s_dot, s_ddot) = match self.forced {
             Some(c) => (c, 0.0, 0.0),
             None => {
+                let top = self.ceiling;
                 let mut target = self.target(input);
-                // aim a little past 1 when recovering, so s reaches 1 (where ṡ stops, at
-                // about RECOVERY_MARGIN / response_s) instead of creeping towards it
-                if target >= 1.0 {
-                    target = 1.0 + RECOVERY_MARGIN;
+                // aim a little past the top when recovering, so s reaches it (where ṡ
+                // stops, at about RECOVERY_MARGIN / response_s) instead of creeping
+                // towards it
+                if target >= top {
+                    target = top + RECOVERY_MARGIN;
                 }
                 let want_rate = ((target - old.s) / p.response_s).clamp(-p.max_rate, p.max_rate);
                 let acc = ((want_rate - old.s_dot) * (4.0 / p.response_s))
                     .clamp(-p.max_accel, p.max_accel);
                 let mut rate = (old.s_dot + acc * dt).clamp(-p.max_rate, p.max_rate);
                 let mut s = old.s + rate * dt;
-                if s >= 1.0 {
-                    s = 1.0;
+                if s >= top {
+                    s = top;
                     rate = 0.0;
                 } else if s <= p.s_min {
                     s = p.s_min;
@@ -611,6 +629,28 @@ mod tests {
         let e_mid = 0.5 * (p.error_deadband_m + p.max_error_m);
         let off = settle(&mut g, &track(Vec3::new(0.0, e_mid, 0.0), 0.0), 4.0);
         assert!((off.s - mid).abs() < 1e-6, "{off:?}");
+    }
+
+    #[test]
+    fn a_ceiling_holds_s_down_but_not_the_slowing() {
+        let p = TimeScalingParams::default();
+        let mut g = Governor::new(p, 1e9);
+        let track = |e: f64| Tracking {
+            position_error: Vec3::new(-e, 0.0, 0.0),
+            path_tangent: Vec3::x(),
+            thrust_ratio: 0.0,
+        };
+        settle(&mut g, &track(0.3), 3.0);
+        g.set_ceiling(0.5);
+        // good tracking recovers s only to the ceiling
+        assert_eq!(settle(&mut g, &track(0.0), 3.0).s, 0.5);
+        // bad tracking still slows it to s_min
+        assert!((settle(&mut g, &track(0.3), 3.0).s - p.s_min).abs() < 1e-6);
+        g.set_ceiling(1.0);
+        assert_eq!(settle(&mut g, &track(0.0), 3.0).s, 1.0);
+        // a ceiling below s_min is s_min
+        g.set_ceiling(0.0);
+        assert_eq!(settle(&mut g, &track(0.0), 3.0).s, p.s_min);
     }
 
     #[test]

@@ -238,6 +238,7 @@ impl Metrics {
             wind_mean_mps: None,
             time_stretch: None,
             time_scaling_active_fraction: None,
+            replans: 0,
         }
     }
 }

@@ -22,7 +22,7 @@ pub use doc::{
     AlgorithmDoc, BatteryDoc, BlockDoc, BodyDragDoc, BoundsDoc, Caps, ContinuityDoc, ControllerDoc,
     DEFAULT_COLLISION_RADIUS_M, DEFAULT_MARGIN_M, DEFAULT_RESOLUTION_M, FlightDocument, FlightSpec,
     FlightWorld, GustDoc, InitialStateDoc, LayoutDoc, NoiseDoc, PlanDocument, PlanInput, PlanParts,
-    PlannerDoc, ResolutionDoc, RouteDoc, SimDoc, SimSettings, SpecError, SpecErrorKind,
+    PlannerDoc, ReplanDoc, ResolutionDoc, RouteDoc, SimDoc, SimSettings, SpecError, SpecErrorKind,
     TimeAllocationDoc, TimeScalingDoc, TimeScalingSpec, TurbulenceDoc, VehicleDoc, WaypointRow,
     WindDoc, WorldBoundsDoc, WorldDocument, WorldSpec, flight_document_from_text, from_json,
     parse_waypoint_text, waypoints_from_rows, world_spec,

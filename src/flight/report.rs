@@ -414,6 +414,10 @@ pub struct FlightReport {
     /// reference was slowed (s < 1); absent without.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_scaling_active_fraction: Option<f64>,
+    /// With `controller.replan`: how many times the rest of a segment was re-planned from
+    /// the vehicle's state; 0 without.
+    #[serde(default)]
+    pub replans: u64,
 }
 
 /// Where and when a flight first touched something.

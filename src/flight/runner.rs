@@ -5,6 +5,7 @@ use super::doc::{FlightSpec, SpecError};
 use super::metrics::{Metrics, collective_thrust};
 use super::report::FlightReport;
 use super::telemetry::{Desired, Frame, TelemetrySink};
+use crate::control::replan::{Replacement, Replanner, tau_derivatives};
 use crate::control::time_scaling::{Governor, Scale, Tracking, scaled_reference, thrust_ratio};
 use crate::control::{Controller, Reference};
 use crate::math::lanes::{Lanes, Scalar};
@@ -309,6 +310,7 @@ fn fly_impl<L: Lanes>(
         Some(c) => Governor::forced(c, duration),
         None => Governor::new(ts.params, duration),
     });
+    let mut replanner = spec.replan.map(Replanner::new);
     let control_dt = dt * f64::from(sim.control_every.max(1));
 
     let budget = sim.max_time_s.unwrap_or(f64::INFINITY);
@@ -372,11 +374,17 @@ fn fly_impl<L: Lanes>(
     while k < steps {
         // k < 2⁵³, so the signed conversion (one instruction) is exact
         let t = k as i64 as f64 * dt;
+        // the wind of this step, sampled once per physics step in order (a function of t
+        // and the seed alone), before the control update so that a re-plan sees the
+        // vehicle's acceleration in the air it is about to fly in
+        if let Some(w) = wind.as_mut() {
+            wind_now = w.sample(t);
+        }
         let commanded = control_due.tick();
         if commanded {
             let mut tau = t;
             let mut tangent = Vec3::zeros();
-            if let Some(g) = governor.as_mut() {
+            let mut r_tau = if let Some(g) = governor.as_mut() {
                 // the first update is at τ = 0, s = 1 (or the forced rate)
                 if k > 0 {
                     scale = g.update(&tracking, control_dt);
@@ -387,14 +395,12 @@ fn fly_impl<L: Lanes>(
                     metrics.trajectory_ended_at(t);
                 }
                 tau = scale.tau;
-                let r_tau = references.at(traj, tau);
-                tangent = r_tau.velocity;
-                r = scaled_reference(&r_tau, &scale);
                 features.scaled_updates += u64::from(scale.s < 1.0);
                 extras.scale = Some((scale.s, scale.tau));
+                references.at(traj, tau)
             } else {
-                r = references.at(traj, t);
-            }
+                references.at(traj, t)
+            };
             let noisy;
             let measured = match sensor.as_mut() {
                 Some(sn) => {
@@ -403,6 +409,22 @@ fn fly_impl<L: Lanes>(
                 }
                 None => &state,
             };
+            if let Some(rp) = replanner.as_mut() {
+                let at = ReplanAt {
+                    t,
+                    tau,
+                    segment: references.segment,
+                };
+                let vehicle = (measured, &dynamics, &wind_now);
+                let g = governor.as_mut();
+                r_tau = replanned(rp, &at, &r_tau, traj, vehicle, g, &scale);
+            }
+            if governor.is_some() {
+                tangent = r_tau.velocity;
+                r = scaled_reference(&r_tau, &scale);
+            } else {
+                r = r_tau;
+            }
             command = control::<L>(&controller, &dynamics, measured, &r);
             if battery.is_some() {
                 command.saturated |= command.speeds.max() > available_speed;
@@ -425,9 +447,7 @@ fn fly_impl<L: Lanes>(
             outcome = Outcome::Cancelled;
             break;
         }
-        // the wind of this step, sampled once per physics step in order
-        if let Some(w) = wind.as_mut() {
-            wind_now = w.sample(t);
+        if wind.is_some() {
             features.wind_speed_sum += wind_now.norm();
             extras.wind = Some(wind_now);
         }
@@ -486,9 +506,14 @@ fn fly_impl<L: Lanes>(
     }
     // a last frame at the end time, unless the sink stopped the flight
     if outcome != Outcome::Cancelled && state.is_finite() && recorder.last_step != Some(k) {
+        let tau_end = if governor.is_some() { scale.tau } else { t_end };
+        let mut r_tau = references.full_at(traj, tau_end);
+        if let Some(rep) = replanner.as_mut().and_then(|rp| rp.current(tau_end)) {
+            r_tau = rep.apply(&r_tau, tau_end);
+        }
         r = match &governor {
-            Some(_) => scaled_reference(&references.full_at(traj, scale.tau), &scale),
-            None => references.full_at(traj, t_end),
+            Some(_) => scaled_reference(&r_tau, &scale),
+            None => r_tau,
         };
         if let Some(b) = &battery {
             extras.battery = Some((b.voltage(), b.current(), b.soc()));
@@ -539,12 +564,75 @@ fn fly_impl<L: Lanes>(
             0.0
         });
     }
+    report.replans = replanner.as_ref().map_or(0, Replanner::count);
     if let Some(w) = world {
         report.collided = w.contact.is_some();
         report.collision = w.contact;
         report.min_clearance_m = w.min_clearance.is_finite().then_some(w.min_clearance);
     }
     Ok(report)
+}
+
+/// Where a control update is, for the re-planner.
+struct ReplanAt {
+    /// Real time (s).
+    t: f64,
+    /// Trajectory time (s).
+    tau: f64,
+    /// The plan's segment at τ.
+    segment: usize,
+}
+
+/// The reference in τ at a control update with re-planning on: the plan's `r_tau`, or
+/// the replacement in force; and when the vehicle is too far from it, first a new
+/// replacement from the vehicle's state (`vehicle`: the measured state, the dynamics
+/// for its acceleration, the wind) to the end of the current segment, read at the
+/// present scaling `scale`; while it is flown the `governor` (with time scaling) may
+/// slow the reference further but not speed it up.
+#[inline(never)]
+fn replanned(
+    rp: &mut Replanner,
+    at: &ReplanAt,
+    r_tau: &Reference,
+    traj: &Trajectory,
+    vehicle: (&State, &Dynamics, &Vec3),
+    mut governor: Option<&mut Governor>,
+    scale: &Scale,
+) -> Reference {
+    let (measured, dynamics, wind) = vehicle;
+    let tau = at.tau;
+    let current = match rp.current(tau) {
+        Some(rep) => rep.apply(r_tau, tau),
+        None => {
+            if let Some(g) = governor.as_deref_mut() {
+                g.set_ceiling(1.0);
+            }
+            *r_tau
+        }
+    };
+    let (starts, durations) = (traj.segment_starts(), traj.segment_durations());
+    let (Some(start), Some(length)) = (starts.get(at.segment), durations.get(at.segment)) else {
+        return current;
+    };
+    let end = start + length;
+    let error = (measured.position - current.position).norm();
+    if !rp.due(at.t, tau, error, end) {
+        return current;
+    }
+    if let Some(g) = governor {
+        g.set_ceiling(scale.s);
+    }
+    let accel = dynamics.acceleration_in_wind(measured, wind);
+    let (v_tau, a_tau) = tau_derivatives(&measured.velocity, &accel, scale);
+    let target = traj.eval(end);
+    let rep = Replacement::new(
+        tau,
+        end,
+        [measured.position, v_tau, a_tau],
+        [target.position, target.velocity, target.acceleration],
+    );
+    rp.replace(at.t, rep);
+    rep.apply(r_tau, tau)
 }
 
 /// JSON cannot carry NaN or ∞.

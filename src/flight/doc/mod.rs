@@ -376,6 +376,35 @@ pub struct ControllerDoc {
     /// s(t) in [s_min, 1] that falls when the vehicle lags or its rotors near saturation.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub time_scaling: Option<TimeScalingDoc>,
+    /// The second stage: when the position error still exceeds a threshold, the rest of
+    /// the current segment is re-planned as a minimum-jerk polynomial from the vehicle's
+    /// state to the next waypoint.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replan: Option<ReplanDoc>,
+}
+
+/// Re-planning the rest of a segment (`control::replan`). Every field is checked even
+/// when `enabled` is false.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ReplanDoc {
+    /// Turn it on. Default false (the plan is flown as planned).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub enabled: Option<bool>,
+    /// Position error above which the rest of the segment is re-planned (m), at most
+    /// 100. Default 0.15.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
+    pub error_threshold_m: Option<f64>,
+    /// Least real time between two re-plans (s), at most 1000. Default 0.5.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
+    pub min_interval_s: Option<f64>,
+    /// Least trajectory time left in the segment for a re-plan (s), at most 1000.
+    /// Default 0.3.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
+    pub min_remaining_s: Option<f64>,
 }
 
 /// Time scaling of the reference (the governor of `control::time_scaling`). Every field
@@ -749,6 +778,8 @@ pub struct FlightSpec {
     pub world: Option<FlightWorld>,
     /// The time scaling of the reference, when it is enabled.
     pub time_scaling: Option<TimeScalingSpec>,
+    /// Re-planning the rest of a segment, when it is enabled.
+    pub replan: Option<crate::control::replan::ReplanParams>,
 }
 
 /// How the reference's trajectory time advances in a flight with time scaling.

@@ -5,11 +5,12 @@
 use super::world::{WorldFields, WorldSpec};
 use super::{
     BatteryDoc, BoundsDoc, ContinuityDoc, ControllerDoc, DEFAULT_COLLISION_RADIUS_M,
-    FlightDocument, FlightSpec, FlightWorld, LayoutDoc, PlanDocument, PlannerDoc, SimDoc,
-    SimSettings, SpecError, TimeAllocationDoc, TimeScalingDoc, TimeScalingSpec, TurbulenceDoc,
-    VehicleDoc, WaypointRow, WindDoc,
+    FlightDocument, FlightSpec, FlightWorld, LayoutDoc, PlanDocument, PlannerDoc, ReplanDoc,
+    SimDoc, SimSettings, SpecError, TimeAllocationDoc, TimeScalingDoc, TimeScalingSpec,
+    TurbulenceDoc, VehicleDoc, WaypointRow, WindDoc,
 };
 use crate::control::Gains;
+use crate::control::replan::ReplanParams;
 use crate::control::time_scaling::TimeScalingParams;
 use crate::math::Vec3;
 use crate::model::{BatteryParams, BodyDrag, RotorDrag, VehicleParams, plus_layout, x_layout};
@@ -523,6 +524,37 @@ impl TimeScalingDoc {
     }
 }
 
+impl ReplanDoc {
+    /// The re-planner's options, each value in its range; `None` unless enabled.
+    pub fn to_params(&self) -> Result<Option<ReplanParams>, SpecError> {
+        let mut p = ReplanParams::default();
+        for (field, v, slot) in [
+            (
+                "error_threshold_m",
+                self.error_threshold_m,
+                &mut p.error_threshold_m,
+            ),
+            ("min_interval_s", self.min_interval_s, &mut p.min_interval_s),
+            (
+                "min_remaining_s",
+                self.min_remaining_s,
+                &mut p.min_remaining_s,
+            ),
+        ] {
+            if let Some(x) = v {
+                let hi = if field == "error_threshold_m" {
+                    100.0
+                } else {
+                    1000.0
+                };
+                *slot = finite_in(&format!("controller.replan.{field}"), x, 0.0, hi, true)?;
+            }
+        }
+        p.validate().map_err(|(f, m)| SpecError::new(f, m))?;
+        Ok(self.enabled.unwrap_or(false).then_some(p))
+    }
+}
+
 impl WindDoc {
     /// The wind's specification, each value in its range.
     pub fn to_spec(&self) -> Result<WindSpec, SpecError> {
@@ -894,6 +926,10 @@ impl FlightDocument {
                 .and_then(|c| c.time_scaling.as_ref())
             {
                 Some(t) => t.to_params()?,
+                None => None,
+            },
+            replan: match self.controller.as_ref().and_then(|c| c.replan.as_ref()) {
+                Some(r) => r.to_params()?,
                 None => None,
             },
             sim: self.sim.clone().unwrap_or_default().to_settings(caps)?,
