@@ -295,9 +295,22 @@ impl Dynamics {
     ) -> Vec3 {
         if self.lag_rate.is_none() {
             state.rotor_speeds = *cmd;
-            if !self.aero {
-                return self.step_fixed_wrench::<L>(state, drive, dt);
-            }
+            return if self.aero {
+                self.step_fixed_wrench_aero::<L>(state, cmd, drive, wind, dt)
+            } else {
+                self.step_fixed_wrench::<L>(state, drive, dt)
+            };
+        }
+        self.step_rk4_in_wind(state, cmd, wind, dt)
+    }
+
+    /// The classical RK4 step of the general equations ([`Dynamics::rates`] at every
+    /// stage: attitude, air-relative velocity, body rates and rotor speeds all advanced
+    /// together), in wind `wind` held over the step. Motor lag takes this path; the
+    /// others are checked against it.
+    pub fn step_rk4_in_wind(&self, state: &mut State, cmd: &Vec4, wind: &Vec3, dt: f64) -> Vec3 {
+        if self.lag_rate.is_none() {
+            state.rotor_speeds = *cmd;
         }
         let x0 = Raw::from_state(state);
         let k1 = self.rates(&x0, cmd, wind);
@@ -426,6 +439,132 @@ impl Dynamics {
         state.attitude = Quat::new_unchecked(Quaternion::new(q[3], q[0], q[1], q[2]));
         let a1 = a1.to_array();
         Vec3::new(a1[0], a1[1], a1[2] - g)
+    }
+}
+
+impl Dynamics {
+    /// RK4 with rotor or body drag and no motor lag. The thrust, its moment and the
+    /// rotation are [`step_fixed_wrench`](Self::step_fixed_wrench)'s; the aerodynamic
+    /// force is evaluated at every stage on that stage's velocity, which is what it
+    /// mostly depends on, with the parts that change more slowly held over the step at
+    /// their values predicted for its midpoint (as the wind and the rotor command are
+    /// held over it): the attitude that turns the air-relative velocity into the body
+    /// frame and the force back, the body rates in the rotor drag's ω × r part, and the
+    /// rotor drag's moment. Tested against [`step_rk4_in_wind`](Self::step_rk4_in_wind).
+    #[inline(always)]
+    fn step_fixed_wrench_aero<L: Lanes>(
+        &self,
+        state: &mut State,
+        cmd: &Vec4,
+        d: &[f64; 4],
+        wind: &Vec3,
+        dt: f64,
+    ) -> Vec3 {
+        let p = &self.params;
+        let g = p.gravity;
+        let ii = &self.inv_inertia;
+        let gc = &self.gyro_coeff;
+        let mut k = StageConsts {
+            fz: L::splat(d[3]),
+            mi: L::new(d[0], d[1], d[2], 0.0),
+            ci: L::new(gc[0], gc[1], gc[2], 0.0),
+            s1: L::new(1.0, 1.0, -1.0, -1.0),
+            s2: L::new(-1.0, 1.0, 1.0, -1.0),
+            s3: L::new(1.0, -1.0, 1.0, -1.0),
+            t1: L::new(1.0, 1.0, -1.0, 0.0),
+            t2: L::new(1.0, -1.0, -1.0, 0.0),
+            two: L::new(2.0, 2.0, 2.0, 0.0),
+            lane_z: L::new(0.0, 0.0, 1.0, 0.0),
+        };
+        let c = state.attitude.coords;
+        let q0 = L::new(c[0], c[1], c[2], c[3]);
+        let w = state.angular_velocity;
+        let w0 = L::new(w.x, w.y, w.z, 0.0);
+        let v0 = state.velocity;
+        let (hh, hq) = (0.5 * dt, 0.25 * dt);
+        // the first stage without the rotor drag's moment, for the midpoint prediction
+        let (t1, dq1, dw1) = k.deriv(q0, w0);
+        let qm = q0.axpy(dq1, hq).to_array();
+        let rot = Quat::new_normalize(Quaternion::new(qm[3], qm[0], qm[1], qm[2]));
+        let r_mid = *rot.to_rotation_matrix().matrix();
+        let rt = r_mid.transpose();
+        let wm = w0.axpy(dw1, hh).to_array();
+        let w_mid = Vec3::new(wm[0], wm[1], wm[2]);
+        // rotor drag, per rotor −ω_i D (v_b + ω × r_i): −(Σ ω_i) D v_b at each stage,
+        // the ω × r part held
+        let (mut f_held, mut d_lin) = (Vec3::zeros(), Vec3::zeros());
+        let rotor = p.rotor_drag.map(|rd| Vec3::new(rd.k_d, rd.k_d, rd.k_z));
+        if let Some(dd) = rotor {
+            let mut sum = 0.0;
+            for i in 0..4 {
+                let spin = w_mid.cross(&p.rotors[i].position);
+                f_held -= spin.component_mul(&dd) * cmd[i];
+                sum += cmd[i];
+            }
+            d_lin = dd * sum;
+        }
+        let inv_mass = self.inv_mass;
+        let aero = |v: &Vec3| -> Vec3 {
+            let vb = rt * (v - wind);
+            let mut f = f_held - d_lin.component_mul(&vb);
+            if let Some(bd) = &p.body_drag {
+                f += body_drag(bd, &vb);
+            }
+            r_mid * f * inv_mass
+        };
+        // a stage's acceleration: thrust (lanes), drag at the stage's velocity, gravity
+        let total = |thrust: L, v: &Vec3| -> Vec3 {
+            let t = thrust.to_array();
+            let mut a = Vec3::new(t[0], t[1], t[2]) + aero(v);
+            a.z -= g;
+            a
+        };
+        let a1 = total(t1, &v0);
+        let v2 = v0 + a1 * hh;
+        let mut dw1 = dw1;
+        if let Some(dd) = rotor {
+            // the rotor drag's moment Σ r_i × H_i at the midpoint's velocity and rates
+            let vb = rt * (v2 - wind);
+            let mut m = Vec3::zeros();
+            for i in 0..4 {
+                let r = &p.rotors[i].position;
+                let h = -(vb + w_mid.cross(r)).component_mul(&dd) * cmd[i];
+                m += r.cross(&h);
+            }
+            let mi = L::new(m.x * ii.x, m.y * ii.y, m.z * ii.z, 0.0);
+            k.mi = k.mi.add(mi);
+            dw1 = dw1.add(mi);
+        }
+        let (mut sq, mut sw) = (dq1, dw1);
+        let (t2, dq, dw) = k.deriv(q0.axpy(dq1, hq), w0.axpy(dw1, hh));
+        let a2 = total(t2, &v2);
+        sq = sq.axpy(dq, 2.0);
+        sw = sw.axpy(dw, 2.0);
+        let v3 = v0 + a2 * hh;
+        let (t3, dq, dw) = k.deriv(q0.axpy(dq, hq), w0.axpy(dw, hh));
+        let a3 = total(t3, &v3);
+        sq = sq.axpy(dq, 2.0);
+        sw = sw.axpy(dw, 2.0);
+        let v4 = v0 + a3 * dt;
+        let (t4, dq, dw) = k.deriv(q0.axpy(dq, hh), w0.axpy(dw, dt));
+        let a4 = total(t4, &v4);
+        sq = sq.add(dq);
+        sw = sw.add(dw);
+        let h6 = dt / 6.0;
+        state.position += (v0 + (v2 + v3) * 2.0 + v4) * h6;
+        state.velocity = v0 + (a1 + (a2 + a3) * 2.0 + a4) * h6;
+        let w1 = w0.axpy(sw, h6).to_array();
+        state.angular_velocity = Vec3::new(w1[0], w1[1], w1[2]);
+        let q = q0.axpy(sq, 0.5 * h6);
+        let n2 = q.mul(q).hsum().to_array()[0];
+        let inv = if (n2 - 1.0).abs() < 1e-9 {
+            1.5 - 0.5 * n2
+        } else {
+            1.0 / n2.sqrt()
+        };
+        let q = q.mul(L::splat(inv)).to_array();
+        state.attitude = Quat::new_unchecked(Quaternion::new(q[3], q[0], q[1], q[2]));
+        a1
     }
 }
 

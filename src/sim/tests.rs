@@ -108,7 +108,7 @@ fn fast_path_matches_the_general_equations() {
     let cmd = Vec4::new(1700.0, 1800.0, 1750.0, 1820.0);
     for _ in 0..500 {
         let da = fast.step(&mut a, &cmd, 1e-3);
-        let db = general.step(&mut b, &cmd, 1e-3);
+        let db = general.step_rk4_in_wind(&mut b, &cmd, &Vec3::zeros(), 1e-3);
         assert!((da - db).norm() < 1e-12, "{da:?} {db:?}");
     }
     assert!(
@@ -340,4 +340,52 @@ fn streams_of_one_seed_differ() {
     let xb: Vec<f64> = (0..8).map(|_| b.normal()).collect();
     assert_eq!(xa, xs);
     assert_ne!(xa, xb);
+}
+
+#[test]
+fn the_drag_step_matches_the_general_rk4() {
+    // rotor and body drag in a crosswind, a vehicle tumbling at a few rad/s: the held
+    // attitude and body rates in the drag change the step by far less than the drag does
+    let mut p = VehicleParams::crazyflie();
+    p.rotor_drag = Some(crate::model::RotorDrag {
+        k_d: 1.02506e-6,
+        k_z: 7.553e-7,
+    });
+    p.body_drag = Some(crate::model::BodyDrag {
+        linear: Vec3::new(0.01, 0.01, 0.02),
+        quadratic: Vec3::repeat(6e-4),
+    });
+    assert!(
+        p.motor_time_constant_s.is_none(),
+        "the drag step is for no motor lag"
+    );
+    let d = Dynamics::new(&p);
+    let (mut a, mut b) = (tumbling(&p), tumbling(&p));
+    let mut plain = tumbling(&p);
+    let still = Dynamics::new(&VehicleParams::crazyflie());
+    let cmd = Vec4::new(1700.0, 1800.0, 1750.0, 1820.0);
+    let wind = Vec3::new(1.0, 4.0, -0.5);
+    let mut worst_a = 0.0f64;
+    for _ in 0..500 {
+        let drive = d.drive_of_squares::<crate::math::lanes::Scalar>(&squares(&cmd));
+        let da = d.step_with_drive_in_wind::<crate::math::lanes::Scalar>(
+            &mut a, &cmd, &drive, &wind, 1e-3,
+        );
+        let db = d.step_rk4_in_wind(&mut b, &cmd, &wind, 1e-3);
+        worst_a = worst_a.max((da - db).norm());
+        still.step(&mut plain, &cmd, 1e-3);
+    }
+    let drag_effect = (b.velocity - plain.velocity).norm();
+    let dv = (a.velocity - b.velocity).norm();
+    let dp = (a.position - b.position).norm();
+    let dw = (a.angular_velocity - b.angular_velocity).norm();
+    let dq = a.attitude.angle_to(&b.attitude);
+    eprintln!(
+        "drag moved v by {drag_effect:.3} m/s; the drag step differs by {dv:.2e} m/s, \
+         {dp:.2e} m, {dw:.2e} rad/s, {dq:.2e} rad, {worst_a:.2e} m/s² at most"
+    );
+    assert!(drag_effect > 0.1, "{drag_effect}");
+    assert!(dv < 1e-5 * drag_effect, "{dv} of {drag_effect}");
+    assert!(dp < 1e-6, "{dp}");
+    assert!(dw < 2e-4 && dq < 1e-4, "{dw} {dq}");
 }
