@@ -389,3 +389,45 @@ fn the_drag_step_matches_the_general_rk4() {
     assert!(dp < 1e-6, "{dp}");
     assert!(dw < 2e-4 && dq < 1e-4, "{dw} {dq}");
 }
+
+#[test]
+fn ziggurat_samples_are_standard_normal_and_seeded() {
+    let mut z = super::Ziggurat::new(3, 1);
+    let n = 2_000_000;
+    let (mut m1, mut m2, mut m4) = (0.0, 0.0, 0.0);
+    let (mut over2, mut over3_5, mut over_r) = (0u64, 0u64, 0u64);
+    for _ in 0..n {
+        let x = z.normal();
+        m1 += x;
+        m2 += x * x;
+        m4 += x * x * x * x;
+        over2 += u64::from(x.abs() > 2.0);
+        over3_5 += u64::from(x.abs() > 3.5);
+        over_r += u64::from(x.abs() > 3.442619855899);
+    }
+    let nf = n as f64;
+    let (mean, var, kurt) = (m1 / nf, m2 / nf, m4 / nf);
+    assert!(mean.abs() < 0.003, "{mean}");
+    assert!((var - 1.0).abs() < 0.004, "{var}");
+    assert!((kurt - 3.0).abs() < 0.03, "{kurt}");
+    // two-sided tails: 4.550 %, 0.0465 % and, past the ziggurat's base, 0.0576 %
+    let p2 = over2 as f64 / nf;
+    assert!((p2 - 0.04550).abs() < 0.0006, "{p2}");
+    let p35 = over3_5 as f64 / nf;
+    assert!((p35 - 4.653e-4).abs() < 0.5e-4, "{p35}");
+    let pr = over_r as f64 / nf;
+    assert!((pr - 5.76e-4).abs() < 0.6e-4, "{pr}");
+    // the same seed and stream, the same samples; another stream, others
+    let (mut a, mut b, mut c) = (
+        super::Ziggurat::new(9, 1),
+        super::Ziggurat::new(9, 1),
+        super::Ziggurat::new(9, 2),
+    );
+    let (xa, xb, xc): (Vec<f64>, Vec<f64>, Vec<f64>) = (
+        (0..100).map(|_| a.normal()).collect(),
+        (0..100).map(|_| b.normal()).collect(),
+        (0..100).map(|_| c.normal()).collect(),
+    );
+    assert_eq!(xa, xb);
+    assert_ne!(xa, xc);
+}

@@ -21,9 +21,11 @@
 //! `∝ (1 + √3 s/a)/(1 + s/a)²`, the Dryden form. u lies along the mean wind's horizontal
 //! direction (world x when there is none), v across it to the left, w up.
 //!
-//! Deterministic: the noise is a ChaCha8 stream of its own, seeded by the spec's seed.
+//! Deterministic: the noise is a ChaCha8 stream of its own, seeded by the spec's seed,
+//! turned into normal deviates by the ziggurat method ([`super::Ziggurat`]), five a
+//! physics step.
 
-use super::Normals;
+use super::Ziggurat as Normals;
 use crate::math::Vec3;
 
 /// Slowest speed at which the turbulence field is carried past the vehicle (m/s): the
