@@ -852,6 +852,55 @@ mod tests {
     }
 
     #[test]
+    fn a_flown_flight_with_every_model_sends_every_new_field_as_its_schema_types_it() {
+        let doc: FlightDocument = from_json(
+            r#"{"waypoints": [[0, 0, 1], [1, 0, 1]],
+                "vehicle": {"battery": {}, "rotor_drag": true},
+                "sim": {"wind": {"mean": [0, 2, 0], "turbulence": "light", "seed": 3}},
+                "controller": {"time_scaling": {"enabled": true}}}"#,
+        )
+        .expect("document");
+        let spec = doc.to_spec(&crate::flight::Caps::default()).expect("spec");
+        let plan = plan_flight(&spec).expect("plan");
+        let mut frames: Vec<Frame> = Vec::new();
+        crate::flight::fly(&spec, &plan, &mut frames).expect("flies");
+        let schema = ChannelKind::Telemetry.schema();
+        let props = &schema["properties"];
+        let new = [
+            "battery_voltage_v",
+            "battery_current_a",
+            "battery_soc",
+            "wind",
+            "time_scale",
+            "trajectory_time_s",
+        ];
+        assert!(frames.len() > 10);
+        for f in &frames {
+            let tel: Value = serde_json::from_slice(
+                &frame_payload(ChannelKind::Telemetry, "a", f, 0).expect("payload"),
+            )
+            .expect("json");
+            for k in new {
+                let v = &tel[k];
+                match props[k]["type"].as_str() {
+                    Some("number") => assert!(v.as_f64().is_some_and(f64::is_finite), "{k}"),
+                    Some("object") => {
+                        for axis in ["x", "y", "z"] {
+                            assert!(props[k]["properties"].get(axis).is_some(), "{k}.{axis}");
+                            assert!(v[axis].as_f64().is_some_and(f64::is_finite), "{k}.{axis}");
+                        }
+                    }
+                    other => panic!("{k}: schema type {other:?}"),
+                }
+            }
+            // and every property of the payload is one the schema names
+            for key in tel.as_object().expect("object").keys() {
+                assert!(props.get(key).is_some(), "{key} not in the schema");
+            }
+        }
+    }
+
+    #[test]
     fn every_payload_has_every_required_field_of_its_schema() {
         fn check(schema: &Value, v: &Value, path: &str) {
             if let Some(req) = schema["required"].as_array() {
