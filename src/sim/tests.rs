@@ -108,7 +108,7 @@ fn fast_path_matches_the_general_equations() {
     let cmd = Vec4::new(1700.0, 1800.0, 1750.0, 1820.0);
     for _ in 0..500 {
         let da = fast.step(&mut a, &cmd, 1e-3);
-        let db = general.step(&mut b, &cmd, 1e-3);
+        let db = general.step_rk4_in_wind(&mut b, &cmd, &Vec3::zeros(), 1e-3);
         assert!((da - db).norm() < 1e-12, "{da:?} {db:?}");
     }
     assert!(
@@ -340,4 +340,94 @@ fn streams_of_one_seed_differ() {
     let xb: Vec<f64> = (0..8).map(|_| b.normal()).collect();
     assert_eq!(xa, xs);
     assert_ne!(xa, xb);
+}
+
+#[test]
+fn the_drag_step_matches_the_general_rk4() {
+    // rotor and body drag in a crosswind, a vehicle tumbling at a few rad/s: the held
+    // attitude and body rates in the drag change the step by far less than the drag does
+    let mut p = VehicleParams::crazyflie();
+    p.rotor_drag = Some(crate::model::RotorDrag {
+        k_d: 1.02506e-6,
+        k_z: 7.553e-7,
+    });
+    p.body_drag = Some(crate::model::BodyDrag {
+        linear: Vec3::new(0.01, 0.01, 0.02),
+        quadratic: Vec3::repeat(6e-4),
+    });
+    assert!(
+        p.motor_time_constant_s.is_none(),
+        "the drag step is for no motor lag"
+    );
+    let d = Dynamics::new(&p);
+    let (mut a, mut b) = (tumbling(&p), tumbling(&p));
+    let mut plain = tumbling(&p);
+    let still = Dynamics::new(&VehicleParams::crazyflie());
+    let cmd = Vec4::new(1700.0, 1800.0, 1750.0, 1820.0);
+    let wind = Vec3::new(1.0, 4.0, -0.5);
+    let mut worst_a = 0.0f64;
+    for _ in 0..500 {
+        let drive = d.drive_of_squares::<crate::math::lanes::Scalar>(&squares(&cmd));
+        let da = d.step_with_drive_in_wind::<crate::math::lanes::Scalar>(
+            &mut a, &cmd, &drive, &wind, 1e-3,
+        );
+        let db = d.step_rk4_in_wind(&mut b, &cmd, &wind, 1e-3);
+        worst_a = worst_a.max((da - db).norm());
+        still.step(&mut plain, &cmd, 1e-3);
+    }
+    let drag_effect = (b.velocity - plain.velocity).norm();
+    let dv = (a.velocity - b.velocity).norm();
+    let dp = (a.position - b.position).norm();
+    let dw = (a.angular_velocity - b.angular_velocity).norm();
+    let dq = a.attitude.angle_to(&b.attitude);
+    eprintln!(
+        "drag moved v by {drag_effect:.3} m/s; the drag step differs by {dv:.2e} m/s, \
+         {dp:.2e} m, {dw:.2e} rad/s, {dq:.2e} rad, {worst_a:.2e} m/s² at most"
+    );
+    assert!(drag_effect > 0.1, "{drag_effect}");
+    assert!(dv < 1e-5 * drag_effect, "{dv} of {drag_effect}");
+    assert!(dp < 1e-6, "{dp}");
+    assert!(dw < 2e-4 && dq < 1e-4, "{dw} {dq}");
+}
+
+#[test]
+fn ziggurat_samples_are_standard_normal_and_seeded() {
+    let mut z = super::Ziggurat::new(3, 1);
+    let n = 2_000_000;
+    let (mut m1, mut m2, mut m4) = (0.0, 0.0, 0.0);
+    let (mut over2, mut over3_5, mut over_r) = (0u64, 0u64, 0u64);
+    for _ in 0..n {
+        let x = z.normal();
+        m1 += x;
+        m2 += x * x;
+        m4 += x * x * x * x;
+        over2 += u64::from(x.abs() > 2.0);
+        over3_5 += u64::from(x.abs() > 3.5);
+        over_r += u64::from(x.abs() > 3.442619855899);
+    }
+    let nf = n as f64;
+    let (mean, var, kurt) = (m1 / nf, m2 / nf, m4 / nf);
+    assert!(mean.abs() < 0.003, "{mean}");
+    assert!((var - 1.0).abs() < 0.004, "{var}");
+    assert!((kurt - 3.0).abs() < 0.03, "{kurt}");
+    // two-sided tails: 4.550 %, 0.0465 % and, past the ziggurat's base, 0.0576 %
+    let p2 = over2 as f64 / nf;
+    assert!((p2 - 0.04550).abs() < 0.0006, "{p2}");
+    let p35 = over3_5 as f64 / nf;
+    assert!((p35 - 4.653e-4).abs() < 0.5e-4, "{p35}");
+    let pr = over_r as f64 / nf;
+    assert!((pr - 5.76e-4).abs() < 0.6e-4, "{pr}");
+    // the same seed and stream, the same samples; another stream, others
+    let (mut a, mut b, mut c) = (
+        super::Ziggurat::new(9, 1),
+        super::Ziggurat::new(9, 1),
+        super::Ziggurat::new(9, 2),
+    );
+    let (xa, xb, xc): (Vec<f64>, Vec<f64>, Vec<f64>) = (
+        (0..100).map(|_| a.normal()).collect(),
+        (0..100).map(|_| b.normal()).collect(),
+        (0..100).map(|_| c.normal()).collect(),
+    );
+    assert_eq!(xa, xb);
+    assert_ne!(xa, xc);
 }
