@@ -95,9 +95,10 @@ pub async fn study_figure(runs: usize) -> anyhow::Result<StudyFigure> {
     let doc = serde_json::json!({
         "base": {
             "waypoints": [[0,0,0],[2,0,0],[2,2,0],[2,2,2],[0,2,2],[0,0,2]],
-            "planner": {"segment_times": [2.0, 2.0, 2.0, 2.0, 2.0]},
-            "sim": {"noise": {"position_std_m": 0.005}}
+            "planner": {"segment_times": [2.0, 2.0, 2.0, 2.0, 2.0]}
         },
+        // the built-in flight itself in every run: without noise the seed changes
+        // nothing, so each run costs what the bare flight does
         "parameters": [{"path": "sim.noise.seed", "seeds": runs}],
         "objectives": ["flight_time_s", "position_rms_error_m"],
         "keep_telemetry": "none"
@@ -118,7 +119,7 @@ pub async fn study_figure(runs: usize) -> anyhow::Result<StudyFigure> {
         .to_string();
     let (mut at10, mut at50) = (None, None);
     let done = loop {
-        tokio::time::sleep(Duration::from_millis(100)).await;
+        tokio::time::sleep(Duration::from_millis(20)).await;
         let st: serde_json::Value = client
             .get(format!("{base}/v1/studies/{id}"))
             .send()
