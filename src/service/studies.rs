@@ -37,6 +37,10 @@ pub const WINDOW: usize = 1024;
 const BATCH: usize = 256;
 /// A batch is stored at least this often while rows come in.
 const FLUSH_EVERY: Duration = Duration::from_millis(250);
+/// The results (aggregate and front, which can hold hundreds of reports) are stored
+/// with a batch at most this often, and with the last; readers of a running study get
+/// them live from memory.
+const RESULTS_EVERY: Duration = Duration::from_secs(2);
 /// Most runs a study with `keep_telemetry: all` may have: each is flown again as a
 /// stored flight with its telemetry.
 pub const MAX_KEPT_RUNS: usize = 1000;
@@ -454,6 +458,7 @@ impl Service {
         let total = active.total as i64;
         let mut batch: Vec<Flown> = Vec::with_capacity(BATCH);
         let mut flushed = Instant::now();
+        let mut results_saved = Instant::now();
         loop {
             let all_in = done + batch.len() as i64 >= total;
             // cancelled, and every run handed out is in the batch
@@ -497,7 +502,12 @@ impl Service {
                 aggregate: aggregate.aggregate(),
                 front: front.front(),
             };
-            let text = serde_json::to_string(&results).ok();
+            let text = if results_saved.elapsed() >= RESULTS_EVERY || done >= total {
+                results_saved = Instant::now();
+                serde_json::to_string(&results).ok()
+            } else {
+                None
+            };
             if !self.store_batch(&id, &records, text.as_deref()).await {
                 // the study is gone (deleted) or the store refuses it for good
                 active.cancelled.store(true, Ordering::SeqCst);
@@ -550,6 +560,14 @@ impl Service {
                 front: final_front,
             }));
         } else {
+            // a stopped study is read from the store: leave it the latest results
+            let results = StudyResults {
+                aggregate: aggregate.aggregate(),
+                front: front.front(),
+            };
+            if let Ok(text) = serde_json::to_string(&results) {
+                self.store_batch(&id, &[], Some(&text)).await;
+            }
             let last = active.progress.borrow().clone();
             active.progress.send_replace(Arc::new(StudyProgress {
                 status: StudyStatus::Cancelled.as_str(),

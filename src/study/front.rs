@@ -384,15 +384,26 @@ impl Front {
 }
 
 /// A front built one run at a time. A point's runs are held until all its seeds are
-/// in, then the point joins the front or is dropped: memory holds the front and the
-/// points still open, not the runs.
+/// in, then the point joins the front or is dropped: memory holds the front and, for the
+/// points still open, their first run and each run's objective values, not the runs.
+/// Points whose objectives are equal are one point on the front: the one of lowest
+/// index.
 #[derive(Clone, Debug)]
 pub struct FrontBuilder {
     objectives: Vec<Objective>,
     seeds: usize,
     seed_path: Option<String>,
-    open: BTreeMap<usize, Vec<RunRow>>,
+    open: BTreeMap<usize, OpenPoint>,
     items: Vec<(Vec<f64>, FrontPoint)>,
+}
+
+/// A point whose seeds are not all in.
+#[derive(Clone, Debug, Default)]
+struct OpenPoint {
+    /// Its run of lowest index so far (parameters and report shown for the point).
+    first: Option<RunRow>,
+    /// Each run's index and costs (`None`: not completed, or an objective missing).
+    costs: Vec<(usize, Option<Vec<f64>>)>,
 }
 
 impl FrontBuilder {
@@ -407,15 +418,28 @@ impl FrontBuilder {
         }
     }
 
+    /// The run's costs, when it completed with every objective.
+    fn costs_of(&self, row: &RunRow) -> Option<Vec<f64>> {
+        if row.outcome != "completed" {
+            return None;
+        }
+        let report = serde_json::to_value(row.report.as_ref()?).ok()?;
+        self.objectives.iter().map(|o| o.cost(&report)).collect()
+    }
+
     /// Add a run; its point closes when its last seed is in.
     pub fn add(&mut self, row: RunRow) {
         let point = row.index / self.seeds;
-        let runs = self.open.entry(point).or_default();
-        runs.push(row);
-        if runs.len() >= self.seeds
-            && let Some(runs) = self.open.remove(&point)
+        let costs = self.costs_of(&row);
+        let open = self.open.entry(point).or_default();
+        open.costs.push((row.index, costs));
+        if open.first.as_ref().is_none_or(|f| row.index < f.index) {
+            open.first = Some(row);
+        }
+        if open.costs.len() >= self.seeds
+            && let Some(open) = self.open.remove(&point)
         {
-            self.close(runs);
+            self.close(open);
         }
     }
 
@@ -424,38 +448,51 @@ impl FrontBuilder {
         self.open.len()
     }
 
-    fn close(&mut self, mut runs: Vec<RunRow>) {
-        if runs.iter().any(|r| r.outcome != "completed") {
+    fn close(&mut self, mut open: OpenPoint) {
+        // in index order, so the sums do not depend on the order the runs came in
+        open.costs.sort_by_key(|(i, _)| *i);
+        let Some(runs) = open
+            .costs
+            .iter()
+            .map(|(_, c)| c.clone())
+            .collect::<Option<Vec<Vec<f64>>>>()
+        else {
+            return;
+        };
+        let Some(first) = open.first else { return };
+        if runs.is_empty() {
             return;
         }
-        runs.sort_by_key(|r| r.index);
-        let reports: Vec<Value> = runs
-            .iter()
-            .filter_map(|r| serde_json::to_value(&r.report).ok())
-            .collect();
+        let n = runs.len() as f64;
         let mut costs = Vec::new();
         let mut shown = BTreeMap::new();
         let mut spread = BTreeMap::new();
-        for o in &self.objectives {
-            let c: Vec<f64> = reports.iter().filter_map(|r| o.cost(r)).collect();
-            if c.len() != reports.len() || c.is_empty() {
-                return;
-            }
-            let n = c.len() as f64;
-            let mean = c.iter().sum::<f64>() / n;
+        for (k, o) in self.objectives.iter().enumerate() {
+            let mean = runs.iter().map(|c| c[k]).sum::<f64>() / n;
             costs.push(mean);
             shown.insert(o.name.clone(), if o.maximise { -mean } else { mean });
-            if c.len() > 1 {
-                let var = c.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1.0);
+            if runs.len() > 1 {
+                let var = runs
+                    .iter()
+                    .map(|c| (c[k] - mean) * (c[k] - mean))
+                    .sum::<f64>()
+                    / (n - 1.0);
                 spread.insert(o.name.clone(), var.sqrt());
             }
         }
-        if self.items.iter().any(|(d, _)| dominates(d, &costs)) {
+        // a dominated point adds nothing, and of points with equal objectives the one of
+        // lowest index stands for them all, whatever order they closed in (a study of
+        // one flight repeated would otherwise keep every run)
+        if self
+            .items
+            .iter()
+            .any(|(d, p)| dominates(d, &costs) || (d == &costs && p.index < first.index))
+        {
             return;
         }
-        self.items.retain(|(d, _)| !dominates(&costs, d));
+        self.items
+            .retain(|(d, _)| !dominates(&costs, d) && d != &costs);
         let seeds = runs.len();
-        let first = runs.swap_remove(0);
         let mut parameters = first.parameters;
         if seeds > 1
             && let Some(p) = &self.seed_path
@@ -515,5 +552,122 @@ mod tests {
         assert!(dominates(&[1.0, 2.0], &[1.0, 3.0]));
         assert!(!dominates(&[1.0, 2.0], &[1.0, 2.0]));
         assert!(!dominates(&[0.0, 3.0], &[1.0, 2.0]));
+    }
+
+    fn row(index: usize, outcome: &str, t: f64, e: f64) -> RunRow {
+        let mut report: FlightReport =
+            serde_json::from_value(serde_json::json!({})).unwrap_or_else(|_| fake_report());
+        report.flight_time_s = t;
+        report.position_rms_error_m = e;
+        RunRow {
+            index,
+            parameters: BTreeMap::from([("k".to_string(), Value::from(index))]),
+            outcome: outcome.to_string(),
+            report: Some(report),
+            error: None,
+        }
+    }
+
+    fn fake_report() -> FlightReport {
+        let spec = crate::bench::ten_second_flight();
+        let plan = crate::flight::plan_flight(&spec).expect("plan");
+        let mut s = spec.clone();
+        s.sim.max_time_s = Some(0.01);
+        crate::flight::fly(&s, &plan, &mut crate::flight::Discard).expect("flight")
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// Built in any order, one run at a time, the front is the brute-force set of
+        /// completed runs no other beats, with one run (the lowest index) for equal ones.
+        #[test]
+        fn the_incremental_front_is_the_brute_force_front_in_any_order(
+            values in proptest::collection::vec((0u8..6, 0u8..6, proptest::bool::weighted(0.8)), 1..40),
+            shuffle in proptest::collection::vec(0usize..1000, 40),
+        ) {
+            let base = fake_report();
+            let objectives = Objective::parse_all(&["flight_time_s".into(), "position_rms_error_m".into()]).expect("objectives");
+            let rows: Vec<RunRow> = values.iter().enumerate().map(|(i, (t, e, ok))| {
+                let mut r = base.clone();
+                r.flight_time_s = f64::from(*t);
+                r.position_rms_error_m = f64::from(*e);
+                RunRow { index: i, parameters: BTreeMap::new(), outcome: if *ok { "completed".into() } else { "diverged".into() }, report: Some(r), error: None }
+            }).collect();
+            let mut order: Vec<usize> = (0..rows.len()).collect();
+            for (k, s) in shuffle.iter().enumerate().take(order.len()) {
+                let j = s % order.len();
+                order.swap(k, j);
+            }
+            let mut b = FrontBuilder::new(&objectives, 1, None);
+            for &i in &order {
+                b.add(rows[i].clone());
+            }
+            let got: Vec<usize> = b.finish().items.iter().map(|p| p.index).collect();
+            let cost = |r: &RunRow| [r.report.as_ref().map_or(0.0, |x| x.flight_time_s), r.report.as_ref().map_or(0.0, |x| x.position_rms_error_m)];
+            let done: Vec<&RunRow> = rows.iter().filter(|r| r.outcome == "completed").collect();
+            let want: Vec<usize> = done.iter().filter(|r| {
+                !done.iter().any(|o| dominates(&cost(o), &cost(r)) || (cost(o) == cost(r) && o.index < r.index))
+            }).map(|r| r.index).collect();
+            proptest::prop_assert_eq!(got, want);
+        }
+
+        /// The sketch's quantiles are within its relative accuracy of the exact ones.
+        #[test]
+        fn sketch_quantiles_are_within_their_relative_accuracy(
+            xs in proptest::collection::vec(1e-6f64..1e6, 1..400),
+            q in 0.0f64..1.0,
+        ) {
+            let mut s = Sketch::default();
+            for &x in &xs {
+                s.add(x);
+            }
+            let mut sorted = xs.clone();
+            sorted.sort_by(f64::total_cmp);
+            let exact = sorted[rank(q, sorted.len())];
+            let got = s.quantile(q);
+            proptest::prop_assert!((got - exact).abs() <= SKETCH_RELATIVE_ACCURACY * exact * 1.0001, "{} vs {}", got, exact);
+            proptest::prop_assert_eq!(s.quantile(0.0), sorted[0]);
+            proptest::prop_assert_eq!(s.quantile(1.0), sorted[sorted.len() - 1]);
+        }
+    }
+
+    #[test]
+    fn seeds_make_one_point_with_its_mean_and_spread_whatever_the_order() {
+        let objectives =
+            Objective::parse_all(&["flight_time_s".into(), "position_rms_error_m".into()])
+                .expect("objectives");
+        let mut b = FrontBuilder::new(&objectives, 3, Some("k"));
+        for (i, t) in [(5, 3.0), (3, 1.0), (4, 2.0), (0, 9.0), (1, 9.0), (2, 9.0)] {
+            b.add(row(i, "completed", t, 0.1));
+            if i == 4 {
+                assert_eq!(b.open_points(), 0, "point 1 closed with its third seed");
+            }
+        }
+        let front = b.finish();
+        assert_eq!(
+            front.items.len(),
+            1,
+            "point 1 (mean 2) beats point 0 (mean 9)"
+        );
+        let p = &front.items[0];
+        assert_eq!((p.index, p.seeds), (3, 3));
+        assert_eq!(p.objectives["flight_time_s"], 2.0);
+        assert!((p.spread["flight_time_s"] - 1.0).abs() < 1e-12);
+        assert!(
+            !p.parameters.contains_key("k"),
+            "the seed is not a parameter of the point"
+        );
+        // a point with one failed seed is not on the front
+        let mut b = FrontBuilder::new(&objectives, 2, Some("k"));
+        b.add(row(0, "completed", 1.0, 0.1));
+        b.add(row(1, "diverged", 1.0, 0.1));
+        b.add(row(2, "completed", 5.0, 0.5));
+        b.add(row(3, "completed", 5.0, 0.5));
+        let front = b.finish();
+        assert_eq!(
+            front.items.iter().map(|p| p.index).collect::<Vec<_>>(),
+            vec![2]
+        );
     }
 }
