@@ -311,3 +311,57 @@ async fn an_idempotency_key_makes_a_retry_safe() {
     assert_ne!(after["id"], first["id"]);
     s.server.shutdown().await;
 }
+
+/// Send raw bytes on one connection and read the whole answer (the server closes it).
+async fn raw(s: &TestServer, request: &[u8]) -> String {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut c = tokio::net::TcpStream::connect(s.server.addr)
+        .await
+        .expect("connect");
+    c.write_all(request).await.expect("write");
+    let mut out = Vec::new();
+    let _ = tokio::time::timeout(Duration::from_secs(10), c.read_to_end(&mut out)).await;
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_request_line_too_long_is_414_in_the_error_shape() {
+    let (_d, s) = fresh().await;
+    // just past the service's 16 KiB, and near hyper's own 64 KiB limit (a client's
+    // URI type holds no more; the raw request below goes past it)
+    for len in [quadflight::http::guard::REQUEST_LINE_LIMIT, 60_000] {
+        let query = "a".repeat(len);
+        let r = s
+            .client
+            .get(s.url(&format!("/v1/flights?q={query}")))
+            .send()
+            .await
+            .expect("request");
+        assert_eq!(r.status().as_u16(), 414, "a {len}-byte query");
+        assert_eq!(r.headers()["connection"], "close");
+        let body: Value = r.json().await.expect("a JSON body");
+        let (code, _) = error_shape(&body);
+        assert_eq!(code, "uri_too_long");
+        assert!(
+            body["error"]["message"]
+                .as_str()
+                .expect("message")
+                .contains("16384"),
+            "{body}"
+        );
+    }
+    // past hyper's 64 KiB, where it would answer a bare 414
+    let mut req = b"GET /".to_vec();
+    req.extend(std::iter::repeat_n(b'p', 100_000));
+    req.extend_from_slice(b" HTTP/1.1\r\nHost: localhost\r\n\r\n");
+    let answer = raw(&s, &req).await;
+    assert!(answer.starts_with("HTTP/1.1 414"), "{answer}");
+    assert!(answer.contains("\"uri_too_long\""), "{answer}");
+    // a long line that fits is served as before, on a connection that stays usable
+    let query = "a".repeat(10_000);
+    let (code, body) = s.get(&format!("/v1/flights?limit=5&q={query}")).await;
+    assert_eq!(code, 400, "an unknown parameter, read: {body}");
+    let (code, _) = s.get("/v1/flights?limit=5").await;
+    assert_eq!(code, 200);
+    s.server.shutdown().await;
+}

@@ -108,7 +108,7 @@ pub async fn start(args: &ServeArgs, extras: Extras) -> anyhow::Result<Server> {
     let app = http::router(state.clone(), &config.http);
     let (stop, mut stopped) = watch::channel(false);
     let task = tokio::spawn(async move {
-        axum::serve(listener, app)
+        axum::serve(http::guard::GuardedListener(listener), app)
             .with_graceful_shutdown(async move {
                 let _ = stopped.wait_for(|s| *s).await;
             })

@@ -10,6 +10,7 @@ pub mod error;
 pub mod extract;
 pub mod flights;
 pub mod foxglove;
+pub mod guard;
 pub mod live;
 pub mod metrics;
 pub mod ops;
@@ -317,6 +318,28 @@ async fn method_not_allowed() -> error::ApiError {
     )
 }
 
+/// What [`guard`] sends a request whose line was too long to: 414 in the API's error
+/// shape, and the connection closed (the rest of the line was dropped unread).
+async fn request_line_too_long() -> axum::response::Response {
+    use axum::response::IntoResponse;
+    let e = error::ApiError::new(
+        StatusCode::URI_TOO_LONG,
+        "uri_too_long",
+        format!(
+            "the request line (method, path and query) is longer than {} bytes",
+            guard::REQUEST_LINE_LIMIT
+        ),
+    );
+    (
+        [(
+            axum::http::header::CONNECTION,
+            HeaderValue::from_static("close"),
+        )],
+        e,
+    )
+        .into_response()
+}
+
 /// The whole service: documented routes, Swagger UI at `/docs`, layers, JSON fallbacks.
 pub fn router(state: AppState, cfg: &HttpConfig) -> Router {
     let (api_routes, api) = api_router().split_for_parts();
@@ -328,6 +351,10 @@ pub fn router(state: AppState, cfg: &HttpConfig) -> Router {
     let metrics = state.http_metrics.clone();
     let mut app = api_routes
         .merge(docs)
+        .route(
+            guard::TOO_LONG_PATH,
+            axum::routing::any(request_line_too_long),
+        )
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(axum::middleware::from_fn_with_state(
