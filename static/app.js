@@ -872,6 +872,7 @@ function newFlight(id, mode, request, name = null, source = 'simulated') {
     acc: new Track(),
     dacc: new Track(),
     err: new Track(),
+    ...extraTracks(),
     lastT: -Infinity,
     skipped: 0,
     ws: null,
@@ -1069,9 +1070,18 @@ function resetData(fl) {
     acc: new Track(),
     dacc: new Track(),
     err: new Track(),
+    ...extraTracks(),
     lastT: -Infinity,
   });
 }
+
+// The flaws of issue 20: s(t) (controller.time_scaling), the battery (vehicle.battery) and
+// the wind (sim.wind). Frames carry these fields only when the flight has them on.
+function extraTracks() {
+  return { scale: new Track(256), batt: new Track(256), wind: new Track(256) };
+}
+
+const num = (v) => typeof v === 'number' && Number.isFinite(v);
 
 function ingest(fl, f) {
   if (!(f.t > fl.lastT)) return; // frames come in time order; ignore any repeat
@@ -1085,6 +1095,11 @@ function ingest(fl, f) {
   fl.dvel.push(f.t, d.velocity || []);
   fl.dacc.push(f.t, d.acceleration || []);
   fl.err.push(f.t, [errorNorm(f.position, d.position)]);
+  if (num(f.time_scale)) fl.scale.push(f.t, [f.time_scale]);
+  if (num(f.battery_voltage_v) || num(f.battery_soc) || num(f.battery_current_a)) {
+    fl.batt.push(f.t, [f.battery_voltage_v, num(f.battery_soc) ? f.battery_soc * 100 : NaN, f.battery_current_a]);
+  }
+  if (Array.isArray(f.wind) && f.wind.some(num)) fl.wind.push(f.t, f.wind);
   if (fl.status === 'queued') fl.status = 'running';
   probe.framesReceived = fl.frames.length;
   scheduleDraw();
@@ -1627,6 +1642,7 @@ function draw() {
   drawTime($('c-pos'), { tmax, unit: 'position (m)', series: series('pos', 'dpos', 'pos'), cursor, empty, minSpan: 0.2 });
   drawTime($('c-vel'), { tmax, unit: 'velocity (m/s)', series: series('vel', 'dvel', 'vel'), cursor, empty, minSpan: 0.2 });
   drawTime($('c-acc'), { tmax, unit: 'acceleration (m/s²)', series: series('acc', 'dacc', 'acc'), cursor, empty, minSpan: 0.5 });
+  drawExtras(fl, tmax, cursor, empty);
   const rms = fl && fl.report ? fl.report.position_rms_error_m : NaN;
   drawError($('c-err'), {
     tmax,
@@ -1666,6 +1682,34 @@ function draw() {
   probe.draws += 1;
   probe.framesDrawn = fl ? fl.frames.length : 0;
   document.body.dataset.framesDrawn = String(probe.framesDrawn);
+}
+
+/** s(t), the battery and the wind beside the six panels, each only when the flight has it. */
+function drawExtras(fl, tmax, cursor, empty) {
+  const shown = {
+    scale: !!fl && fl.scale.n > 0,
+    battery: !!fl && fl.batt.n > 0,
+    wind: !!fl && fl.wind.n > 0,
+  };
+  $('p-scale').hidden = !shown.scale;
+  $('p-battery').hidden = !shown.battery;
+  $('p-wind').hidden = !shown.wind;
+  $('extras').hidden = !(shown.scale || shown.battery || shown.wind);
+  if (shown.scale) drawTime($('c-scale'), { tmax, unit: 'time scale s', labels: ['s'], ranges: [[0, 1]], series: [{ track: fl.scale, color: COLORS.error, width: 2 }], cursor, empty });
+  if (shown.battery) {
+    drawTime($('c-battery'), {
+      tmax,
+      unit: 'battery',
+      labels: ['V (V)', 'SoC (%)', 'I (A)'],
+      ranges: [null, null, [0, 0]],
+      minSpan: 0.1,
+      series: [{ track: fl.batt, color: COLORS.a, width: 2 }],
+      cursor,
+      empty,
+    });
+  }
+  if (shown.wind) drawTime($('c-wind'), { tmax, unit: 'wind (m/s)', ranges: [[0, 0], [0, 0], [0, 0]], series: [{ track: fl.wind, color: COLORS.b, width: 1.6 }], cursor, empty, minSpan: 0.5 });
+  probe.extras = { shown, points: { time_scale: fl ? fl.scale.n : 0, battery: fl ? fl.batt.n : 0, wind: fl ? fl.wind.n : 0 } };
 }
 
 /**

@@ -518,22 +518,25 @@ export function drawPath(canvas, spec) {
 }
 
 /**
- * Time plot with three stacked strips (x, y, z).
- * spec: { tmax, unit, series: [{track, color, width, dash, upto}], cursor: t | null, empty }
+ * Time plot with stacked strips, one per component of the tracks: x, y, z by default.
+ * spec: { tmax, unit, series: [{track, color, width, dash, upto}], cursor: t | null, empty,
+ * minSpan, labels: ['x', 'y', 'z'] (one strip each, up to three), ranges: [[lo, hi] | null]
+ * (per strip, a range the axis always shows) }
  */
 export function drawTime(canvas, spec) {
   const { ctx, w, h } = prepare(canvas);
   const pad = { l: 50, r: 10, t: 6, b: 30 };
   const gap = 8;
+  const labels = spec.labels || ['x', 'y', 'z'];
+  const strips = labels.length;
   const pw = w - pad.l - pad.r;
-  const sh = (h - pad.t - pad.b - 2 * gap) / 3;
+  const sh = (h - pad.t - pad.b - (strips - 1) * gap) / strips;
   const tmax = spec.tmax > 0 ? spec.tmax : 1;
   const tx = niceTicks(0, tmax, Math.max(2, Math.round(pw / 70)));
   const stept = tx.length > 1 ? tx[1] - tx[0] : 1;
   const any = spec.series.some((s) => s.track && s.track.n);
   const mapT = (t) => pad.l + (t / tmax) * pw;
-  const labels = ['x', 'y', 'z'];
-  for (let k = 0; k < 3; k++) {
+  for (let k = 0; k < strips; k++) {
     const top = pad.t + k * (sh + gap);
     let lo = Infinity;
     let hi = -Infinity;
@@ -542,6 +545,11 @@ export function drawTime(canvas, spec) {
         lo = Math.min(lo, s.track.min[k]);
         hi = Math.max(hi, s.track.max[k]);
       }
+    }
+    const keep = spec.ranges && spec.ranges[k];
+    if (keep) {
+      lo = Math.min(lo, keep[0]);
+      hi = Math.max(hi, keep[1]);
     }
     if (!(hi >= lo)) {
       lo = -1;
@@ -627,7 +635,7 @@ export function drawTime(canvas, spec) {
   ctx.fillStyle = COLORS.muted;
   ctx.textAlign = 'center';
   ctx.textBaseline = 'top';
-  const bottom = pad.t + 3 * sh + 2 * gap;
+  const bottom = pad.t + strips * sh + (strips - 1) * gap;
   for (const v of tx) ctx.fillText(fmtTick(v, stept), mapT(v), bottom + 3);
   ctx.fillStyle = COLORS.text;
   ctx.textBaseline = 'bottom';
@@ -638,7 +646,7 @@ export function drawTime(canvas, spec) {
   ctx.textBaseline = 'middle';
   ctx.fillText(spec.unit, 0, 0);
   ctx.restore();
-  if (!any) emptyNote(ctx, pad.l + pw / 2, pad.t + sh * 1.5 + gap, spec.empty || 'No data yet');
+  if (!any) emptyNote(ctx, pad.l + pw / 2, pad.t + (h - pad.t - pad.b) / 2, spec.empty || 'No data yet');
 }
 
 /**
@@ -1129,3 +1137,4 @@ export function drawCompare(canvas, items) {
   }
   drawPath(canvas, { ia: 0, ib: 1, xlabel: 'x (m)', ylabel: 'y (m)', box, lines, markers: [], empty: 'Loading…' });
 }
+

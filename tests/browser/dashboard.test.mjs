@@ -5,7 +5,7 @@
 
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { mkdirSync, existsSync, mkdtempSync, rmSync, openSync, closeSync } from 'node:fs';
+import { mkdirSync, existsSync, mkdtempSync, rmSync, openSync, closeSync, readFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { spawn } from 'node:child_process';
 import { createServer } from 'node:net';
@@ -891,6 +891,64 @@ test('a world whose goal is inside a block shows the no_route error naming goal'
 // ---------------------------------------------------------------- a server of its own
 // The outage test stops and restarts a server, so it runs one of its own (the binary
 // run.sh built, QUADFLIGHT_BIN) on a port of its own, and leaves the shared one alone.
+
+// ---------------------------------------------------------------- the flaws plots (issue 20)
+const FLAWS = join(HERE, '..', '..', 'examples', 'flaws');
+const SCALE_RGB = [0x0b, 0x6e, 0x69];
+const BATTERY_RGB = [0xe6, 0x61, 0x00];
+const WIND_RGB = [0x5e, 0x3c, 0x99];
+
+/** Paste a flight document into the editor (its options into the form) and fly it flat out. */
+async function flyDocument(doc) {
+  const before = (await probe()).flightId;
+  await page.fill('#waypoints', JSON.stringify(doc, null, 1));
+  await page.dispatchEvent('#waypoints', 'change');
+  await page.fill('#realtime_factor', '0');
+  await page.click('#fly-btn');
+  await waitProbe((id) => window.__quadflight.flightId && window.__quadflight.flightId !== id && window.__quadflight.done, before, 60000);
+  await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+  return probe();
+}
+
+test('s(t), the battery and the wind are plotted beside the panels only when the flight carries them', { timeout: 120000 }, async () => {
+  // the report's crash at low charge with time scaling: battery and s(t), no wind
+  const accept = (d) => d.accept(); // the aggressive plan may be marked Not feasible
+  page.on('dialog', accept);
+  try {
+    const crash = JSON.parse(readFileSync(join(FLAWS, 'crash_low_battery_time_scaling.json'), 'utf8'));
+    let p = await flyDocument(crash);
+    const frames = await telemetryOf(p.flightId);
+    assert.ok(frames.some((f) => typeof f.time_scale === 'number') && frames.some((f) => typeof f.battery_voltage_v === 'number'), 'the stored telemetry has s and the battery');
+    assert.deepEqual(p.extras.shown, { scale: true, battery: true, wind: false });
+    assert.ok(p.extras.points.time_scale > 50 && p.extras.points.battery > 50, `s(t) and battery points: ${JSON.stringify(p.extras.points)}`);
+    assert.equal(await page.locator('#p-scale').isVisible(), true, 's(t) panel shown');
+    assert.equal(await page.locator('#p-battery').isVisible(), true, 'battery panel shown');
+    assert.equal(await page.locator('#p-wind').isVisible(), false, 'no wind panel without sim.wind');
+    assert.ok((await countColor(page, 'c-scale', SCALE_RGB)) > 50, 's(t) drawn');
+    assert.ok((await countColor(page, 'c-battery', BATTERY_RGB)) > 100, 'voltage, charge and current drawn');
+    await page.evaluate(() => document.querySelector('#extras').scrollIntoView({ block: 'center' }));
+    await page.screenshot({ path: join(ART, 'dashboard-flaws-battery-time-scaling.png') });
+
+    // the gusty crosswind: the wind, and no battery or s(t)
+    const wind = JSON.parse(readFileSync(join(FLAWS, 'crosswind.json'), 'utf8'));
+    p = await flyDocument(wind);
+    assert.deepEqual(p.extras.shown, { scale: false, battery: false, wind: true });
+    assert.ok(p.extras.points.wind > 50);
+    assert.equal(await page.locator('#p-wind').isVisible(), true, 'wind panel shown');
+    assert.ok((await countColor(page, 'c-wind', WIND_RGB)) > 100, 'wind drawn');
+  } finally {
+    page.off('dialog', accept);
+  }
+
+  // a plain flight: none of them
+  await page.fill('#waypoints', '');
+  await selectExample('hop');
+  await page.fill('#k_t', '0.6');
+  const plain = await flyDocument({ waypoints: [[0, 0, 0], [0.6, 0, 0.3]] });
+  assert.deepEqual(plain.extras.shown, { scale: false, battery: false, wind: false });
+  assert.equal(await page.locator('#extras').isVisible(), false, 'no extra panels for a plain flight');
+  assert.equal(await page.locator('.panels canvas').count(), 7, 'the six panels and the strip are as before');
+});
 
 function freePort() {
   return new Promise((resolve, reject) => {
