@@ -14,7 +14,10 @@ import {
   drawAttitude,
   drawCompare,
   drawError,
+  drawScatter,
   addWorld,
+  OUTCOME_COLORS,
+  OUTCOME_OTHER,
 } from './plots.js';
 
 const $ = (id) => document.getElementById(id);
@@ -389,6 +392,7 @@ function goOnline() {
   loadHistory();
   const fl = state.flight;
   if (fl && !fl.done && !fl.ws) openLive(fl);
+  if (study.id && !study.done && !study.ws) openStudyLive(study.id);
 }
 
 function startHeartbeat() {
@@ -1357,7 +1361,9 @@ function updateCompareButton() {
   $('hist-note').textContent = n === 2 ? 'Two flights selected: press Compare selected.' : n > 2 ? `${n} selected: tick exactly two to compare.` : 'Newest first. Tick two flights to compare them.';
 }
 
-async function openFlight(id) {
+/** Show a stored flight: replay a finished one, follow a queued or running one live (or,
+ * with `live`, one just started, however quickly it ends). */
+async function openFlight(id, { live = false } = {}) {
   let res;
   try {
     res = await api(`/v1/flights/${encodeURIComponent(id)}`);
@@ -1388,7 +1394,7 @@ async function openFlight(id) {
       : el('p', { class: 'muted' }, `Showing stored flight `, nameOf(f) ? [el('strong', { text: nameOf(f) }), ' '] : null, idCode(id, null), ` (${f.status}). Its desired trajectory is drawn in blue; the waypoints it was given are marked. Press Plan to plan the editor's path instead.`),
   );
   refreshStale();
-  const active = f.status === 'queued' || f.status === 'running';
+  const active = live || f.status === 'queued' || f.status === 'running';
   const fl = newFlight(id, active ? 'live' : 'replay', req, nameOf(f), sourceOf(f));
   fl.report = f.report || null; // coloured by its verdict while the replay loads
   if (!active) fl.status = f.status;
@@ -1584,6 +1590,12 @@ function currentFrame() {
 
 function draw() {
   rafPending = false;
+  if (currentView() === 'studies') {
+    // the flight view is hidden (its canvases have no size): draw it when it is back
+    drawStudy();
+    probe.draws += 1;
+    return;
+  }
   const fl = state.flight;
   const pt = state.planTracks;
   const frame = currentFrame();
@@ -1816,6 +1828,745 @@ function clampEl(v) {
   return Math.max(-lim, Math.min(lim, v));
 }
 
+// ---------------------------------------------------------------- views (Flights, Studies)
+function currentView() {
+  return $('view-studies').hidden ? 'flights' : 'studies';
+}
+
+function switchView(name, { focus = false } = {}) {
+  for (const [v, tab] of [['flights', 'tab-flights'], ['studies', 'tab-studies']]) {
+    const on = v === name;
+    $(`view-${v}`).hidden = !on;
+    $(tab).setAttribute('aria-selected', String(on));
+    $(tab).tabIndex = on ? 0 : -1;
+  }
+  if (focus) $(`tab-${name}`).focus();
+  probe.view = name;
+  if (name === 'studies') {
+    loadStudies();
+    study.dirty = true;
+  }
+  scheduleDraw();
+}
+
+function setupTabs() {
+  const tabs = [$('tab-flights'), $('tab-studies')];
+  tabs.forEach((t, i) => {
+    t.addEventListener('click', () => switchView(i ? 'studies' : 'flights'));
+    t.addEventListener('keydown', (ev) => {
+      let j = null;
+      if (ev.key === 'ArrowRight') j = (i + 1) % tabs.length;
+      else if (ev.key === 'ArrowLeft') j = (i + tabs.length - 1) % tabs.length;
+      else if (ev.key === 'Home') j = 0;
+      else if (ev.key === 'End') j = tabs.length - 1;
+      if (j == null) return;
+      ev.preventDefault();
+      switchView(j ? 'studies' : 'flights', { focus: true });
+    });
+  });
+}
+
+// ---------------------------------------------------------------- studies
+// POST/GET /v1/studies, /runs, /front, /live, /cancel, DELETE, /runs/{i}/fly. The scatter
+// plots every run (fetched from /runs pages) by the study's first two objectives; the
+// front (from /front, or from the live progress while it runs) is joined and its runs
+// ringed. Runs without a value for an objective sit in the gutters above and right of
+// the plot, and the legend counts them.
+const STUDY_EXAMPLES = [
+  {
+    id: 'k_t_sweep',
+    name: 'k_t sweep, 8 values × 20 seeds (examples/studies/k_t_sweep.json, 160 runs)',
+    doc: {"base":{"name":"k_t sweep","waypoints":[[0,0,1],[2,0,1],[2,2,1],[2,2,2],[0,2,2],[0,0,2],[0,0,1]],"planner":{"degree":5,"time_allocation":"log"},"sim":{"settle_time_s":1,"noise":{"position_std_m":0.005,"velocity_std_mps":0.02,"attitude_std_rad":0.005,"rate_std_radps":0.05}}},"parameters":[{"path":"planner.k_t","range":[0.2,1.6],"steps":8},{"path":"sim.noise.seed","seeds":20}],"design":"grid","seed":1,"objectives":["flight_time_s","position_rms_error_m"]},
+  },
+  {
+    id: 'quick',
+    name: 'Quick check: k_t 0.4, 0.8, 1.5 × 2 seeds on a short path (6 runs)',
+    doc: {"base":{"name":"quick k_t check","waypoints":[[0,0,1],[1,0,1],[1,1,1]],"sim":{"settle_time_s":0.3,"noise":{"position_std_m":0.005,"velocity_std_mps":0.02}}},"parameters":[{"path":"planner.k_t","values":[0.4,0.8,1.5]},{"path":"sim.noise.seed","seeds":2}],"design":"grid","seed":1,"objectives":["flight_time_s","position_rms_error_m"],"keep_telemetry":"none"},
+  },
+];
+
+const study = {
+  list: [],
+  id: null,
+  meta: null, // GET /v1/studies/{id}
+  runs: [],
+  front: [], // front items
+  objectives: [],
+  ws: null,
+  done: false,
+  marks: [],
+  points: [],
+  selected: -1,
+  hover: -1,
+  sort: { key: null, dir: 1 },
+  fetchSeq: 0,
+  runsTimer: null,
+  lastRunsFetch: 0,
+  dirty: true,
+  retries: 0,
+};
+
+const ACTIVE_STUDY = new Set(['queued', 'running']);
+const objField = (name) => String(name).replace(/^-/, '');
+const studyLabel = (s) => (s && typeof s.name === 'string' && s.name.trim() ? s.name.trim() : shortId(s && s.id));
+
+function fmtVal(v) {
+  if (typeof v === 'number') return Number.isInteger(v) ? String(v) : Math.abs(v) >= 100 ? v.toFixed(1) : Math.abs(v) >= 0.01 ? v.toPrecision(4).replace(/\.?0+$/, '') : v.toPrecision(3);
+  if (v == null) return '—';
+  return typeof v === 'object' ? JSON.stringify(v) : String(v);
+}
+
+function fmtDuration(s) {
+  if (!num(s)) return '—';
+  if (s < 60) return `${Math.ceil(s)} s`;
+  if (s < 3600) return `${Math.floor(s / 60)} min ${Math.round(s % 60)} s`;
+  return `${Math.floor(s / 3600)} h ${Math.round((s % 3600) / 60)} min`;
+}
+
+async function loadStudies() {
+  let res;
+  try {
+    res = await api('/v1/studies?limit=50');
+  } catch {
+    return;
+  }
+  clearTimeout(loadStudies.timer);
+  if (!res.ok) {
+    $('studies-note').textContent = `Could not load the studies: ${apiError(res).message}`;
+    return;
+  }
+  study.list = res.data.items || [];
+  renderStudies();
+  if (study.list.some((s) => ACTIVE_STUDY.has(s.status))) loadStudies.timer = setTimeout(() => currentView() === 'studies' && loadStudies(), 4000);
+}
+
+function renderStudies() {
+  const body = $('studies-body');
+  probe.studies = study.list.map((s) => ({ id: s.id, status: s.status }));
+  if (!study.list.length) {
+    body.replaceChildren(el('tr', {}, el('td', { colspan: '5', class: 'muted', text: 'No studies yet. Submit one and it appears here.' })));
+    return;
+  }
+  body.replaceChildren(
+    ...study.list.map((s) => {
+      const who = `${studyLabel(s)} of ${fmtTime(s.created_at)}`;
+      return el(
+        'tr',
+        { 'data-id': s.id, 'data-status': s.status, class: s.id === study.id ? 'current-study' : null },
+        el('td', { class: 'who' }, el('time', { datetime: s.created_at, text: fmtTime(s.created_at) }), el('br'), s.name ? [el('span', { class: 'fname', text: s.name }), ' '] : null, idCode(s.id)),
+        el('td', {}, el('span', { class: `badge st-${s.status}`, text: s.status })),
+        el('td', { class: 'num', text: `${s.runs_done} / ${s.runs_total}` }),
+        el('td', { class: 'num', text: String(s.runs_failed) }),
+        el('td', {}, el('button', { type: 'button', class: 'small secondary open-btn', onclick: () => openStudy(s.id), text: 'Open', 'aria-label': `Open the study ${who}` })),
+      );
+    }),
+  );
+}
+
+async function onStudySubmit(ev) {
+  ev?.preventDefault();
+  const err = $('err-study');
+  const docErr = $('err-study-doc');
+  err.textContent = '';
+  docErr.textContent = '';
+  $('study-doc').removeAttribute('aria-invalid');
+  let doc;
+  try {
+    doc = JSON.parse($('study-doc').value);
+  } catch (e) {
+    docErr.textContent = `This is not valid JSON: ${e.message}`;
+    $('study-doc').setAttribute('aria-invalid', 'true');
+    $('study-doc').focus();
+    return;
+  }
+  if (!doc || typeof doc !== 'object' || Array.isArray(doc)) {
+    docErr.textContent = 'A study document is a JSON object with "base", "parameters" and "objectives".';
+    $('study-doc').setAttribute('aria-invalid', 'true');
+    return;
+  }
+  const name = $('study-name').value.trim();
+  const q = name ? `?name=${encodeURIComponent(name)}` : '';
+  $('study-submit').disabled = true;
+  let res;
+  try {
+    res = await api(`/v1/studies${q}`, { method: 'POST', body: doc });
+  } catch (e) {
+    err.textContent = e.message;
+    return;
+  } finally {
+    $('study-submit').disabled = false;
+  }
+  if (!res.ok) {
+    const e = apiError(res);
+    probe.lastStudyError = e;
+    docErr.textContent = `${e.field ? `${e.field}: ` : ''}${e.message}`;
+    $('study-doc').setAttribute('aria-invalid', 'true');
+    return;
+  }
+  probe.studySubmitted = res.data.id;
+  await loadStudies();
+  openStudy(res.data.id);
+}
+
+function closeStudy() {
+  if (study.ws) {
+    study.ws.leaving = true;
+    study.ws.close();
+  }
+  study.ws = null;
+  clearTimeout(study.runsTimer);
+  Object.assign(study, { id: null, meta: null, runs: [], front: [], objectives: [], done: false, marks: [], points: [], selected: -1, hover: -1, retries: 0, runsTimer: null });
+  study.fetchSeq += 1;
+  $('study-tip').hidden = true;
+}
+
+async function openStudy(id) {
+  closeStudy();
+  study.id = id;
+  study.sort = { key: null, dir: 1 };
+  probe.study = { id, status: null, runs: 0, marks: 0, frontMarks: 0, frontPoints: 0, done: false };
+  $('study-card').hidden = false;
+  $('study-note').textContent = '';
+  renderStudies();
+  let res;
+  try {
+    res = await api(`/v1/studies/${encodeURIComponent(id)}`);
+  } catch {
+    return;
+  }
+  if (study.id !== id) return;
+  if (!res.ok) {
+    $('study-note').textContent = apiError(res).message;
+    return;
+  }
+  setStudyMeta(res.data);
+  await fetchRunsAndFront();
+  if (study.id !== id) return;
+  if (ACTIVE_STUDY.has(res.data.status)) openStudyLive(id);
+  else {
+    study.done = true;
+    probe.study.settled = true;
+  }
+  renderStudyProgress();
+  $('study-card').scrollIntoView({ behavior: 'smooth', block: 'nearest' });
+}
+
+function setStudyMeta(meta) {
+  const prevDoc = study.meta && study.meta.document;
+  study.meta = { ...meta, document: meta.document || prevDoc };
+  const doc = study.meta.document || {};
+  study.objectives = Array.isArray(doc.objectives) && doc.objectives.length ? doc.objectives.map(String) : study.objectives;
+  $('study-card').dataset.status = meta.status;
+  $('study-h').replaceChildren('Study ', meta.name ? el('span', { class: 'fname', text: meta.name }) : null, ' ', idCode(meta.id, null));
+  $('study-cancel').hidden = !ACTIVE_STUDY.has(meta.status);
+  study.dirty = true;
+  renderStudyProgress();
+}
+
+function studyLiveUrl(id) {
+  const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
+  const token = apiToken();
+  const q = token ? `?token=${encodeURIComponent(token)}` : '';
+  return `${proto}//${location.host}/v1/studies/${encodeURIComponent(id)}/live${q}`;
+}
+
+function openStudyLive(id) {
+  if (!state.online || study.id !== id || study.done) return;
+  const ws = new WebSocket(studyLiveUrl(id));
+  study.ws = ws;
+  ws.onmessage = (ev) => {
+    let msg;
+    try {
+      msg = JSON.parse(ev.data);
+    } catch {
+      return;
+    }
+    if (study.id !== id) return;
+    study.retries = 0;
+    if (msg.type === 'progress') onStudyProgress(msg.progress || {});
+    else if (msg.type === 'done') onStudyDone(msg.study);
+  };
+  ws.onclose = () => {
+    if (study.ws === ws) study.ws = null;
+    if (ws.leaving || study.done || study.id !== id) return;
+    // closed early (the server went away or restarted): come back
+    study.retries += 1;
+    setTimeout(() => study.id === id && !study.ws && !study.done && openStudyLive(id), Math.min(1000 * 2 ** (study.retries - 1), 15000));
+  };
+}
+
+function onStudyProgress(p) {
+  const meta = { ...study.meta, status: p.status || study.meta.status, runs_done: p.runs_done, runs_failed: p.runs_failed, runs_total: p.runs_total ?? study.meta.runs_total, throughput_runs_per_s: p.throughput_runs_per_s, eta_s: p.eta_s, aggregate: p.aggregate || study.meta.aggregate };
+  setStudyMeta(meta);
+  if (p.front && Array.isArray(p.front.items)) study.front = p.front.items;
+  probe.study.progressMessages = (probe.study.progressMessages || 0) + 1;
+  // the runs themselves: refetched at most every 1.5 s (5 s for a big study) while it runs
+  const gap = (meta.runs_total || 0) > 2000 ? 5000 : 1500;
+  if (!study.runsTimer && meta.runs_done !== study.runs.length) {
+    const wait = Math.max(0, study.lastRunsFetch + gap - Date.now());
+    study.runsTimer = setTimeout(async () => {
+      study.runsTimer = null;
+      if (!study.done) await fetchRuns();
+    }, wait);
+  }
+  study.dirty = true;
+  scheduleDraw();
+}
+
+async function onStudyDone(s) {
+  study.done = true;
+  if (study.ws) {
+    study.ws.leaving = true;
+    study.ws.close();
+  }
+  clearTimeout(study.runsTimer);
+  study.runsTimer = null;
+  const id = study.id;
+  let meta = s && s.id ? s : null;
+  // the store may not have the final state yet the instant the socket says done
+  for (let i = 0; i < 10 && (!meta || ACTIVE_STUDY.has(meta.status)); i++) {
+    if (meta) await new Promise((r) => setTimeout(r, 200));
+    try {
+      const res = await api(`/v1/studies/${encodeURIComponent(id)}`);
+      if (res.ok) meta = res.data;
+    } catch {
+      return;
+    }
+    if (study.id !== id) return;
+  }
+  if (meta) setStudyMeta(meta);
+  await fetchRunsAndFront();
+  if (study.id === id && probe.study) probe.study.settled = true;
+  loadStudies();
+}
+
+async function fetchRunsAndFront() {
+  await fetchRuns();
+  await fetchFront();
+}
+
+async function fetchRuns() {
+  const id = study.id;
+  const seq = ++study.fetchSeq;
+  study.lastRunsFetch = Date.now();
+  const all = [];
+  let cursor = null;
+  for (let page = 0; page < 100; page++) {
+    const q = new URLSearchParams({ limit: '500' });
+    if (cursor) q.set('cursor', cursor);
+    let res;
+    try {
+      res = await api(`/v1/studies/${encodeURIComponent(id)}/runs?${q}`);
+    } catch {
+      return;
+    }
+    if (study.id !== id || seq !== study.fetchSeq) return;
+    if (!res.ok) {
+      $('study-note').textContent = `Could not read the runs: ${apiError(res).message}`;
+      return;
+    }
+    all.push(...(res.data.items || []));
+    cursor = res.data.next_cursor;
+    if (!cursor) break;
+  }
+  study.runs = all;
+  study.dirty = true;
+  scheduleDraw();
+}
+
+async function fetchFront() {
+  const id = study.id;
+  let res;
+  try {
+    res = await api(`/v1/studies/${encodeURIComponent(id)}/front`);
+  } catch {
+    return;
+  }
+  if (study.id !== id || !res.ok) return;
+  study.front = res.data.items || [];
+  if (Array.isArray(res.data.objectives) && res.data.objectives.length) study.objectives = res.data.objectives;
+  study.dirty = true;
+  scheduleDraw();
+}
+
+function renderStudyProgress() {
+  const m = study.meta;
+  if (!m) return;
+  const total = Number(m.runs_total) || 0;
+  const done = Number(m.runs_done) || 0;
+  const bar = $('study-bar');
+  bar.setAttribute('aria-valuemax', String(total || 1));
+  bar.setAttribute('aria-valuenow', String(done));
+  $('study-fill').style.width = `${total ? Math.min(100, (done / total) * 100).toFixed(1) : 0}%`;
+  const bits = [`${done} of ${total} runs`];
+  if (m.runs_failed) bits.push(`${m.runs_failed} not completed`);
+  if (ACTIVE_STUDY.has(m.status)) {
+    if (num(m.throughput_runs_per_s)) bits.push(`${m.throughput_runs_per_s.toFixed(1)} runs/s`);
+    if (num(m.eta_s)) bits.push(`ETA ${fmtDuration(m.eta_s)}`);
+  }
+  $('study-progress-text').textContent = bits.join(' · ');
+  const status = [el('span', { class: `badge st-${m.status}`, text: m.status }), ' ', m.status === 'running' ? 'Live: following its progress' : m.status === 'queued' ? 'waiting for workers (flights go first)' : `finished${m.finished_at ? ` ${fmtTime(m.finished_at)}` : ''}`];
+  if (m.error) status.push(` · ${m.error}`);
+  $('study-status').replaceChildren(...status);
+  const agg = m.aggregate;
+  const parts = [];
+  if (agg && Array.isArray(agg.objectives)) {
+    for (const o of agg.objectives) if (o.count) parts.push(`${o.name}: min ${fmtVal(o.min)} · median ${fmtVal(o.median)} · p95 ${fmtVal(o.p95)} · max ${fmtVal(o.max)} (${o.count} completed)`);
+  }
+  $('study-aggregate').textContent = parts.join('; ');
+  Object.assign(probe.study || (probe.study = {}), { status: m.status, runsDone: done, runsTotal: total, runsFailed: m.runs_failed, progressText: $('study-progress-text').textContent, done: study.done && !ACTIVE_STUDY.has(m.status) });
+}
+
+/** The parameters that name a front point (its seed left out), as a key. */
+function frontKey(params, keys) {
+  return JSON.stringify(keys.map((k) => params && params[k]));
+}
+
+function studyAxes() {
+  const objs = study.objectives.length ? study.objectives : ['flight_time_s', 'position_rms_error_m'];
+  if (objs.length >= 2) return { x: objField(objs[0]), y: objField(objs[1]), xlabel: objs[0], ylabel: objs[1] };
+  return { x: null, y: objField(objs[0]), xlabel: 'run index', ylabel: objs[0] };
+}
+
+function runValue(run, field) {
+  if (field == null) return run.index;
+  const v = run.report && run.report[field];
+  return num(v) ? v : NaN;
+}
+
+function outcomeShape(o) {
+  if (o === 'completed') return 'circle';
+  if (o === 'error') return 'cross';
+  return 'triangle';
+}
+
+function drawStudy() {
+  if (currentView() !== 'studies' || !study.id) return;
+  const ax = studyAxes();
+  const keys = study.front.length ? Object.keys(study.front[0].parameters || {}) : [];
+  const frontKeys = new Set(study.front.map((f) => frontKey(f.parameters, keys)));
+  const points = study.runs.map((r) => ({
+    x: runValue(r, ax.x),
+    y: runValue(r, ax.y),
+    color: OUTCOME_COLORS[r.outcome] || OUTCOME_OTHER,
+    shape: outcomeShape(r.outcome),
+    front: r.outcome === 'completed' && frontKeys.size > 0 && frontKeys.has(frontKey(r.parameters, keys)),
+  }));
+  const front = study.front.map((f) => {
+    const o = f.objectives || {};
+    const fx = ax.x == null ? f.index : o[ax.x] ?? (f.report && f.report[ax.x]);
+    const fy = o[ax.y] ?? (f.report && f.report[ax.y]);
+    return [Number(fx), Number(fy)];
+  });
+  study.points = points;
+  const out = drawScatter($('c-study'), { xlabel: ax.xlabel, ylabel: ax.ylabel, points, front, selected: study.selected, empty: study.meta && ACTIVE_STUDY.has(study.meta.status) ? 'Waiting for the first runs…' : 'No runs' });
+  study.marks = out.marks;
+  $('scatter-cap').textContent = `${ax.ylabel} against ${ax.xlabel}: every run (${study.runs.length})`;
+  if (study.dirty) {
+    renderStudyLegend(points, out);
+    renderFrontTable();
+    study.dirty = false;
+  }
+  const byOutcome = {};
+  for (const r of study.runs) byOutcome[r.outcome] = (byOutcome[r.outcome] || 0) + 1;
+  Object.assign(probe.study, {
+    runs: study.runs.length,
+    marks: out.marks.length,
+    frontMarks: out.frontMarks,
+    frontPoints: study.front.length,
+    gutter: out.gutter,
+    outcomes: byOutcome,
+    colors: Object.fromEntries(Object.keys(byOutcome).map((o) => [o, OUTCOME_COLORS[o] || OUTCOME_OTHER])),
+    // where each run is drawn (CSS px in the canvas), for tests
+    at: out.marks.map((m) => ({ index: study.runs[m.i].index, x: m.x, y: m.y, outcome: study.runs[m.i].outcome, front: points[m.i].front, gutter: m.gutter })),
+  });
+  if (study.selected >= 0 || study.hover >= 0) showStudyTip(study.hover >= 0 ? study.hover : study.selected);
+}
+
+function renderStudyLegend(points, out) {
+  const counts = {};
+  for (const r of study.runs) counts[r.outcome] = (counts[r.outcome] || 0) + 1;
+  const names = Object.keys(counts).sort((a, b) => (a === 'completed' ? -1 : b === 'completed' ? 1 : a.localeCompare(b)));
+  const items = names.map((o) => {
+    const shape = outcomeShape(o);
+    const color = OUTCOME_COLORS[o] || OUTCOME_OTHER;
+    const mk = shape === 'cross' ? el('span', { class: 'mk mk-x', style: `color:${color}`, 'aria-hidden': 'true', text: '×' }) : el('span', { class: `mk ${shape === 'triangle' ? 'mk-tri' : 'mk-run'}`, style: shape === 'triangle' ? `color:${color}` : `background:${color}`, 'aria-hidden': 'true' });
+    return el('li', { 'data-outcome': o, 'data-color': color }, mk, `${o.replace(/_/g, ' ')} (${counts[o]})`);
+  });
+  if (study.front.length) {
+    items.push(el('li', { 'data-front': 'true' }, el('span', { class: 'sw sw-front', 'aria-hidden': 'true' }), el('span', { class: 'mk mk-front', 'aria-hidden': 'true' }), `front: ${study.front.length} point${study.front.length === 1 ? '' : 's'} (joined; its ${out.frontMarks} run${out.frontMarks === 1 ? '' : 's'} ringed)`));
+  }
+  const missing = points.filter((p) => !num(p.x) || !num(p.y)).length;
+  if (missing) items.push(el('li', { 'data-missing': String(missing) }, `${missing} run${missing === 1 ? '' : 's'} without a value: on the dashed edges above and right of the plot`));
+  $('study-legend').replaceChildren(...items);
+}
+
+function frontColumns() {
+  const f0 = study.front[0] || {};
+  const params = Object.keys(f0.parameters || {});
+  const objs = study.objectives.length ? study.objectives : Object.keys(f0.objectives || {});
+  const cols = [{ key: 'index', label: 'Run', value: (f) => f.index }];
+  for (const p of params) cols.push({ key: `p:${p}`, label: p, value: (f) => f.parameters[p] });
+  for (const o of objs) {
+    const field = objField(o);
+    cols.push({ key: `o:${field}`, label: o, value: (f) => (f.objectives || {})[field], spread: (f) => (f.spread || {})[field] });
+  }
+  if (study.front.some((f) => f.seeds > 1)) cols.push({ key: 'seeds', label: 'Seeds', value: (f) => f.seeds });
+  return cols;
+}
+
+function renderFrontTable() {
+  const table = $('front-table');
+  if (!study.front.length) {
+    table.replaceChildren(el('tbody', {}, el('tr', {}, el('td', { class: 'muted', text: study.runs.length ? 'No completed run yet: no front.' : 'No runs yet.' }))));
+    return;
+  }
+  const cols = frontColumns();
+  const { key, dir } = study.sort;
+  const col = cols.find((c) => c.key === key);
+  const rows = study.front.slice();
+  if (col) {
+    rows.sort((a, b) => {
+      const va = col.value(a);
+      const vb = col.value(b);
+      const c = typeof va === 'number' && typeof vb === 'number' ? va - vb : String(va).localeCompare(String(vb));
+      return c * dir || a.index - b.index;
+    });
+  }
+  const head = el(
+    'thead',
+    {},
+    el(
+      'tr',
+      {},
+      cols.map((c) =>
+        el(
+          'th',
+          { scope: 'col', class: c.key === 'index' || c.key.startsWith('p:') ? null : 'num', 'data-key': c.key, 'aria-sort': c.key === key ? (dir > 0 ? 'ascending' : 'descending') : 'none' },
+          el('button', {
+            type: 'button',
+            class: 'sort',
+            text: c.label,
+            'aria-label': `Sort the front by ${c.label}${c.key === key ? (dir > 0 ? ', now ascending' : ', now descending') : ''}`,
+            onclick: () => {
+              study.sort = { key: c.key, dir: study.sort.key === c.key ? -study.sort.dir : 1 };
+              renderFrontTable();
+              const th = $('front-table').querySelector(`th[data-key="${CSS.escape(c.key)}"] button`);
+              if (th) th.focus();
+            },
+          }),
+        ),
+      ),
+      el('th', { scope: 'col' }, el('span', { class: 'sr', text: 'Fly' })),
+    ),
+  );
+  const body = el(
+    'tbody',
+    {},
+    rows.map((f) =>
+      el(
+        'tr',
+        { 'data-index': String(f.index) },
+        cols.map((c) => {
+          const v = c.value(f);
+          const sp = c.spread && c.spread(f);
+          return el('td', { class: c.key === 'index' || c.key.startsWith('p:') ? null : 'num', 'data-key': c.key, 'data-v': typeof v === 'number' ? String(v) : null, text: `${fmtVal(v)}${num(sp) ? ` ± ${fmtVal(sp)}` : ''}` });
+        }),
+        el('td', {}, el('button', { type: 'button', class: 'small secondary', onclick: () => flyStudyRun(f.index), text: 'Fly', 'aria-label': `Fly run ${f.index} again and watch it` })),
+      ),
+    ),
+  );
+  table.replaceChildren(head, body);
+}
+
+function studyTipHtml(run, others) {
+  const ax = studyAxes();
+  const tip = [el('b', { text: `Run ${run.index}` }), ` · ${String(run.outcome).replace(/_/g, ' ')}`];
+  for (const [k, v] of Object.entries(run.parameters || {})) tip.push(el('br'), `${k} = ${fmtVal(v)}`);
+  for (const f of [ax.x, ax.y]) {
+    if (f == null) continue;
+    const v = runValue(run, f);
+    tip.push(el('br'), `${f} = ${num(v) ? fmtVal(v) : 'no value'}`);
+  }
+  if (run.error) tip.push(el('br'), `error: ${run.error}`);
+  if (others && others.length) tip.push(el('br'), el('span', { class: 'tip-hint', text: `also here: run${others.length === 1 ? '' : 's'} ${others.join(', ')}` }));
+  tip.push(el('br'), el('span', { class: 'tip-hint', text: 'Click (or Enter) to fly it again' }));
+  return tip;
+}
+
+/** The other runs drawn on top of mark i (within 3 px): two seeds often coincide. */
+function runsAlsoAt(i) {
+  const m = study.marks[i];
+  return study.marks.filter((o, k) => k !== i && Math.abs(o.x - m.x) <= 3 && Math.abs(o.y - m.y) <= 3).map((o) => study.runs[o.i].index);
+}
+
+function showStudyTip(i) {
+  const tip = $('study-tip');
+  const m = study.marks[i];
+  const run = m && study.runs[m.i];
+  if (!run) {
+    tip.hidden = true;
+    probe.study.tip = null;
+    return;
+  }
+  tip.replaceChildren(...studyTipHtml(run, runsAlsoAt(i)));
+  tip.hidden = false;
+  const c = $('c-study');
+  const left = m.x + 14 + tip.offsetWidth > c.clientWidth ? m.x - 14 - tip.offsetWidth : m.x + 14;
+  tip.style.left = `${Math.max(0, left)}px`;
+  tip.style.top = `${Math.max(0, Math.min(c.clientHeight - tip.offsetHeight, m.y - tip.offsetHeight / 2))}px`;
+  probe.study.tip = { index: run.index, text: tip.textContent };
+}
+
+function nearestMark(ev) {
+  const r = $('c-study').getBoundingClientRect();
+  const x = ev.clientX - r.left;
+  const y = ev.clientY - r.top;
+  let best = -1;
+  let bd = 10 * 10;
+  study.marks.forEach((m, k) => {
+    const d = (m.x - x) ** 2 + (m.y - y) ** 2;
+    if (d <= bd) {
+      bd = d;
+      best = k;
+    }
+  });
+  return best;
+}
+
+function setupStudyPlot() {
+  const c = $('c-study');
+  c.addEventListener('pointermove', (ev) => {
+    const k = nearestMark(ev);
+    if (k === study.hover) return;
+    study.hover = k;
+    c.style.cursor = k >= 0 ? 'pointer' : 'crosshair';
+    if (k >= 0) showStudyTip(k);
+    else if (study.selected >= 0) showStudyTip(study.selected);
+    else $('study-tip').hidden = true;
+  });
+  c.addEventListener('pointerleave', () => {
+    study.hover = -1;
+    if (study.selected >= 0) showStudyTip(study.selected);
+    else $('study-tip').hidden = true;
+  });
+  c.addEventListener('click', (ev) => {
+    const k = nearestMark(ev);
+    if (k >= 0) flyStudyRun(study.runs[study.marks[k].i].index);
+  });
+  c.addEventListener('keydown', (ev) => {
+    const n = study.marks.length;
+    if (!n) return;
+    // left/right walk the runs in the order of the x axis
+    const order = study.marks.map((m, k) => k).sort((a, b) => study.marks[a].x - study.marks[b].x || study.marks[a].y - study.marks[b].y);
+    const at = order.indexOf(study.selected);
+    let next = null;
+    if (ev.key === 'ArrowRight' || ev.key === 'ArrowDown') next = order[at < 0 ? 0 : Math.min(n - 1, at + 1)];
+    else if (ev.key === 'ArrowLeft' || ev.key === 'ArrowUp') next = order[at < 0 ? n - 1 : Math.max(0, at - 1)];
+    else if (ev.key === 'Home') next = order[0];
+    else if (ev.key === 'End') next = order[n - 1];
+    else if ((ev.key === 'Enter' || ev.key === ' ') && study.selected >= 0) {
+      ev.preventDefault();
+      flyStudyRun(study.runs[study.marks[study.selected].i].index);
+      return;
+    } else if (ev.key === 'Escape') {
+      study.selected = -1;
+      $('study-tip').hidden = true;
+      scheduleDraw();
+      return;
+    } else return;
+    ev.preventDefault();
+    study.selected = next;
+    showStudyTip(next);
+    scheduleDraw();
+  });
+}
+
+async function flyStudyRun(index) {
+  const id = study.id;
+  $('study-note').textContent = '';
+  let res;
+  try {
+    res = await api(`/v1/studies/${encodeURIComponent(id)}/runs/${index}/fly`, { method: 'POST', body: {} });
+  } catch (e) {
+    $('study-note').textContent = e.message;
+    return;
+  }
+  if (!res.ok) {
+    const e = apiError(res);
+    $('study-note').textContent = `Could not fly run ${index}: ${e.message}${e.retryAfter ? ` Try again in ${e.retryAfter} s.` : ''}`;
+    return;
+  }
+  probe.study.flown = { index, flightId: res.data.id };
+  switchView('flights');
+  // the run flies at its document's realtime factor (flat out by default): follow it live
+  // from its first frame whether or not it has ended by the time the page asks
+  await openFlight(res.data.id, { live: true });
+  loadHistory();
+}
+
+async function onStudyCancel() {
+  if (!study.id) return;
+  let res;
+  try {
+    res = await api(`/v1/studies/${encodeURIComponent(study.id)}/cancel`, { method: 'POST', body: {} });
+  } catch {
+    return;
+  }
+  if (res.ok) {
+    setStudyMeta(res.data);
+    loadStudies();
+  } else if (res.status !== 409) $('study-note').textContent = apiError(res).message;
+}
+
+async function onStudyDelete() {
+  if (!study.id) return;
+  const label = studyLabel(study.meta || { id: study.id });
+  if (!window.confirm(`Delete the study ${label} and its runs? The flights it kept stay.`)) return;
+  const id = study.id;
+  let res;
+  try {
+    res = await api(`/v1/studies/${encodeURIComponent(id)}`, { method: 'DELETE' });
+  } catch {
+    return;
+  }
+  if (!res.ok && res.status !== 404) {
+    $('study-note').textContent = apiError(res).message;
+    return;
+  }
+  closeStudy();
+  $('study-card').hidden = true;
+  probe.study = null;
+  probe.studyDeleted = id;
+  $('studies-note').textContent = `Deleted the study ${label}.`;
+  loadStudies();
+}
+
+function initStudies() {
+  setupTabs();
+  const sel = $('study-example');
+  for (const ex of STUDY_EXAMPLES) sel.append(el('option', { value: ex.id, text: ex.name }));
+  sel.addEventListener('change', () => {
+    const ex = STUDY_EXAMPLES.find((e) => e.id === sel.value);
+    if (!ex) return;
+    $('study-doc').value = JSON.stringify(ex.doc, null, 1);
+    $('err-study-doc').textContent = '';
+    $('study-doc').removeAttribute('aria-invalid');
+  });
+  $('study-doc').addEventListener('input', () => {
+    if (sel.value) sel.value = '';
+  });
+  $('study-form').addEventListener('submit', onStudySubmit);
+  $('studies-refresh').addEventListener('click', () => loadStudies());
+  $('study-cancel').addEventListener('click', onStudyCancel);
+  $('study-delete').addEventListener('click', onStudyDelete);
+  setupStudyPlot();
+  probe.view = 'flights';
+  const m = /^#study=([\w-]+)$/.exec(location.hash);
+  if (m || location.hash === '#studies') switchView('studies');
+  if (m) openStudy(m[1]);
+}
+
 // ---------------------------------------------------------------- start-up
 function loadExample(id) {
   const ex = EXAMPLES.find((e) => e.id === id);
@@ -2017,6 +2768,7 @@ function init() {
   startHeartbeat();
   detectFeatures();
   loadHistory();
+  initStudies();
   const m = /^#flight=([\w-]+)$/.exec(location.hash);
   if (m) openFlight(m[1]);
   scheduleDraw();

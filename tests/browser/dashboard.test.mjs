@@ -950,6 +950,205 @@ test('s(t), the battery and the wind are plotted beside the panels only when the
   assert.equal(await page.locator('.panels canvas').count(), 7, 'the six panels and the strip are as before');
 });
 
+// ---------------------------------------------------------------- studies (issue 21)
+const SMALL_STUDY = {
+  base: { waypoints: [[0, 0, 1], [1, 0, 1], [1, 1, 1]], sim: { settle_time_s: 0.3, noise: { position_std_m: 0.005, velocity_std_mps: 0.02 } } },
+  parameters: [{ path: 'planner.k_t', values: [0.4, 0.8, 1.5] }, { path: 'sim.noise.seed', seeds: 2 }],
+  design: 'grid',
+  seed: 1,
+  objectives: ['flight_time_s', 'position_rms_error_m'],
+  keep_telemetry: 'none',
+};
+let studyId;
+let studyRuns;
+
+const hexRgb = (h) => [1, 3, 5].map((i) => parseInt(h.slice(i, i + 2), 16));
+
+/** A run's mark with no other within 12 px (two seeds of one k_t can coincide), if any. */
+function loneMark(at, pick = () => true) {
+  const inside = at.filter((a) => !a.gutter);
+  const alone = (a) => inside.every((b) => b === a || Math.hypot(a.x - b.x, a.y - b.y) > 12);
+  return inside.find((a) => pick(a) && alone(a)) || inside.find(alone) || inside[0];
+}
+
+/** The run the page picked at a mark: that one, or one drawn on top of it (within 10 px). */
+function runAt(at, m, index) {
+  const got = at.find((a) => a.index === index);
+  assert.ok(got && Math.hypot(got.x - m.x, got.y - m.y) <= 10, `run ${index} is drawn where the pointer was (${JSON.stringify(got)} vs ${JSON.stringify(m)})`);
+  return studyRuns.find((r) => r.index === index);
+}
+
+test('a study submitted in the Studies view runs to completion, its progress shown', { timeout: 120000 }, async () => {
+  await page.click('#tab-studies');
+  assert.equal(await page.getAttribute('#tab-studies', 'aria-selected'), 'true');
+  assert.equal(await page.locator('#view-flights').isVisible(), false, 'the flight view is hidden');
+  await page.waitForFunction(() => !document.querySelector('#studies-body').textContent.includes('Loading'));
+  for (const id of ['study-doc', 'study-name', 'study-example']) assert.equal(await page.locator(`label[for="${id}"]`).count(), 1, `#${id} has a label`);
+  // bad JSON is caught before sending
+  await page.fill('#study-doc', '{"base": ');
+  await page.click('#study-submit');
+  await page.waitForFunction(() => /not valid JSON/.test(document.querySelector('#err-study-doc').textContent));
+  assert.equal(await page.getAttribute('#study-doc', 'aria-invalid'), 'true');
+
+  await page.fill('#study-doc', JSON.stringify(SMALL_STUDY, null, 1));
+  await page.fill('#study-name', 'browser k_t check');
+  await page.click('#study-submit');
+  await waitProbe(() => window.__quadflight.studySubmitted && window.__quadflight.study && window.__quadflight.study.id === window.__quadflight.studySubmitted, null, 15000);
+  studyId = (await probe()).studySubmitted;
+  assert.equal(await page.getAttribute('#study-doc', 'aria-invalid'), null, 'the error is cleared');
+  await waitProbe(() => window.__quadflight.study.done && window.__quadflight.study.status === 'completed' && window.__quadflight.study.runs === 6, null, 90000);
+  const p = (await probe()).study;
+  assert.equal(p.runsTotal, 6);
+  assert.match(await page.textContent('#study-progress-text'), /^6 of 6 runs/);
+  assert.equal(await page.getAttribute('#study-bar', 'aria-valuenow'), '6');
+  assert.match(await page.textContent('#study-status'), /completed/);
+  assert.equal(await page.locator('#study-cancel').isVisible(), false, 'no Cancel once finished');
+  const row = page.locator(`#studies-body tr[data-id="${studyId}"]`);
+  await page.waitForFunction((id) => document.querySelector(`#studies-body tr[data-id="${id}"]`)?.dataset.status === 'completed', studyId, { timeout: 10000 });
+  assert.match(await row.textContent(), /browser k_t check/);
+  assert.match(await row.textContent(), /6 \/ 6/);
+  studyRuns = (await (await fetch(`${BASE}/v1/studies/${studyId}/runs?limit=500`)).json()).items;
+  assert.equal(studyRuns.length, 6);
+});
+
+test('the study scatter has one mark per run, the front ringed and joined, outcomes coloured', { timeout: 30000 }, async () => {
+  await page.evaluate(() => document.querySelector('#c-study').scrollIntoView({ block: 'center' }));
+  await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+  const s = (await probe()).study;
+  assert.equal(s.marks, 6, 'one mark per run');
+  assert.deepEqual(s.at.map((m) => m.index).sort(), studyRuns.map((r) => r.index).sort());
+  const front = (await (await fetch(`${BASE}/v1/studies/${studyId}/front`)).json()).items;
+  assert.ok(front.length >= 1, 'a front');
+  assert.equal(s.frontPoints, front.length);
+  // each front point stands for its k_t over both seeds: those runs are ringed
+  const frontKt = new Set(front.map((f) => f.parameters['planner.k_t']));
+  const ringed = studyRuns.filter((r) => r.outcome === 'completed' && frontKt.has(r.parameters['planner.k_t'])).map((r) => r.index).sort();
+  assert.deepEqual(s.at.filter((m) => m.front).map((m) => m.index).sort(), ringed, 'the front runs are marked');
+  assert.equal(s.frontMarks, ringed.length);
+  assert.ok(s.frontMarks < 6 || front.length === 3, 'the front marks are told apart from the others (or every point is on it)');
+  assert.ok((await countColor(page, 'c-study', hexRgb('#1f5fbf'), 30)) > 40, 'the front drawn in its colour');
+  // the outcomes: every one in the legend with its count, and drawn in its colour
+  const want = {};
+  for (const r of studyRuns) want[r.outcome] = (want[r.outcome] || 0) + 1;
+  assert.deepEqual(s.outcomes, want);
+  for (const [o, n] of Object.entries(want)) {
+    const li = page.locator(`#study-legend li[data-outcome="${o}"]`);
+    assert.match(await li.textContent(), new RegExp(`\\(${n}\\)`), `${o} counted in the legend`);
+    assert.ok((await countColor(page, 'c-study', hexRgb(s.colors[o]), 30)) > 10, `${o} runs drawn in ${s.colors[o]}`);
+  }
+  if (want.completed) assert.equal(s.colors.completed, '#1d7a3a');
+  // runs without a value are on the edges, not hidden
+  const missing = studyRuns.filter((r) => !(r.report && typeof r.report.flight_time_s === 'number' && typeof r.report.position_rms_error_m === 'number')).length;
+  assert.equal(s.gutter, missing);
+  await page.screenshot({ path: join(ART, 'dashboard-study.png') });
+});
+
+test('hovering a run shows its parameters and objectives', { timeout: 30000 }, async () => {
+  const s = (await probe()).study;
+  const m = loneMark(s.at);
+  await page.hover('#c-study', { position: { x: m.x, y: m.y } });
+  await page.locator('#study-tip').waitFor({ state: 'visible', timeout: 5000 });
+  const run = runAt(s.at, m, (await probe()).study.tip.index);
+  const text = await page.textContent('#study-tip');
+  assert.match(text, new RegExp(`Run ${run.index}`));
+  assert.match(text, new RegExp(`planner\\.k_t = ${run.parameters['planner.k_t']}`), text);
+  assert.match(text, /sim\.noise\.seed = \d+/);
+  assert.match(text, /flight_time_s = [\d.]+/);
+  assert.match(text, /position_rms_error_m = [\d.e-]+/);
+  // two seeds of one k_t can be drawn on the same spot: the tooltip names the other run
+  const twin = s.at.find((a) => !a.gutter && s.at.some((b) => b !== a && Math.abs(a.x - b.x) <= 3 && Math.abs(a.y - b.y) <= 3));
+  if (twin) {
+    await page.hover('#c-study', { position: { x: twin.x, y: twin.y } });
+    await page.waitForFunction(() => /also here: run/.test(document.querySelector('#study-tip').textContent), null, { timeout: 5000 });
+  }
+  await page.mouse.move(2, 2);
+  await page.locator('#study-tip').waitFor({ state: 'hidden', timeout: 5000 });
+});
+
+test('the front table sorts by a column when its heading is clicked', { timeout: 30000 }, async () => {
+  const rows = await page.locator('#front-table tbody tr').count();
+  assert.ok(rows >= 2, `the front has points to sort (${rows})`);
+  const col = async (key) => page.$$eval(`#front-table tbody td[data-key="${key}"]`, (tds) => tds.map((td) => Number(td.dataset.v)));
+  const sorted = (a, dir) => a.every((v, i) => i === 0 || (dir > 0 ? a[i - 1] <= v : a[i - 1] >= v));
+  for (const key of ['o:flight_time_s', 'o:position_rms_error_m', 'p:planner.k_t']) {
+    await page.click(`#front-table th[data-key="${key}"] button`);
+    const up = await col(key);
+    assert.ok(sorted(up, 1), `${key} ascending: ${up}`);
+    assert.equal(await page.getAttribute(`#front-table th[data-key="${key}"]`, 'aria-sort'), 'ascending');
+    // by keyboard too: the heading keeps the focus
+    await page.keyboard.press('Enter');
+    const down = await col(key);
+    assert.ok(sorted(down, -1), `${key} descending: ${down}`);
+    assert.deepEqual(down, up.slice().reverse());
+    assert.equal(await page.getAttribute(`#front-table th[data-key="${key}"]`, 'aria-sort'), 'descending');
+  }
+  // sorting by flight time and by k_t give opposite orders of the runs (faster k_t, shorter flight)
+  await page.click('#front-table th[data-key="o:flight_time_s"] button');
+  const byTime = await page.$$eval('#front-table tbody tr', (trs) => trs.map((tr) => tr.dataset.index));
+  await page.click('#front-table th[data-key="p:planner.k_t"] button');
+  const byKt = await page.$$eval('#front-table tbody tr', (trs) => trs.map((tr) => tr.dataset.index));
+  assert.deepEqual(byKt, byTime.slice().reverse(), 'the table was reordered');
+});
+
+test('clicking a run flies it again and the flight view follows it live', { timeout: 90000 }, async () => {
+  const s = (await probe()).study;
+  const m = loneMark(s.at, (a) => a.front);
+  await page.evaluate(() => document.querySelector('#c-study').scrollIntoView({ block: 'center' }));
+  await page.click('#c-study', { position: { x: m.x, y: m.y } });
+  await waitProbe(() => window.__quadflight.study && window.__quadflight.study.flown && window.__quadflight.view === 'flights', null, 15000);
+  const flown = (await probe()).study.flown;
+  const run = runAt(s.at, m, flown.index);
+  assert.equal(await page.locator('#view-flights').isVisible(), true, 'the flight view is shown');
+  assert.equal(await page.getAttribute('#tab-flights', 'aria-selected'), 'true');
+  await waitProbe((id) => window.__quadflight.flightId === id && window.__quadflight.framesDrawn > 0, flown.flightId, 30000);
+  const p = await probe();
+  assert.equal(p.mode, 'live', 'followed live');
+  const f = await (await fetch(`${BASE}/v1/flights/${flown.flightId}`)).json();
+  assert.equal(f.request.planner.k_t, run.parameters['planner.k_t'], "the run's own k_t");
+  await waitProbe((id) => window.__quadflight.flightId === id && window.__quadflight.done, flown.flightId, 60000);
+  assert.match(await page.textContent('#flight-status'), new RegExp(short(flown.flightId)));
+  // the same document, so the same flight (objectives within integration noise)
+  const again = (await (await fetch(`${BASE}/v1/flights/${flown.flightId}`)).json()).report;
+  assert.ok(Math.abs(again.flight_time_s - run.report.flight_time_s) < 1e-6, `flight time ${again.flight_time_s} vs ${run.report.flight_time_s}`);
+});
+
+test('a running study shows throughput and ETA, and can be cancelled and deleted', { timeout: 120000 }, async () => {
+  await page.click('#tab-studies');
+  await page.selectOption('#study-example', 'k_t_sweep');
+  const doc = JSON.parse(await page.inputValue('#study-doc'));
+  assert.equal(doc.parameters[0].path, 'planner.k_t', 'the example is examples/studies/k_t_sweep.json');
+  doc.parameters[1].seeds = 100; // 800 runs: long enough to be caught running
+  await page.fill('#study-doc', JSON.stringify(doc));
+  await page.fill('#study-name', '');
+  await page.click('#study-submit');
+  await waitProbe(() => window.__quadflight.study && window.__quadflight.study.id === window.__quadflight.studySubmitted && window.__quadflight.study.status === 'running' && window.__quadflight.study.runsDone > 0 && window.__quadflight.study.progressMessages > 0, null, 60000);
+  const id = (await probe()).study.id;
+  const text = await page.textContent('#study-progress-text');
+  assert.match(text, /^\d+ of 800 runs/);
+  assert.match(text, /runs\/s/);
+  assert.match(text, /ETA/);
+  const now = Number(await page.getAttribute('#study-bar', 'aria-valuenow'));
+  assert.ok(now > 0 && now < 800, `partial progress ${now}`);
+  await page.screenshot({ path: join(ART, 'dashboard-study-running.png') });
+  await page.click('#study-cancel');
+  // cancelled, and the page has read the study's last state (nothing left to ask of it)
+  await waitProbe(() => window.__quadflight.study.status === 'cancelled' && window.__quadflight.study.settled, null, 15000);
+  assert.match(await page.textContent('#study-status'), /cancelled/);
+  assert.equal(await page.locator('#study-cancel').isVisible(), false);
+  let asked = '';
+  page.once('dialog', (d) => {
+    asked = d.message();
+    d.accept();
+  });
+  await page.click('#study-delete');
+  await waitProbe((id) => window.__quadflight.studyDeleted === id, id, 15000);
+  assert.match(asked, /Delete the study/);
+  await page.waitForFunction((id) => !document.querySelector(`#studies-body tr[data-id="${id}"]`), id, { timeout: 10000 });
+  assert.equal(await page.locator('#study-card').isVisible(), false);
+  assert.equal((await fetch(`${BASE}/v1/studies/${id}`)).status, 404, 'gone from the server');
+  await page.click('#tab-flights');
+});
+
 function freePort() {
   return new Promise((resolve, reject) => {
     const srv = createServer();
