@@ -2057,7 +2057,7 @@ function setStudyMeta(meta) {
   const doc = study.meta.document || {};
   study.objectives = Array.isArray(doc.objectives) && doc.objectives.length ? doc.objectives.map(String) : study.objectives;
   $('study-card').dataset.status = meta.status;
-  $('study-h').replaceChildren('Study ', meta.name ? el('span', { class: 'fname', text: meta.name }) : null, ' ', idCode(meta.id, null));
+  $('study-h').replaceChildren(...['Study ', meta.name ? el('span', { class: 'fname', text: meta.name }) : null, meta.name ? ' ' : null, idCode(meta.id, null)].filter((c) => c != null));
   $('study-cancel').hidden = !ACTIVE_STUDY.has(meta.status);
   study.dirty = true;
   renderStudyProgress();
@@ -2103,7 +2103,8 @@ function onStudyProgress(p) {
   // the runs themselves: refetched at most every 1.5 s (5 s for a big study) while it runs
   const gap = (meta.runs_total || 0) > 2000 ? 5000 : 1500;
   if (!study.runsTimer && meta.runs_done !== study.runs.length) {
-    const wait = Math.max(0, study.lastRunsFetch + gap - Date.now());
+    // the first runs at once, so the plot does not wait on an empty page
+    const wait = study.runs.length ? Math.max(0, study.lastRunsFetch + gap - Date.now()) : 0;
     study.runsTimer = setTimeout(async () => {
       study.runsTimer = null;
       if (!study.done) await fetchRuns();
@@ -2318,7 +2319,7 @@ function frontColumns() {
 function renderFrontTable() {
   const table = $('front-table');
   if (!study.front.length) {
-    table.replaceChildren(el('tbody', {}, el('tr', {}, el('td', { class: 'muted', text: study.runs.length ? 'No completed run yet: no front.' : 'No runs yet.' }))));
+    table.replaceChildren(el('tbody', {}, el('tr', {}, el('td', { class: 'muted', text: !study.runs.length ? 'No runs yet.' : study.runs.some((r) => r.outcome === 'completed') ? 'No front yet: a parameter point joins it once all its seeds are flown.' : 'No completed run yet: no front.' }))));
     return;
   }
   const cols = frontColumns();

@@ -1235,10 +1235,12 @@ export function drawScatter(canvas, spec) {
   ctx.fillStyle = COLORS.muted;
   ctx.textAlign = 'center';
   ctx.textBaseline = 'top';
-  for (const v of tx) ctx.fillText(fmtTick(v, stepx), mapX(v), pad.t + ph + 4);
+  // objectives can span a small fraction of a millimetre: as many digits as the step needs
+  const tick = (v, step) => v.toFixed(step >= 1 ? 0 : Math.min(8, Math.ceil(-Math.log10(step) - 1e-9)));
+  for (const v of tx) ctx.fillText(tick(v, stepx), mapX(v), pad.t + ph + 4);
   ctx.textAlign = 'right';
   ctx.textBaseline = 'middle';
-  for (const v of ty) ctx.fillText(fmtTick(v, stepy), pad.l - 5, mapY(v));
+  for (const v of ty) ctx.fillText(tick(v, stepy), pad.l - 5, mapY(v));
   ctx.fillStyle = COLORS.text;
   ctx.textAlign = 'center';
   ctx.textBaseline = 'bottom';

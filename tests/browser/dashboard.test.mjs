@@ -1129,6 +1129,8 @@ test('a running study shows throughput and ETA, and can be cancelled and deleted
   assert.match(text, /ETA/);
   const now = Number(await page.getAttribute('#study-bar', 'aria-valuenow'));
   assert.ok(now > 0 && now < 800, `partial progress ${now}`);
+  assert.equal((await page.textContent('#study-h')).trim(), `Study ${short(id)}`, 'an unnamed study is headed by its id');
+  await waitProbe(() => window.__quadflight.study.runs > 0 && window.__quadflight.study.marks === window.__quadflight.study.runs, null, 15000);
   await page.screenshot({ path: join(ART, 'dashboard-study-running.png') });
   await page.click('#study-cancel');
   // cancelled, and the page has read the study's last state (nothing left to ask of it)
