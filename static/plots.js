@@ -1203,7 +1203,7 @@ function paddedRange(vals) {
  */
 export function drawScatter(canvas, spec) {
   const { ctx, w, h } = prepare(canvas);
-  const pad = { l: 62, r: 34, t: 26, b: 36 };
+  const pad = { l: 76, r: 34, t: 26, b: 36 };
   const pw = w - pad.l - pad.r;
   const ph = h - pad.t - pad.b;
   const pts = spec.points || [];
