@@ -339,6 +339,7 @@ pub async fn list_studies(
     params(("id" = String, Path, description = "Study id"), TokenQuery),
     responses(
         (status = 200, description = "The study", body = StudyResource),
+        (status = 400, description = "Bad query", body = ErrorBody),
         (status = 404, description = "Unknown id", body = ErrorBody),
         (status = 503, description = "Store unavailable", body = ErrorBody),
     )
@@ -360,6 +361,7 @@ pub async fn get_study(
     params(("id" = String, Path, description = "Study id"), TokenQuery),
     responses(
         (status = 204, description = "Deleted"),
+        (status = 400, description = "Bad query", body = ErrorBody),
         (status = 404, description = "Unknown id", body = ErrorBody),
         (status = 503, description = "Store unavailable", body = ErrorBody),
     )
@@ -381,6 +383,7 @@ pub async fn delete_study(
     params(("id" = String, Path, description = "Study id"), TokenQuery),
     responses(
         (status = 200, description = "The study, cancelled", body = StudyResource),
+        (status = 400, description = "Bad query", body = ErrorBody),
         (status = 404, description = "Unknown id", body = ErrorBody),
         (status = 409, description = "Already finished", body = ErrorBody),
         (status = 503, description = "Store unavailable", body = ErrorBody),
@@ -469,6 +472,7 @@ pub async fn study_runs(
     params(("id" = String, Path, description = "Study id"), TokenQuery),
     responses(
         (status = 200, description = "The front so far", body = FrontResource),
+        (status = 400, description = "Bad query", body = ErrorBody),
         (status = 404, description = "Unknown id", body = ErrorBody),
         (status = 503, description = "Store unavailable", body = ErrorBody),
     )
@@ -518,6 +522,7 @@ pub async fn study_front(
     responses(
         (status = 202, description = "The flight, queued", body = FlightResource,
             headers(("Location" = String, description = "URL of the flight"))),
+        (status = 400, description = "Bad query or run index", body = ErrorBody),
         (status = 404, description = "Unknown study or run", body = ErrorBody),
         (status = 503, description = "Queue full or store unavailable", body = ErrorBody),
     )

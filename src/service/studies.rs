@@ -284,9 +284,11 @@ impl Service {
         })?;
         if base.plan_id.is_some() || base.world_id.is_some() {
             let resolved = self.resolve_document(&base).await.map_err(|e| match e {
-                ServiceError::Invalid(s) => {
-                    SpecError::new(format!("base.{}", s.field), s.message).into()
+                ServiceError::Invalid(s) => SpecError {
+                    field: format!("base.{}", s.field),
+                    ..s
                 }
+                .into(),
                 other => other,
             })?;
             doc.base = serde_json::to_value(&resolved)

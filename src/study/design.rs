@@ -2,7 +2,7 @@
 
 use super::front::Objective;
 use super::path::set_path;
-use super::{DesignDoc, DistributionDoc, ParameterDoc, StudyDocument};
+use super::{DesignDoc, DistributionDoc, DistributionKind, ParameterDoc, StudyDocument};
 use crate::flight::{Caps, FlightDocument, SpecError};
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
@@ -37,7 +37,30 @@ pub enum Factor {
     /// One of these values (`values`, or `range` with `steps`).
     Values(Vec<Value>),
     /// Drawn from a distribution.
-    Draw(DistributionDoc),
+    Draw(Distribution),
+}
+
+/// A distribution a factor is drawn from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Distribution {
+    /// Uniform on `[low, high]`.
+    Uniform {
+        /// Lowest value.
+        low: f64,
+        /// Highest value.
+        high: f64,
+    },
+    /// Normal with `mean` and `std`, cut to `[low, high]`.
+    Normal {
+        /// Mean.
+        mean: f64,
+        /// Standard deviation.
+        std: f64,
+        /// Lowest value kept.
+        low: f64,
+        /// Highest value kept.
+        high: f64,
+    },
 }
 
 /// A design over the factors.
@@ -125,10 +148,10 @@ fn normal_cdf(x: f64) -> f64 {
 }
 
 /// The value of a distribution at quantile `q ∈ [0, 1)`.
-fn quantile(d: &DistributionDoc, q: f64) -> f64 {
+fn quantile(d: &Distribution, q: f64) -> f64 {
     match *d {
-        DistributionDoc::Uniform { low, high } => low + (high - low) * q,
-        DistributionDoc::Normal {
+        Distribution::Uniform { low, high } => low + (high - low) * q,
+        Distribution::Normal {
             mean,
             std,
             low,
@@ -202,10 +225,6 @@ fn factor_of(i: usize, p: &ParameterDoc, design: DesignDoc) -> Result<Option<Fac
             steps,
         )?)));
     }
-    let d = p.distribution.clone().unwrap_or(DistributionDoc::Uniform {
-        low: 0.0,
-        high: 1.0,
-    });
     if design == DesignDoc::Grid {
         return Err(StudyError::new(
             field("distribution"),
@@ -213,11 +232,40 @@ fn factor_of(i: usize, p: &ParameterDoc, design: DesignDoc) -> Result<Option<Fac
              or latin_hypercube design",
         ));
     }
-    let ok = match d {
-        DistributionDoc::Uniform { low, high } => {
-            low.is_finite() && high.is_finite() && low <= high
+    let doc = p.distribution.clone().unwrap_or(DistributionDoc {
+        kind: DistributionKind::Uniform,
+        low: 0.0,
+        high: 1.0,
+        mean: None,
+        std: None,
+    });
+    let d = match (doc.kind, doc.mean, doc.std) {
+        (DistributionKind::Uniform, None, None) => Distribution::Uniform {
+            low: doc.low,
+            high: doc.high,
+        },
+        (DistributionKind::Normal, Some(mean), Some(std)) => Distribution::Normal {
+            mean,
+            std,
+            low: doc.low,
+            high: doc.high,
+        },
+        (DistributionKind::Uniform, _, _) => {
+            return Err(StudyError::new(
+                field("distribution"),
+                "a uniform distribution takes low and high only (mean and std are a normal's)",
+            ));
         }
-        DistributionDoc::Normal {
+        (DistributionKind::Normal, _, _) => {
+            return Err(StudyError::new(
+                field("distribution"),
+                "a normal distribution needs mean and std (and low and high to cut it)",
+            ));
+        }
+    };
+    let ok = match d {
+        Distribution::Uniform { low, high } => low.is_finite() && high.is_finite() && low <= high,
+        Distribution::Normal {
             mean,
             std,
             low,
@@ -569,8 +617,43 @@ mod tests {
     }
 
     #[test]
+    fn a_distribution_takes_the_fields_of_its_kind() {
+        let study = |d: serde_json::Value| {
+            let doc: StudyDocument = serde_json::from_value(serde_json::json!({
+                "base": {"waypoints": [[0, 0, 0], [1, 0, 0]]},
+                "parameters": [{"path": "planner.k_t", "distribution": d}],
+                "design": "random", "samples": 4,
+                "objectives": ["flight_time_s"]
+            }))?;
+            Ok::<_, serde_json::Error>(Study::new(&doc, &Caps::default(), 100))
+        };
+        let ok = study(
+            serde_json::json!({"kind": "normal", "mean": 0.8, "std": 0.1, "low": 0.5, "high": 1.0}),
+        )
+        .expect("parses")
+        .expect("valid");
+        for i in 0..4 {
+            let (v, _) = ok.run(i, &Caps::default()).expect("run");
+            let k = v[0].1.as_f64().expect("k_t");
+            assert!((0.5..=1.0).contains(&k), "{k}");
+        }
+        for bad in [
+            serde_json::json!({"kind": "normal", "mean": 0.8, "low": 0.5, "high": 1.0}),
+            serde_json::json!({"kind": "uniform", "mean": 0.8, "low": 0.5, "high": 1.0}),
+            serde_json::json!({"kind": "uniform", "low": 2.0, "high": 1.0}),
+        ] {
+            let e = study(bad.clone()).expect("parses").expect_err("refused");
+            assert_eq!(e.field, "parameters[0].distribution", "{bad}");
+        }
+        assert!(
+            study(serde_json::json!({"kind": "uniform", "low": 0.5, "high": 1.0, "peak": 1}))
+                .is_err()
+        );
+    }
+
+    #[test]
     fn the_truncated_normal_quantile_is_monotone_and_in_bounds() {
-        let d = DistributionDoc::Normal {
+        let d = Distribution::Normal {
             mean: 0.0,
             std: 1.0,
             low: -2.0,

@@ -16,7 +16,7 @@ mod front;
 mod path;
 mod table;
 
-pub use design::{Design, Factor, Study, StudyError};
+pub use design::{Design, Distribution, Factor, Study, StudyError};
 pub use front::{
     Aggregate, AggregateBuilder, Front, FrontBuilder, FrontPoint, Objective, ObjectiveStats,
     REPORT_METRICS, RunRow, SKETCH_RELATIVE_ACCURACY, Sketch,
@@ -55,28 +55,34 @@ pub enum DesignDoc {
     LatinHypercube,
 }
 
-/// A distribution to draw a parameter from (`random` and `latin_hypercube` designs).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
-pub enum DistributionDoc {
+/// The kind of a [`DistributionDoc`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum DistributionKind {
     /// Uniform on `[low, high]`.
-    Uniform {
-        /// Lowest value.
-        low: f64,
-        /// Highest value.
-        high: f64,
-    },
+    Uniform,
     /// Normal with `mean` and `std`, cut to `[low, high]`.
-    Normal {
-        /// Mean.
-        mean: f64,
-        /// Standard deviation.
-        std: f64,
-        /// Lowest value kept.
-        low: f64,
-        /// Highest value kept.
-        high: f64,
-    },
+    Normal,
+}
+
+/// A distribution to draw a parameter from (`random` and `latin_hypercube` designs):
+/// `{"kind": "uniform", "low", "high"}` or `{"kind": "normal", "mean", "std", "low",
+/// "high"}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DistributionDoc {
+    /// `uniform` or `normal`.
+    pub kind: DistributionKind,
+    /// Lowest value (kept, for a normal).
+    pub low: f64,
+    /// Highest value (kept, for a normal).
+    pub high: f64,
+    /// Mean of a normal (required for one, not given for a uniform).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean: Option<f64>,
+    /// Standard deviation of a normal (required for one, not given for a uniform).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub std: Option<f64>,
 }
 
 /// One parameter: a path into the flight document and the values it takes. Give
@@ -98,6 +104,7 @@ pub struct ParameterDoc {
     /// Points of `range`, both ends included (at least 2).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 2)]
+    #[serde(deserialize_with = "whole::option_u32")]
     pub steps: Option<u32>,
     /// A distribution (random and Latin hypercube designs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -106,6 +113,7 @@ pub struct ParameterDoc {
     /// or wind seed): a Monte Carlo study.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 1)]
+    #[serde(deserialize_with = "whole::option_u32")]
     pub seeds: Option<u32>,
 }
 
@@ -138,9 +146,10 @@ pub struct StudyDocument {
     /// Points of a `random` or `latin_hypercube` design.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 1)]
+    #[serde(deserialize_with = "whole::option_u64")]
     pub samples: Option<u64>,
     /// Seed of the design's draws and of `seeds` (default 0).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "whole::u64_or_zero")]
     pub seed: u64,
     /// Report fields to minimise (`-name` to maximise); at least one.
     #[schema(min_items = 1, value_type = Vec<ObjectiveName>)]
@@ -155,6 +164,24 @@ mod tests {
     use super::*;
 
     #[test]
+    fn counts_may_be_written_as_whole_floats_but_not_fractions() {
+        let doc = |extra: &str| {
+            serde_json::from_str::<StudyDocument>(&format!(
+                r#"{{"base": {{}}, "parameters": [{{"path": "a", {extra}}}], "objectives": ["frames"], "seed": 3.0}}"#
+            ))
+        };
+        let d = doc(r#""range": [0, 1], "steps": 4.0"#).expect("whole float");
+        assert_eq!((d.parameters[0].steps, d.seed), (Some(4), 3));
+        assert_eq!(
+            doc(r#""seeds": 7"#).expect("integer").parameters[0].seeds,
+            Some(7)
+        );
+        assert!(doc(r#""seeds": 7.5"#).is_err());
+        assert!(doc(r#""seeds": -1"#).is_err());
+        assert!(doc(r#""seeds": 4294967296"#).is_err());
+    }
+
+    #[test]
     fn the_objective_pattern_names_exactly_the_report_metrics() {
         let inner = OBJECTIVE_PATTERN
             .strip_prefix("^-?(")
@@ -162,5 +189,40 @@ mod tests {
             .expect("pattern shape");
         let named: Vec<&str> = inner.split('|').collect();
         assert_eq!(named, REPORT_METRICS);
+    }
+}
+
+/// Whole numbers as JSON Schema counts them: `7` and `7.0` are both the integer 7, so a
+/// count written by a tool that prints every number as a float is taken.
+mod whole {
+    use serde::{Deserialize, Deserializer, de::Error};
+
+    fn of<'de, D: Deserializer<'de>>(d: D, max: u64) -> Result<Option<u64>, D::Error> {
+        let Some(n) = Option::<serde_json::Number>::deserialize(d)? else {
+            return Ok(None);
+        };
+        let v = match (n.as_u64(), n.as_f64()) {
+            (Some(v), _) => Some(v),
+            (None, Some(f)) if f >= 0.0 && f.fract() == 0.0 && f <= max as f64 => Some(f as u64),
+            _ => None,
+        };
+        match v {
+            Some(v) if v <= max => Ok(Some(v)),
+            _ => Err(D::Error::custom(format!(
+                "invalid value: {n}, expected a whole number from 0 to {max}"
+            ))),
+        }
+    }
+
+    pub fn option_u32<'de, D: Deserializer<'de>>(d: D) -> Result<Option<u32>, D::Error> {
+        Ok(of(d, u64::from(u32::MAX))?.map(|v| v as u32))
+    }
+
+    pub fn option_u64<'de, D: Deserializer<'de>>(d: D) -> Result<Option<u64>, D::Error> {
+        of(d, u64::MAX)
+    }
+
+    pub fn u64_or_zero<'de, D: Deserializer<'de>>(d: D) -> Result<u64, D::Error> {
+        Ok(of(d, u64::MAX)?.unwrap_or(0))
     }
 }
