@@ -38,8 +38,8 @@ fn body_hash(request: &serde_json::Value) -> ServiceResult<String> {
     Ok(sha256_hex(&bytes))
 }
 
-/// SHA-256 of `bytes`, hex.
-fn sha256_hex(bytes: &[u8]) -> String {
+/// SHA-256 of `bytes`, hex (idempotency keys and bodies are stored by it).
+pub(super) fn sha256_hex(bytes: &[u8]) -> String {
     use sha2::Digest;
     sha2::Sha256::digest(bytes)
         .iter()

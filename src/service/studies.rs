@@ -11,6 +11,7 @@
 //! worker count and the restarts.
 
 use super::error::{ServiceError, ServiceResult};
+use super::flights::sha256_hex;
 use super::{Service, new_id, plan_document};
 use crate::flight::{Caps, Discard, FlightDocument, SpecError, fly};
 use crate::jobs::{Background, Task, TaskSource};
@@ -232,15 +233,6 @@ fn refused(e: StudyError) -> ServiceError {
 
 fn now() -> OffsetDateTime {
     OffsetDateTime::now_utc()
-}
-
-/// SHA-256 of `bytes`, hex.
-fn sha256_hex(bytes: &[u8]) -> String {
-    use sha2::Digest;
-    sha2::Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
 }
 
 impl Service {

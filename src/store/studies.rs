@@ -305,6 +305,22 @@ pub(super) mod decode {
         })
     }
 
+    /// A record (header, document and results) from a row selected with its document.
+    pub fn record<R>(row: &R) -> Result<super::StudyRecord, StoreError>
+    where
+        R: Row,
+        for<'r> String: Decode<'r, R::Database> + Type<R::Database>,
+        for<'r> Option<String>: Decode<'r, R::Database> + Type<R::Database>,
+        for<'r> i64: Decode<'r, R::Database> + Type<R::Database>,
+        for<'n> &'n str: ColumnIndex<R>,
+    {
+        Ok(super::StudyRecord {
+            header: header(row)?,
+            document: col(row, "document")?,
+            results: col(row, "results")?,
+        })
+    }
+
     /// A run from a row of `study_runs`.
     pub fn run<R>(row: &R) -> Result<StudyRunRecord, StoreError>
     where
@@ -323,3 +339,106 @@ pub(super) mod decode {
         })
     }
 }
+
+/// The reads of the study tables. Both database backends run the same statements on
+/// pools of their own types: written once here, expanded in each backend's `studies`
+/// module (whose `super::rows::map_err` maps that backend's errors).
+macro_rules! study_reads {
+    ($store:ty) => {
+        impl $store {
+            pub(super) async fn get_study_impl(
+                &self,
+                id: &str,
+            ) -> Result<Option<$crate::store::StudyRecord>, $crate::store::StoreError> {
+                let row = sqlx::query($crate::store::studies::sql::GET)
+                    .bind(id)
+                    .fetch_optional(&self.pool)
+                    .await
+                    .map_err(super::rows::map_err)?;
+                row.as_ref()
+                    .map($crate::store::studies::decode::record)
+                    .transpose()
+            }
+
+            pub(super) async fn list_studies_impl(
+                &self,
+                limit: u32,
+                cursor: Option<&str>,
+            ) -> Result<$crate::store::StudyPage, $crate::store::StoreError> {
+                let before = match cursor {
+                    Some(c) => $crate::store::decode_cursor(c)?,
+                    None => i64::MAX,
+                };
+                let rows = sqlx::query($crate::store::studies::sql::LIST)
+                    .bind(before)
+                    .bind($crate::store::fetch_for_page(limit))
+                    .fetch_all(&self.pool)
+                    .await
+                    .map_err(super::rows::map_err)?;
+                let rows = rows
+                    .iter()
+                    .map(|r| {
+                        let seq: i64 = sqlx::Row::try_get(r, "seq")
+                            .map_err(|e| $crate::store::StoreError::corrupt("column seq", e))?;
+                        Ok((seq, $crate::store::studies::decode::header(r)?))
+                    })
+                    .collect::<Result<Vec<_>, $crate::store::StoreError>>()?;
+                let (rows, next_cursor) = $crate::store::into_page(rows, limit, |(seq, _)| *seq);
+                Ok($crate::store::StudyPage {
+                    items: rows.into_iter().map(|(_, h)| h).collect(),
+                    next_cursor,
+                })
+            }
+
+            pub(super) async fn list_study_runs_impl(
+                &self,
+                id: &str,
+                limit: u32,
+                cursor: Option<&str>,
+            ) -> Result<$crate::store::StudyRunPage, $crate::store::StoreError> {
+                let from = $crate::store::studies::after_run_cursor(cursor)?;
+                let rows = sqlx::query($crate::store::studies::sql::LIST_RUNS)
+                    .bind(id)
+                    .bind(from)
+                    .bind($crate::store::fetch_for_page(limit))
+                    .fetch_all(&self.pool)
+                    .await
+                    .map_err(super::rows::map_err)?;
+                let items = rows
+                    .iter()
+                    .map($crate::store::studies::decode::run)
+                    .collect::<Result<Vec<_>, _>>()?;
+                Ok($crate::store::studies::into_run_page(items, limit))
+            }
+
+            pub(super) async fn get_study_run_impl(
+                &self,
+                id: &str,
+                index: i64,
+            ) -> Result<Option<$crate::store::StudyRunRecord>, $crate::store::StoreError> {
+                let row = sqlx::query($crate::store::studies::sql::GET_RUN)
+                    .bind(id)
+                    .bind(index)
+                    .fetch_optional(&self.pool)
+                    .await
+                    .map_err(super::rows::map_err)?;
+                row.as_ref()
+                    .map($crate::store::studies::decode::run)
+                    .transpose()
+            }
+
+            pub(super) async fn unfinished_studies_impl(
+                &self,
+            ) -> Result<Vec<$crate::store::StudyRecord>, $crate::store::StoreError> {
+                let rows = sqlx::query($crate::store::studies::sql::UNFINISHED)
+                    .fetch_all(&self.pool)
+                    .await
+                    .map_err(super::rows::map_err)?;
+                rows.iter()
+                    .map($crate::store::studies::decode::record)
+                    .collect()
+            }
+        }
+    };
+}
+pub(super) use study_reads;

@@ -3,11 +3,8 @@
 
 use super::PostgresStore;
 use super::rows::{is_foreign_key_violation, map_err, map_insert_err};
-use crate::store::studies::{after_run_cursor, decode, into_run_page, sql, status_move};
-use crate::store::{
-    StoreError, StudyPage, StudyRecord, StudyRunPage, StudyRunRecord, StudyStatus, decode_cursor,
-    fetch_for_page, format_ts, into_page,
-};
+use crate::store::studies::{sql, status_move};
+use crate::store::{StoreError, StudyRecord, StudyRunRecord, StudyStatus, format_ts};
 use sqlx::Row;
 use time::OffsetDateTime;
 
@@ -38,57 +35,6 @@ impl PostgresStore {
         .map_err(|e| map_insert_err(e, "study", &h.id))?
         .ok_or_else(|| StoreError::corrupt_value("the study_seq counter row is missing"))?;
         Ok(())
-    }
-
-    pub(super) async fn get_study_impl(&self, id: &str) -> Result<Option<StudyRecord>, StoreError> {
-        let row = sqlx::query(sql::GET)
-            .bind(id)
-            .fetch_optional(&self.pool)
-            .await
-            .map_err(map_err)?;
-        row.map(|r| {
-            Ok(StudyRecord {
-                header: decode::header(&r)?,
-                document: r
-                    .try_get("document")
-                    .map_err(|e| StoreError::corrupt("column document", e))?,
-                results: r
-                    .try_get("results")
-                    .map_err(|e| StoreError::corrupt("column results", e))?,
-            })
-        })
-        .transpose()
-    }
-
-    pub(super) async fn list_studies_impl(
-        &self,
-        limit: u32,
-        cursor: Option<&str>,
-    ) -> Result<StudyPage, StoreError> {
-        let before = match cursor {
-            Some(c) => decode_cursor(c)?,
-            None => i64::MAX,
-        };
-        let rows = sqlx::query(sql::LIST)
-            .bind(before)
-            .bind(fetch_for_page(limit))
-            .fetch_all(&self.pool)
-            .await
-            .map_err(map_err)?;
-        let rows = rows
-            .iter()
-            .map(|r| {
-                let seq: i64 = r
-                    .try_get("seq")
-                    .map_err(|e| StoreError::corrupt("column seq", e))?;
-                Ok((seq, decode::header(r)?))
-            })
-            .collect::<Result<Vec<_>, StoreError>>()?;
-        let (rows, next_cursor) = into_page(rows, limit, |(seq, _)| *seq);
-        Ok(StudyPage {
-            items: rows.into_iter().map(|(_, h)| h).collect(),
-            next_cursor,
-        })
     }
 
     pub(super) async fn set_study_status_impl(
@@ -162,41 +108,6 @@ impl PostgresStore {
         Ok(stored as u64)
     }
 
-    pub(super) async fn list_study_runs_impl(
-        &self,
-        id: &str,
-        limit: u32,
-        cursor: Option<&str>,
-    ) -> Result<StudyRunPage, StoreError> {
-        let from = after_run_cursor(cursor)?;
-        let rows = sqlx::query(sql::LIST_RUNS)
-            .bind(id)
-            .bind(from)
-            .bind(fetch_for_page(limit))
-            .fetch_all(&self.pool)
-            .await
-            .map_err(map_err)?;
-        let items = rows
-            .iter()
-            .map(decode::run)
-            .collect::<Result<Vec<_>, _>>()?;
-        Ok(into_run_page(items, limit))
-    }
-
-    pub(super) async fn get_study_run_impl(
-        &self,
-        id: &str,
-        index: i64,
-    ) -> Result<Option<StudyRunRecord>, StoreError> {
-        let row = sqlx::query(sql::GET_RUN)
-            .bind(id)
-            .bind(index)
-            .fetch_optional(&self.pool)
-            .await
-            .map_err(map_err)?;
-        row.as_ref().map(decode::run).transpose()
-    }
-
     pub(super) async fn set_study_run_flight_impl(
         &self,
         id: &str,
@@ -221,24 +132,6 @@ impl PostgresStore {
             .map_err(map_err)?;
         Ok(done.rows_affected() > 0)
     }
-
-    pub(super) async fn unfinished_studies_impl(&self) -> Result<Vec<StudyRecord>, StoreError> {
-        let rows = sqlx::query(sql::UNFINISHED)
-            .fetch_all(&self.pool)
-            .await
-            .map_err(map_err)?;
-        rows.iter()
-            .map(|r| {
-                Ok(StudyRecord {
-                    header: decode::header(r)?,
-                    document: r
-                        .try_get("document")
-                        .map_err(|e| StoreError::corrupt("column document", e))?,
-                    results: r
-                        .try_get("results")
-                        .map_err(|e| StoreError::corrupt("column results", e))?,
-                })
-            })
-            .collect()
-    }
 }
+
+crate::store::studies::study_reads!(PostgresStore);
