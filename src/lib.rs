@@ -32,7 +32,7 @@
 //! | [`http`] | routes (one module per resource, `/v1/studies` included), extractors, the JSON error type and the one middleware that logs internal errors, the guard that answers a request line too long in that shape ([`http::guard`]), WebSocket streaming (the JSON `live` stream and the Foxglove protocol at `/foxglove`), the OpenAPI document, the embedded dashboard (`static/`) |
 //! | [`config`] | the `serve` flags and their environment variables, every default written once, validated into a [`config::Config`] |
 //! | [`app`] | start-up (store, pool, service, recovery of flights and studies, listener), graceful shutdown, logging: the only place `anyhow` is used; the study figure of `quadflight bench`, which runs a real service |
-//! | [`bench`] | the standard workloads behind `quadflight bench` |
+//! | [`bench`](mod@bench) | the standard workloads behind `quadflight bench` |
 //!
 //! A flight request goes: `http::flights::create_flight` parses the body
 //! (`http::extract::ApiJson`) → [`service::Service::submit_flight`] validates and plans it

@@ -79,7 +79,7 @@ impl Default for BodyDrag {
 /// - state of charge falls by `I·dt / capacity`;
 /// - the motors are driven at a duty cycle of the loaded voltage, and the thrust a rotor
 ///   gives at motor voltage `V_m` follows the Crazyflie firmware's published
-///   thrust-stand fit (see [`MotorVoltageFit`]), so the highest rotor speed falls with
+///   thrust-stand fit (see the `sim::battery` module), so the highest rotor speed falls with
 ///   the loaded voltage.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BatteryParams {

@@ -93,7 +93,7 @@ pub const CSV_EXTRA_HEADER: [&str; EXTRA_VALUES] = [
 pub const EXTRA_VALUES: usize = 8;
 
 impl Frame {
-    /// The optional values in [`CSV_EXTRA_HEADER`] order, `None` where absent.
+    /// The optional values in `CSV_EXTRA_HEADER` order, `None` where absent.
     pub fn extras(&self) -> [Option<f64>; EXTRA_VALUES] {
         let w = self.wind;
         [
@@ -201,7 +201,7 @@ impl Frame {
 }
 
 /// Render frames as CSV with a header row. The optional columns
-/// ([`CSV_EXTRA_HEADER`]) follow only when some frame has one of them, so a flight
+/// (`CSV_EXTRA_HEADER`) follow only when some frame has one of them, so a flight
 /// without battery, wind or time scaling has the 36 columns it always had.
 pub fn frames_to_csv(frames: &[Frame]) -> String {
     let mut out = String::with_capacity(64 + frames.len() * 400);

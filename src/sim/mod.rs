@@ -304,7 +304,7 @@ impl Dynamics {
         self.step_rk4_in_wind(state, cmd, wind, dt)
     }
 
-    /// The classical RK4 step of the general equations ([`Dynamics::rates`] at every
+    /// The classical RK4 step of the general equations (`Dynamics::rates` at every
     /// stage: attitude, air-relative velocity, body rates and rotor speeds all advanced
     /// together), in wind `wind` held over the step. Motor lag takes this path; the
     /// others are checked against it.
