@@ -59,14 +59,12 @@ pub fn fly_study_run(study: &Study, i: usize, caps: &Caps) -> RunRow {
             report,
             error,
         };
-    let (parameters, doc) = match study.run(i, caps) {
+    let (parameters, doc, spec) = match study.run_spec(i, caps) {
         Ok(r) => r,
         Err(e) => return row(Vec::new(), "error".into(), None, Some(e.to_string())),
     };
-    let flown = doc.to_spec(caps).and_then(|spec| {
-        let planned = plan_document(&doc.plan_document(), caps)?;
-        fly(&spec, &planned.0.plan, &mut Discard)
-    });
+    let flown = plan_document(&doc.plan_document(), caps)
+        .and_then(|planned| fly(&spec, &planned.0.plan, &mut Discard));
     match flown {
         Ok(report) => row(
             parameters,

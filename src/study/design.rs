@@ -3,7 +3,7 @@
 use super::front::Objective;
 use super::path::set_path;
 use super::{DesignDoc, DistributionDoc, DistributionKind, ParameterDoc, StudyDocument};
-use crate::flight::{Caps, FlightDocument, SpecError};
+use crate::flight::{Caps, FlightDocument, FlightSpec, SpecError};
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
 use serde_json::Value;
@@ -39,6 +39,9 @@ pub enum Factor {
     /// Drawn from a distribution.
     Draw(Distribution),
 }
+
+/// A run's parameter values, by path.
+pub type RunValues = Vec<(String, Value)>;
 
 /// A distribution a factor is drawn from.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -442,6 +445,16 @@ impl Study {
         i: usize,
         caps: &Caps,
     ) -> Result<(Vec<(String, Value)>, FlightDocument), StudyError> {
+        self.run_spec(i, caps).map(|(values, doc, _)| (values, doc))
+    }
+
+    /// [`Study::run`], with the spec its validation made (to fly it without validating
+    /// it again).
+    pub fn run_spec(
+        &self,
+        i: usize,
+        caps: &Caps,
+    ) -> Result<(RunValues, FlightDocument, FlightSpec), StudyError> {
         let n_seeds = self.seeds.as_ref().map_or(1, |s| s.1 as usize);
         let (p, s) = (i / n_seeds, i % n_seeds);
         let mut values = Vec::with_capacity(self.factors.len() + 1);
@@ -505,8 +518,8 @@ impl Study {
                 run: Some(i),
             }
         })?;
-        flight.to_spec(caps).map_err(refuse)?;
-        Ok((values, flight))
+        let spec = flight.to_spec(caps).map_err(refuse)?;
+        Ok((values, flight, spec))
     }
 }
 
