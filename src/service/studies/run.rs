@@ -1,52 +1,21 @@
-//! Studies: accept a campaign (validate every run before anything is stored), fly its
-//! runs on the worker pool between flights, store their rows in batches, keep the
-//! aggregate and the front as the rows come in, re-fly the runs whose telemetry is
-//! kept, and resume after a restart with the runs not yet stored.
-//!
-//! A study's memory does not grow with its runs: at most [`WINDOW`] runs are handed
-//! out and not yet stored, the aggregate is a sketch and the front holds only its
-//! points. Rows are keyed by run index in the store, so a run flown twice (it was in
-//! flight when the process died) is stored once, and since a run's row is a pure
-//! function of the study document and its index, the rows are the same whatever the
-//! worker count and the restarts.
+//! Flying a study: its runs handed to the workers in a window, its rows collected and
+//! stored in batches with the aggregate and the front built as they come, the kept
+//! runs flown again at the end, and the studies a previous process left resumed.
 
-use super::error::{ServiceError, ServiceResult};
-use super::flights::sha256_hex;
-use super::{Service, new_id, plan_document};
-use crate::flight::{Caps, Discard, FlightDocument, SpecError, fly};
+use super::{BATCH, FLUSH_EVERY, RESULTS_EVERY, StudyProgress, StudyResults, WINDOW, now, refused};
+use crate::flight::{Caps, Discard, fly};
 use crate::jobs::{Background, Task, TaskSource};
-use crate::store::{
-    IdemOutcome, IdemRecord, SCOPE_STUDIES, StoreError, StudyHeader, StudyPage, StudyRecord,
-    StudyRunPage, StudyRunRecord, StudyStatus,
-};
+use crate::service::error::{ServiceError, ServiceResult};
+use crate::service::{Service, plan_document};
+use crate::store::{StoreError, StudyRecord, StudyRunRecord, StudyStatus};
 use crate::study::{
-    Aggregate, AggregateBuilder, Front, FrontBuilder, KeepTelemetryDoc, RunRow, Study,
-    StudyDocument, StudyError,
+    AggregateBuilder, Front, FrontBuilder, KeepTelemetryDoc, RunRow, Study, StudyDocument,
 };
-use serde::Serialize;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use time::OffsetDateTime;
 use tokio::sync::{mpsc, watch};
-
-/// Runs handed to the workers and not yet stored, per study: enough to keep every
-/// worker busy through a slow batch write, few enough that their rows are small.
-pub const WINDOW: usize = 1024;
-/// Rows stored per batch, at most.
-const BATCH: usize = 256;
-/// A batch is stored at least this often while rows come in.
-const FLUSH_EVERY: Duration = Duration::from_millis(250);
-/// The results (aggregate and front, which can hold hundreds of reports) are stored
-/// with a batch at most this often, and with the last; readers of a running study get
-/// them live from memory.
-const RESULTS_EVERY: Duration = Duration::from_secs(2);
-/// Most runs a study with `keep_telemetry: all` may have: each is flown again as a
-/// stored flight with its telemetry.
-pub const MAX_KEPT_RUNS: usize = 1000;
-/// Longest study name, in characters.
-pub const MAX_STUDY_NAME_CHARS: usize = 100;
 
 /// Fly run `i` of a study: its document, its plan (within `caps`) and its flight,
 /// into its row. A run that cannot be planned is a row with outcome `error`.
@@ -76,60 +45,6 @@ pub fn fly_study_run(study: &Study, i: usize, caps: &Caps) -> RunRow {
     }
 }
 
-/// What the store keeps of a study's results, and what its resource shows.
-#[derive(Clone, Debug, Default, Serialize, serde::Deserialize)]
-pub struct StudyResults {
-    /// Outcome counts and objective statistics.
-    pub aggregate: Aggregate,
-    /// The non-dominated completed runs (points, over seeds).
-    pub front: Front,
-}
-
-/// A study as the service shows it.
-#[derive(Clone, Debug)]
-pub struct StudyView {
-    /// State and counters as stored.
-    pub header: StudyHeader,
-    /// The study document.
-    pub document: serde_json::Value,
-    /// Aggregate and front: live while the study runs here, else as last stored.
-    pub results: StudyResults,
-    /// Runs stored per second since the study started in this process (running only).
-    pub throughput_runs_per_s: Option<f64>,
-    /// Seconds to go at that rate (running only).
-    pub eta_s: Option<f64>,
-}
-
-/// Progress of a running study, as its live channel carries it.
-#[derive(Clone, Debug, Serialize)]
-pub struct StudyProgress {
-    /// Current status.
-    pub status: &'static str,
-    /// Runs stored.
-    pub runs_done: i64,
-    /// Of those, not completed.
-    pub runs_failed: i64,
-    /// Runs in all.
-    pub runs_total: i64,
-    /// Runs stored per second since the study started in this process.
-    pub throughput_runs_per_s: f64,
-    /// Seconds to go at that rate.
-    pub eta_s: Option<f64>,
-    /// The aggregate so far.
-    pub aggregate: Aggregate,
-    /// The front so far.
-    pub front: Front,
-}
-
-/// A study accepted.
-#[derive(Debug)]
-pub struct SubmittedStudy {
-    /// Its state as stored.
-    pub header: StudyHeader,
-    /// Whether this answers a repeated idempotency key with the first submission's study.
-    pub replayed: bool,
-}
-
 /// A run's row, flown on a worker, on its way to the store.
 struct Flown {
     row: RunRow,
@@ -137,11 +52,11 @@ struct Flown {
 }
 
 /// Which runs a study still has to hand out.
-struct Dispatch {
+pub(super) struct Dispatch {
     /// The next index to look at.
-    next: usize,
+    pub(super) next: usize,
     /// Runs stored before this process took the study over (a bit per run), skipped.
-    stored: Vec<u64>,
+    pub(super) stored: Vec<u64>,
 }
 
 impl Dispatch {
@@ -154,16 +69,16 @@ impl Dispatch {
 
 /// A study being flown in this process: the task source the workers take its runs
 /// from, and the state its collector and readers share.
-struct Active {
+pub(super) struct Active {
     id: String,
     study: Arc<Study>,
     caps: Caps,
     total: usize,
     dispatch: Mutex<Dispatch>,
     in_flight: AtomicUsize,
-    cancelled: AtomicBool,
+    pub(super) cancelled: AtomicBool,
     rows: mpsc::UnboundedSender<Flown>,
-    progress: watch::Sender<Arc<StudyProgress>>,
+    pub(super) progress: watch::Sender<Arc<StudyProgress>>,
 }
 
 impl TaskSource for Active {
@@ -208,7 +123,7 @@ pub struct StudyRegistry {
 }
 
 impl StudyRegistry {
-    fn get(&self, id: &str) -> Option<Arc<Active>> {
+    pub(super) fn get(&self, id: &str) -> Option<Arc<Active>> {
         self.lock().get(id).cloned()
     }
 
@@ -217,166 +132,11 @@ impl StudyRegistry {
     }
 }
 
-/// Why a study's document is refused, as the document's own error. Every rule of a
-/// study is one between its fields (a parameter's values and the base they are written
-/// into, a design and its samples), hence `invalid_combination`; what a schema can
-/// state of it (an objective's name, at least one parameter) the API's schema states.
-fn refused(e: StudyError) -> ServiceError {
-    let message = match e.run {
-        Some(run) if !e.message.starts_with("run ") => format!("run {run}: {}", e.message),
-        _ => e.message,
-    };
-    SpecError::combination(e.field, message).into()
-}
-
-fn now() -> OffsetDateTime {
-    OffsetDateTime::now_utc()
-}
-
 impl Service {
-    /// Accept a study: resolve its base document's stored plan or world, validate
-    /// every run's document (on the blocking pool), store it `queued` and start flying
-    /// it. Nothing is stored when any run is refused.
-    pub async fn submit_study(
-        &self,
-        mut doc: StudyDocument,
-        name: Option<String>,
-        idempotency_key: Option<&str>,
-    ) -> ServiceResult<SubmittedStudy> {
-        let request =
-            serde_json::to_vec(&doc).map_err(|e| ServiceError::internal("encoding", e))?;
-        let key = idempotency_key
-            .filter(|k| !k.is_empty())
-            .map(|k| (sha256_hex(k.as_bytes()), sha256_hex(&request)));
-        if let Some((k, hash)) = &key
-            && let Some(existing) = self.store.idempotency_get(SCOPE_STUDIES, k).await?
-        {
-            return self
-                .replayed_study(hash, &existing.body_sha256_hex, &existing.target_id)
-                .await;
-        }
-        if let Some(n) = &name
-            && n.chars().count() > MAX_STUDY_NAME_CHARS
-        {
-            return Err(SpecError::new(
-                "name",
-                format!("must be at most {MAX_STUDY_NAME_CHARS} characters"),
-            )
-            .into());
-        }
-        // a base that names a stored plan or world flies what they hold, inline, so the
-        // study's runs do not change if they are deleted
-        let base: FlightDocument = serde_json::from_value(doc.base.clone()).map_err(|e| {
-            ServiceError::from(SpecError::new(
-                "base",
-                format!("not a flight document: {e}"),
-            ))
-        })?;
-        if base.plan_id.is_some() || base.world_id.is_some() {
-            let resolved = self.resolve_document(&base).await.map_err(|e| match e {
-                ServiceError::Invalid(s) => SpecError {
-                    field: format!("base.{}", s.field),
-                    ..s
-                }
-                .into(),
-                other => other,
-            })?;
-            doc.base = serde_json::to_value(&resolved)
-                .map_err(|e| ServiceError::internal("encoding", e))?;
-        }
-        let (caps, max_runs) = (self.caps, self.max_study_runs);
-        let checked = doc.clone();
-        let study = self
-            .compute(false, move || {
-                Study::new(&checked, &caps, max_runs).map_err(refused)
-            })
-            .await?;
-        if doc.keep_telemetry == KeepTelemetryDoc::All && study.runs() > MAX_KEPT_RUNS {
-            return Err(SpecError::new(
-                "keep_telemetry",
-                format!(
-                    "all keeps every run's telemetry, for studies of at most {MAX_KEPT_RUNS} runs; \
-                     this one has {}: keep the front's, or none",
-                    study.runs()
-                ),
-            )
-            .into());
-        }
-        let id = new_id();
-        let document =
-            serde_json::to_string(&doc).map_err(|e| ServiceError::internal("encoding", e))?;
-        let record = StudyRecord::new(id.clone(), now(), name, study.runs() as i64, document);
-        self.store.insert_study(&record).await?;
-        if let Some((k, hash)) = &key {
-            let put = self
-                .store
-                .idempotency_put(&IdemRecord {
-                    scope: SCOPE_STUDIES.to_string(),
-                    key: k.clone(),
-                    body_sha256_hex: hash.clone(),
-                    target_id: id.clone(),
-                    created_at: now(),
-                })
-                .await;
-            match put {
-                Ok(IdemOutcome::Stored) => {}
-                Ok(IdemOutcome::Existing(existing)) => {
-                    // another request with the key won the race: its study stands
-                    let _ = self.store.delete_study(&id).await;
-                    return self
-                        .replayed_study(hash, &existing.body_sha256_hex, &existing.target_id)
-                        .await;
-                }
-                Err(e) => {
-                    let _ = self.store.delete_study(&id).await;
-                    return Err(e.into());
-                }
-            }
-        }
-        self.activate(
-            &record,
-            Arc::new(study),
-            Dispatch {
-                next: 0,
-                stored: Vec::new(),
-            },
-            None,
-            None,
-        );
-        Ok(SubmittedStudy {
-            header: record.header,
-            replayed: false,
-        })
-    }
-
-    async fn replayed_study(
-        &self,
-        hash: &str,
-        stored_hash: &str,
-        id: &str,
-    ) -> ServiceResult<SubmittedStudy> {
-        if hash != stored_hash {
-            return Err(SpecError::combination(
-                "Idempotency-Key",
-                "this key was used with another document; use a new key for a new study",
-            )
-            .into());
-        }
-        match self.store.get_study(id).await? {
-            Some(rec) => Ok(SubmittedStudy {
-                header: rec.header,
-                replayed: true,
-            }),
-            None => Err(ServiceError::Conflict(format!(
-                "the study {id} made with this idempotency key was deleted"
-            ))),
-        }
-    }
-
     /// Start flying a stored study: its collector task, and its runs in the pool's
     /// background work. `aggregate` and `front` hold what earlier runs gave (after a
     /// restart), or are empty.
-    fn activate(
+    pub(super) fn activate(
         &self,
         record: &StudyRecord,
         study: Arc<Study>,
@@ -634,141 +394,6 @@ impl Service {
             .set_study_run_flight(id, i as i64, &flight_id)
             .await?;
         Ok(flight_id)
-    }
-
-    /// Fly run `i` of a study again as an ordinary flight (the dashboard's "fly this
-    /// run"), returning the flight.
-    pub async fn fly_study_run_again(
-        &self,
-        id: &str,
-        i: u64,
-    ) -> ServiceResult<crate::store::FlightRecord> {
-        let rec = self.study_record(id).await?;
-        let doc: StudyDocument = serde_json::from_str(&rec.document)
-            .map_err(|e| ServiceError::internal("stored study unreadable", e))?;
-        // validated when it was accepted; each run is checked again as it is built
-        let max_runs = (rec.header.runs_total.max(0) as usize).max(1);
-        let study = Study::accepted(&doc, max_runs).map_err(refused)?;
-        let i = usize::try_from(i)
-            .ok()
-            .filter(|i| *i < study.runs())
-            .ok_or_else(|| ServiceError::NotFound {
-                what: "study run",
-                id: format!("{id}/{i}"),
-            })?;
-        let (_, mut doc) = study.run(i, &self.caps).map_err(refused)?;
-        if doc.name.is_none() {
-            doc.name = Some(format!("study {id} run {i}"));
-        }
-        Ok(self.submit_flight(&doc, None).await?.record)
-    }
-
-    async fn study_record(&self, id: &str) -> ServiceResult<StudyRecord> {
-        self.store
-            .get_study(id)
-            .await?
-            .ok_or_else(|| ServiceError::NotFound {
-                what: "study",
-                id: id.to_string(),
-            })
-    }
-
-    /// A study: its state, document and results.
-    pub async fn study(&self, id: &str) -> ServiceResult<StudyView> {
-        let rec = self.study_record(id).await?;
-        let document = serde_json::from_str(&rec.document)
-            .map_err(|e| ServiceError::internal("stored study unreadable", e))?;
-        let live = self.studies.get(id).map(|a| a.progress.borrow().clone());
-        let (results, throughput, eta) = match live {
-            Some(p) if !rec.header.status.is_finished() => (
-                StudyResults {
-                    aggregate: p.aggregate.clone(),
-                    front: p.front.clone(),
-                },
-                Some(p.throughput_runs_per_s),
-                p.eta_s,
-            ),
-            _ => (
-                rec.results
-                    .as_deref()
-                    .and_then(|t| serde_json::from_str(t).ok())
-                    .unwrap_or_default(),
-                None,
-                None,
-            ),
-        };
-        let mut header = rec.header;
-        if let Some(a) = self.studies.get(id) {
-            // the live counters run ahead of the header read a moment ago
-            let p = a.progress.borrow();
-            header.runs_done = header.runs_done.max(p.runs_done);
-            header.runs_failed = header.runs_failed.max(p.runs_failed);
-        }
-        Ok(StudyView {
-            header,
-            document,
-            results,
-            throughput_runs_per_s: throughput,
-            eta_s: eta,
-        })
-    }
-
-    /// A page of studies, newest first.
-    pub async fn list_studies(&self, limit: u32, cursor: Option<&str>) -> ServiceResult<StudyPage> {
-        Ok(self.store.list_studies(limit, cursor).await?)
-    }
-
-    /// A page of a study's runs, by index.
-    pub async fn study_runs(
-        &self,
-        id: &str,
-        limit: u32,
-        cursor: Option<&str>,
-    ) -> ServiceResult<StudyRunPage> {
-        self.study_record(id).await?;
-        Ok(self.store.list_study_runs(id, limit, cursor).await?)
-    }
-
-    /// The live progress of a study flying in this process.
-    pub fn study_progress(&self, id: &str) -> Option<watch::Receiver<Arc<StudyProgress>>> {
-        self.studies.get(id).map(|a| a.progress.subscribe())
-    }
-
-    /// Stop a study: no run starts after this; the runs in flight are stored.
-    pub async fn cancel_study(&self, id: &str) -> ServiceResult<StudyView> {
-        let rec = self.study_record(id).await?;
-        if rec.header.status.is_finished() {
-            return Err(ServiceError::Conflict(format!(
-                "the study is already {}",
-                rec.header.status
-            )));
-        }
-        if let Some(a) = self.studies.get(id) {
-            a.cancelled.store(true, Ordering::SeqCst);
-        }
-        self.store
-            .set_study_status(id, StudyStatus::Cancelled, now(), None)
-            .await?;
-        self.study(id).await
-    }
-
-    /// Delete a study and its runs (stopping it first); the flights it kept stay.
-    pub async fn delete_study(&self, id: &str) -> ServiceResult<()> {
-        if let Some(a) = self.studies.get(id) {
-            a.cancelled.store(true, Ordering::SeqCst);
-            let _ = self
-                .store
-                .set_study_status(id, StudyStatus::Cancelled, now(), None)
-                .await;
-        }
-        if self.store.delete_study(id).await? {
-            Ok(())
-        } else {
-            Err(ServiceError::NotFound {
-                what: "study",
-                id: id.to_string(),
-            })
-        }
     }
 
     /// Resume every unfinished study of a previous process: its stored runs are read
