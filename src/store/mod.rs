@@ -26,6 +26,7 @@ mod filter;
 pub mod idempotency;
 mod memory;
 mod postgres;
+pub mod queue;
 mod sqlite;
 mod studies;
 #[cfg(test)]
@@ -43,6 +44,7 @@ pub use filter::FlightFilter;
 pub use idempotency::{IdemOutcome, IdemRecord, InsertOutcome, SCOPE_FLIGHTS, SCOPE_STUDIES};
 pub use memory::MemoryStore;
 pub use postgres::PostgresStore;
+pub use queue::{FlightQueue, Lease, QueueListener, Reaped, Renewed};
 pub use sqlite::SqliteStore;
 pub use studies::{StudyHeader, StudyPage, StudyRecord, StudyRunPage, StudyRunRecord, StudyStatus};
 pub use worlds::{DeleteWorldOutcome, WorldHeader, WorldPage, WorldRecord};
@@ -159,6 +161,9 @@ pub struct FlightRecord {
     pub tags: Vec<String>,
     /// Where its data came from.
     pub source: FlightSource,
+    /// The replica that claimed it from the shared queue (PostgreSQL); `None` on a
+    /// store without one, and while queued.
+    pub replica: Option<String>,
 }
 
 /// Where a flight's data came from.
@@ -246,6 +251,7 @@ impl NewFlight {
             name: self.name.clone(),
             tags: self.tags.clone(),
             source: self.source,
+            replica: None,
         }
     }
 }
@@ -348,6 +354,32 @@ pub async fn connect(url: &str) -> Result<Arc<dyn RunStore>, StoreError> {
     Ok(match Backend::of(url)? {
         Backend::Sqlite => Arc::new(SqliteStore::connect(url).await?),
         Backend::Postgres => Arc::new(PostgresStore::connect(url).await?),
+    })
+}
+
+/// A store and, when it is one several replicas can share (PostgreSQL), its job queue.
+#[derive(Clone)]
+pub struct Opened {
+    /// The store.
+    pub store: Arc<dyn RunStore>,
+    /// The shared queue; `None` for SQLite.
+    pub queue: Option<Arc<dyn FlightQueue>>,
+}
+
+/// [`connect`], with the queue of a store that has one.
+pub async fn open(url: &str) -> Result<Opened, StoreError> {
+    Ok(match Backend::of(url)? {
+        Backend::Sqlite => Opened {
+            store: Arc::new(SqliteStore::connect(url).await?),
+            queue: None,
+        },
+        Backend::Postgres => {
+            let pg = Arc::new(PostgresStore::connect(url).await?);
+            Opened {
+                store: pg.clone(),
+                queue: Some(pg),
+            }
+        }
     })
 }
 

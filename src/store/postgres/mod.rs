@@ -16,6 +16,7 @@
 //! than `public` is chosen with `?options[search_path]=name`.
 
 mod idempotency;
+mod queue;
 mod rows;
 mod studies;
 mod worlds;
@@ -30,6 +31,7 @@ use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 use time::OffsetDateTime;
 
 use super::filter::{distinct_tags, flight_page_sql, tags_to_json};
+use super::queue as queue_ops;
 use super::{
     DeleteOutcome, DeleteWorldOutcome, Finish, FlightFilter, FlightPage, FlightRecord,
     FlightStatus, IdemOutcome, IdemRecord, InsertOutcome, NewFlight, PlanRecord, RunStore,
@@ -148,6 +150,66 @@ impl PostgresStore {
             .await
             .map_err(map_err)?;
         Ok(result.rows_affected() > 0)
+    }
+
+    /// Finish a queued or running flight; with `lease`, only while that lease holds it
+    /// (running, claimed by its replica, on its attempt).
+    async fn finish(
+        &self,
+        id: &str,
+        finish: Finish,
+        at: OffsetDateTime,
+        lease: Option<&queue_ops::Lease>,
+    ) -> Result<bool, StoreError> {
+        let status = finish.status();
+        let (report, error, telemetry) = match finish {
+            Finish::Completed { report, telemetry } => (Some(report), None, Some(telemetry)),
+            Finish::Failed { error } => (None, Some(error), None),
+            Finish::Cancelled { report, telemetry } => (report, None, telemetry),
+        };
+        let report = report.as_ref().map(to_json).transpose()?;
+        let telemetry_bytes = telemetry.as_deref().map(blob_len).transpose()?;
+        let held = match lease {
+            None => "status IN ('queued', 'running')",
+            Some(_) => "status = 'running' AND replica = $8 AND attempts = $9",
+        };
+        // The guarded UPDATE decides whether this call is the one that finishes the
+        // flight; the telemetry goes in only for the row it changed, in the same
+        // statement, so the report and its blob commit together or not at all. Both
+        // forms take the same parameters (the one without a blob reads `$7` as NULL),
+        // so the lease's come after them.
+        let sql = match &telemetry {
+            Some(_) => format!(
+                "WITH done AS (UPDATE flights SET status = $2, finished_at = $3, report = $4, \
+                               error = $5, telemetry_bytes = $6, active_world_id = NULL, \
+                               lease_until = NULL WHERE id = $1 AND {held} RETURNING id) \
+                 INSERT INTO flight_telemetry (flight_id, data) SELECT id, $7 FROM done \
+                 ON CONFLICT (flight_id) DO UPDATE SET data = excluded.data"
+            ),
+            None => format!(
+                "UPDATE flights SET status = $2, finished_at = $3, report = $4, \
+                 error = $5, telemetry_bytes = $6, active_world_id = NULL, lease_until = NULL \
+                 WHERE id = $1 AND {held} AND $7::bytea IS NULL"
+            ),
+        };
+        let query = sqlx::query(sqlx::AssertSqlSafe(sql))
+            .bind(id)
+            .bind(status.as_str())
+            .bind(format_ts(at)?)
+            .bind(report)
+            .bind(error)
+            .bind(telemetry_bytes)
+            .bind(telemetry);
+        let query = match lease {
+            Some(l) => query.bind(l.replica.as_str()).bind(l.attempt),
+            None => query,
+        };
+        let changed = query
+            .execute(&self.pool)
+            .await
+            .map_err(map_err)?
+            .rows_affected();
+        Ok(changed > 0)
     }
 }
 
@@ -324,47 +386,7 @@ impl RunStore for PostgresStore {
         finish: Finish,
         at: OffsetDateTime,
     ) -> Result<bool, StoreError> {
-        let status = finish.status();
-        let (report, error, telemetry) = match finish {
-            Finish::Completed { report, telemetry } => (Some(report), None, Some(telemetry)),
-            Finish::Failed { error } => (None, Some(error), None),
-            Finish::Cancelled { report, telemetry } => (report, None, telemetry),
-        };
-        let report = report.as_ref().map(to_json).transpose()?;
-        let telemetry_bytes = telemetry.as_deref().map(blob_len).transpose()?;
-        // The guarded UPDATE decides whether this call is the one that finishes the
-        // flight; the telemetry goes in only for the row it changed, in the same
-        // statement, so the report and its blob commit together or not at all.
-        let query = match &telemetry {
-            Some(_) => sqlx::query(
-                "WITH done AS (UPDATE flights SET status = $2, finished_at = $3, report = $4, \
-                               error = $5, telemetry_bytes = $6, active_world_id = NULL \
-                               WHERE id = $1 AND status IN ('queued', 'running') RETURNING id) \
-                 INSERT INTO flight_telemetry (flight_id, data) SELECT id, $7 FROM done \
-                 ON CONFLICT (flight_id) DO UPDATE SET data = excluded.data",
-            ),
-            None => sqlx::query(
-                "UPDATE flights SET status = $2, finished_at = $3, report = $4, \
-                 error = $5, telemetry_bytes = $6, active_world_id = NULL \
-                 WHERE id = $1 AND status IN ('queued', 'running')",
-            ),
-        };
-        let mut query = query
-            .bind(id)
-            .bind(status.as_str())
-            .bind(format_ts(at)?)
-            .bind(report)
-            .bind(error)
-            .bind(telemetry_bytes);
-        if let Some(data) = telemetry {
-            query = query.bind(data);
-        }
-        let changed = query
-            .execute(&self.pool)
-            .await
-            .map_err(map_err)?
-            .rows_affected();
-        Ok(changed > 0)
+        self.finish(id, finish, at, None).await
     }
 
     async fn cancel_queued(&self, id: &str, at: OffsetDateTime) -> Result<bool, StoreError> {

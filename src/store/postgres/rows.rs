@@ -16,7 +16,7 @@ use crate::store::{
 macro_rules! flight_cols {
     () => {
         "id, seq, status, created_at, started_at, finished_at, request, report, error, \
-         attempts, telemetry_bytes, world_id, name, tags, source"
+         attempts, telemetry_bytes, world_id, name, tags, source, replica"
     };
 }
 pub(super) use flight_cols;
@@ -177,6 +177,7 @@ pub(super) fn flight_from_row(row: &PgRow) -> Result<FlightRecord, StoreError> {
         name: col(row, "name")?,
         tags: parse_tags(&col::<String>(row, "tags")?)?,
         source: crate::store::FlightSource::parse(&col::<String>(row, "source")?)?,
+        replica: col(row, "replica")?,
     })
 }
 

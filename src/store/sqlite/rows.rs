@@ -171,6 +171,7 @@ pub(super) fn flight_from_row(row: &SqliteRow) -> Result<FlightRecord, StoreErro
         name: col(row, "name")?,
         tags: parse_tags(&col::<String>(row, "tags")?)?,
         source: crate::store::FlightSource::parse(&col::<String>(row, "source")?)?,
+        replica: None,
     })
 }
 

@@ -10,6 +10,7 @@ mod suite;
 mod idempotency;
 mod memory_store;
 mod pg;
+mod queue;
 mod sqlite;
 mod studies;
 mod tags;

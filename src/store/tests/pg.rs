@@ -118,7 +118,7 @@ impl Drop for Schema {
 }
 
 /// Opens the schema again, as a second replica (or a restart) would.
-async fn reopen(db: &PgTestDb) -> PostgresStore {
+pub(super) async fn reopen(db: &PgTestDb) -> PostgresStore {
     PostgresStore::connect(&db.url())
         .await
         .unwrap_or_else(|e| panic!("reopen: {}", e.report()))
