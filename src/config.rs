@@ -34,6 +34,12 @@ pub mod defaults {
     pub const MAX_SIM_TIME_S: u32 = crate::flight::Caps::DEFAULT.max_sim_time_s as u32;
     /// Most runs in one study.
     pub const MAX_STUDY_RUNS: u32 = crate::study::DEFAULT_MAX_RUNS as u32;
+    /// Lease of a claimed flight (ms).
+    pub const LEASE_MS: u32 = 10_000;
+    /// Poll interval of the shared queue (ms).
+    pub const QUEUE_POLL_MS: u32 = 1_000;
+    /// NATS subject prefix.
+    pub const NATS_PREFIX: &str = "quadflight";
 }
 
 /// Log output format.
@@ -55,8 +61,9 @@ pub struct ServeArgs {
     /// `postgres://USER@HOST/DB` (PostgreSQL, shared by several replicas).
     #[arg(long, env = "QUADFLIGHT_DATABASE_URL", default_value = defaults::DATABASE_URL)]
     pub database_url: String,
-    /// Simulations that run at once (default: one per core).
-    #[arg(long, env = "QUADFLIGHT_WORKERS", value_parser = clap::value_parser!(u16).range(1..=1024))]
+    /// Simulations that run at once (default: one per core). 0, only with a shared
+    /// queue (PostgreSQL), makes a replica that serves the API and claims no flights.
+    #[arg(long, env = "QUADFLIGHT_WORKERS", value_parser = clap::value_parser!(u16).range(0..=1024))]
     pub workers: Option<u16>,
     /// Accepted flights that may wait for a worker; beyond it POST /v1/flights answers 503.
     #[arg(long, env = "QUADFLIGHT_QUEUE_CAPACITY", default_value_t = defaults::QUEUE_CAPACITY,
@@ -103,6 +110,25 @@ pub struct ServeArgs {
     #[arg(long, env = "QUADFLIGHT_MAX_STUDY_RUNS", default_value_t = defaults::MAX_STUDY_RUNS,
           value_parser = clap::value_parser!(u32).range(1..=100_000_000))]
     pub max_study_runs: u32,
+    /// This replica's identity, recorded on the flights it claims from a shared queue
+    /// and shown in logs and metrics (default: host name and process id).
+    #[arg(long, env = "QUADFLIGHT_REPLICA_ID")]
+    pub replica_id: Option<String>,
+    /// How long a replica's claim on a flight holds without renewal (ms); a killed
+    /// replica's flights go back to the queue about this long after it stopped.
+    #[arg(long, env = "QUADFLIGHT_LEASE_MS", default_value_t = defaults::LEASE_MS,
+          value_parser = clap::value_parser!(u32).range(200..=3_600_000))]
+    pub lease_ms: u32,
+    /// How often a replica looks at the shared queue without a notification (ms).
+    #[arg(long, env = "QUADFLIGHT_QUEUE_POLL_MS", default_value_t = defaults::QUEUE_POLL_MS,
+          value_parser = clap::value_parser!(u32).range(10..=600_000))]
+    pub queue_poll_ms: u32,
+    /// NATS server for live telemetry across replicas (`nats://host:4222`).
+    #[arg(long, env = "QUADFLIGHT_NATS_URL")]
+    pub nats_url: Option<String>,
+    /// Prefix of the NATS subjects this deployment uses.
+    #[arg(long, env = "QUADFLIGHT_NATS_PREFIX", default_value = defaults::NATS_PREFIX)]
+    pub nats_prefix: String,
 }
 
 impl Default for ServeArgs {
@@ -124,6 +150,11 @@ impl Default for ServeArgs {
             max_concurrent_requests: defaults::MAX_CONCURRENT_REQUESTS,
             max_live_connections: defaults::MAX_LIVE_CONNECTIONS,
             max_study_runs: defaults::MAX_STUDY_RUNS,
+            replica_id: None,
+            lease_ms: defaults::LEASE_MS,
+            queue_poll_ms: defaults::QUEUE_POLL_MS,
+            nats_url: None,
+            nats_prefix: defaults::NATS_PREFIX.into(),
         }
     }
 }
@@ -156,6 +187,16 @@ pub struct Config {
     pub log_format: LogFormat,
     /// Most runs in one study.
     pub max_study_runs: usize,
+    /// This replica's identity.
+    pub replica: String,
+    /// Lease of a claimed flight.
+    pub lease: Duration,
+    /// Poll interval of the shared queue.
+    pub queue_poll: Duration,
+    /// NATS server for live telemetry across replicas.
+    pub nats_url: Option<String>,
+    /// NATS subject prefix.
+    pub nats_prefix: String,
 }
 
 impl ServeArgs {
@@ -200,8 +241,34 @@ impl ServeArgs {
             shutdown_grace: Duration::from_secs(u64::from(self.shutdown_grace_s)),
             log_format: self.log_format,
             max_study_runs: self.max_study_runs as usize,
+            replica: self
+                .replica_id
+                .clone()
+                .filter(|r| !r.trim().is_empty())
+                .unwrap_or_else(default_replica_id),
+            lease: Duration::from_millis(u64::from(self.lease_ms)),
+            queue_poll: Duration::from_millis(u64::from(self.queue_poll_ms)),
+            nats_url: self.nats_url.clone().filter(|u| !u.trim().is_empty()),
+            nats_prefix: self.nats_prefix.clone(),
         }
     }
+}
+
+/// The host name and process id, `host-1234`: unique among the replicas of one
+/// deployment, and new at each start.
+pub fn default_replica_id() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: `buf` is writable for its whole length, which is what is passed;
+    // gethostname writes at most that many bytes.
+    let ok = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) } == 0;
+    let host = if ok {
+        let end = buf.iter().position(|b| *b == 0).unwrap_or(buf.len());
+        String::from_utf8_lossy(&buf[..end]).into_owned()
+    } else {
+        String::new()
+    };
+    let host = if host.is_empty() { "quadflight" } else { &host };
+    format!("{host}-{}", std::process::id())
 }
 
 /// A database URL fit for a log line: a password in it is replaced by `***`.

@@ -69,6 +69,7 @@
 
 pub mod app;
 pub mod bench;
+pub mod bus;
 pub mod config;
 pub mod control;
 pub mod flight;

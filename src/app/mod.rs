@@ -6,8 +6,8 @@ pub mod study_bench;
 pub use crate::config::{LogFormat, ServeArgs};
 use crate::http::{self, AppState};
 use crate::jobs::{FaultHook, JobPool, PoolConfig};
-use crate::service::Service;
-use crate::store::RunStore;
+use crate::service::{QueueSettings, Service, SharedQueue};
+use crate::store::{FlightQueue, RunStore};
 use anyhow::Context as _;
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -46,22 +46,33 @@ pub struct Extras {
     pub store: Option<Arc<dyn RunStore>>,
     /// Test-only fault hook for the workers.
     pub fault_hook: Option<FaultHook>,
+    /// The shared queue of `store`, when it has one.
+    pub queue: Option<Arc<dyn FlightQueue>>,
 }
 
 /// Open the store, start the pool, re-queue unfinished flights, bind and serve.
 pub async fn start(args: &ServeArgs, extras: Extras) -> anyhow::Result<Server> {
     let config = args.config();
-    let store: Arc<dyn RunStore> = match extras.store {
-        Some(s) => s,
-        None => crate::store::connect(&config.database_url)
-            .await
-            .with_context(|| {
-                format!(
-                    "opening the run store {}",
-                    crate::config::redacted_url(&config.database_url)
-                )
-            })?,
+    let (store, queue): (Arc<dyn RunStore>, _) = match extras.store {
+        Some(s) => (s, extras.queue),
+        None => {
+            let opened = crate::store::open(&config.database_url)
+                .await
+                .with_context(|| {
+                    format!(
+                        "opening the run store {}",
+                        crate::config::redacted_url(&config.database_url)
+                    )
+                })?;
+            (opened.store, opened.queue)
+        }
     };
+    if config.pool.workers == 0 && queue.is_none() {
+        anyhow::bail!(
+            "QUADFLIGHT_WORKERS=0 makes a replica that flies nothing, which only works beside \
+             others on a shared queue (a postgres:// QUADFLIGHT_DATABASE_URL)"
+        );
+    }
     let pool = JobPool::start(
         PoolConfig {
             workers: config.pool.workers,
@@ -71,7 +82,34 @@ pub async fn start(args: &ServeArgs, extras: Extras) -> anyhow::Result<Server> {
         store.clone(),
     )
     .context("starting the simulation threads")?;
-    let service = Service::new(store, pool, config.caps).with_max_study_runs(config.max_study_runs);
+    let mut service = Service::new(store, pool, config.caps)
+        .with_max_study_runs(config.max_study_runs)
+        .with_replica(&config.replica);
+    if let Some(queue) = queue {
+        service = service.with_shared_queue(SharedQueue::new(
+            queue,
+            QueueSettings {
+                replica: config.replica.clone(),
+                lease: config.lease,
+                poll: config.queue_poll,
+                slots: config.pool.workers,
+                max_attempts: QueueSettings::MAX_ATTEMPTS,
+            },
+        ));
+    }
+    if let Some(url) = &config.nats_url {
+        let bus = crate::bus::LiveBus::connect(
+            url,
+            &config.nats_prefix,
+            &config.replica,
+            service.pool().hub().clone(),
+            service.store().clone(),
+        )
+        .await
+        .with_context(|| format!("connecting to NATS at {url}"))?;
+        bus.start();
+        service = service.with_bus(bus);
+    }
     let state = AppState {
         service: service.clone(),
         http_metrics: Arc::default(),
@@ -88,6 +126,7 @@ pub async fn start(args: &ServeArgs, extras: Extras) -> anyhow::Result<Server> {
         .resume_studies()
         .await
         .context("resuming unfinished studies")?;
+    service.start_shared_queue();
     // idempotency keys are kept a day, checked hourly
     let purging = service.clone();
     tokio::spawn(async move {
@@ -176,6 +215,8 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     tracing::info!(
         addr = %server.addr,
         database = %crate::config::redacted_url(&args.database_url),
+        replica = %server.state.service.replica(),
+        shared_queue = server.state.service.shared_queue().is_some(),
         workers = server.state.service.pool().workers(),
         queue_capacity = server.state.service.pool().queue_capacity(),
         "quadflight listening{}",

@@ -138,6 +138,9 @@ impl From<ServiceError> for ApiError {
             ServiceError::QueueFull { .. } => ApiError::unavailable("queue_full", e.to_string(), 1),
             ServiceError::NotFound { what, id } => ApiError::not_found(what, &id),
             ServiceError::Conflict(message) => ApiError::conflict(message),
+            ServiceError::LiveElsewhere(message) => {
+                ApiError::unavailable("live_unavailable", message, 5)
+            }
             ServiceError::Export(e) => {
                 ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e.code(), e.to_string())
                     .field(e.field())

@@ -114,6 +114,15 @@ enum ConnectionError {
     Payload(#[source] tokio::task::JoinError),
 }
 
+/// While alive, the bus mirrors every flight other replicas start.
+struct Following(Arc<crate::bus::LiveBus>);
+
+impl Drop for Following {
+    fn drop(&mut self) {
+        self.0.follow(false);
+    }
+}
+
 /// What a flight's forwarder passes to its connection.
 enum Forward {
     Frame(u64, Arc<LiveFrame>),
@@ -125,6 +134,8 @@ struct Advertised {
     live: Arc<LiveFlight>,
     channels: [u32; 5],
     forwarder: tokio::task::JoinHandle<()>,
+    /// Tells the forwarder the flight left the hub.
+    ending: Arc<tokio::sync::Notify>,
 }
 
 struct Connection {
@@ -189,6 +200,7 @@ impl Connection {
 
     async fn run(&mut self) -> Result<(), ConnectionError> {
         let mut hub_rx = self.state.service.pool().hub().subscribe();
+        let _following = self.follow_other_replicas();
         self.send_json(json!({
             "op": "serverInfo",
             "name": "quadflight",
@@ -221,8 +233,13 @@ impl Connection {
                 ev = hub_rx.recv() => match ev {
                     Ok(HubEvent::Running(id)) => self.flight_started(id).await?,
                     Ok(HubEvent::Ended(id)) => {
+                        // the forwarder passes on what it still holds, then says the
+                        // flight ended; once it has stopped, the flight goes at once
                         if let Some(key) = self.by_id.get(&id).copied() {
-                            self.remove_flight(key).await?;
+                            match self.flights.get(&key) {
+                                Some(a) if !a.forwarder.is_finished() => a.ending.notify_one(),
+                                _ => self.remove_flight(key).await?,
+                            }
                         }
                     }
                     Err(RecvError::Lagged(_)) => self.resync().await?,
@@ -234,6 +251,30 @@ impl Connection {
                 },
             }
         }
+    }
+
+    /// With NATS, show the flights other replicas fly too: those running now are
+    /// mirrored here, and so is each that starts while the connection is open. Their
+    /// mirrors reach this connection as the hub's own flights do.
+    fn follow_other_replicas(&self) -> Option<Following> {
+        let bus = self.state.service.bus()?.clone();
+        bus.follow(true);
+        let service = self.state.service.clone();
+        tokio::spawn(async move {
+            let filter = crate::store::FlightFilter {
+                status: Some(crate::store::FlightStatus::Running),
+                ..Default::default()
+            };
+            let Ok(page) = service.list_flights(&filter, 100, None).await else {
+                return;
+            };
+            for rec in page.items {
+                if let Err(e) = service.mirror(&rec).await {
+                    tracing::debug!(flight = %rec.id, error = %e, "could not mirror a flight for Foxglove");
+                }
+            }
+        });
+        Some(Following(bus))
     }
 
     /// Register a flight's channels and start its forwarder; the advertisement entries.
@@ -259,11 +300,13 @@ impl Connection {
                 "schemaEncoding": SCHEMA_ENCODING,
             }));
         }
+        let ending = Arc::new(tokio::sync::Notify::new());
         let forwarder = tokio::spawn(forward(
             key,
             live.clone(),
             self.fwd_tx.clone(),
             self.dropped.clone(),
+            ending.clone(),
         ));
         self.by_id.insert(id.clone(), key);
         self.flights.insert(
@@ -273,6 +316,7 @@ impl Connection {
                 live,
                 channels: ids,
                 forwarder,
+                ending,
             },
         );
         out
@@ -521,27 +565,44 @@ pub fn message_data(sub: u32, ns: u64, payload: &[u8]) -> Vec<u8> {
 }
 
 /// Pass one flight's frames to its connection, dropping what the connection cannot take.
+/// When told the flight left the hub (`ending`), pass on the frames still waiting, then
+/// say it ended.
 async fn forward(
     key: u64,
     live: Arc<LiveFlight>,
     tx: mpsc::Sender<Forward>,
     dropped: Arc<std::sync::atomic::AtomicU64>,
+    ending: Arc<tokio::sync::Notify>,
 ) {
     let mut rx = live.subscribe();
     drop(live);
     loop {
-        match rx.recv().await {
+        let ev = tokio::select! {
+            ev = rx.recv() => ev,
+            _ = ending.notified() => {
+                while let Ok(ev) = rx.try_recv() {
+                    if let LiveEvent::Frame(lf) = ev
+                        && tx.try_send(Forward::Frame(key, lf)).is_err()
+                    {
+                        dropped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    }
+                }
+                let _ = tx.send(Forward::Ended(key)).await;
+                return;
+            }
+        };
+        match ev {
             Ok(LiveEvent::Frame(lf)) => {
                 if tx.try_send(Forward::Frame(key, lf)).is_err() {
                     dropped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 }
             }
             Ok(LiveEvent::Status(_)) => {}
-            Ok(LiveEvent::Done) | Err(RecvError::Closed) => {
+            Ok(LiveEvent::Done | LiveEvent::Lost(_)) | Err(RecvError::Closed) => {
                 let _ = tx.send(Forward::Ended(key)).await;
                 return;
             }
-            Err(RecvError::Lagged(n)) => {
+            Ok(LiveEvent::Gap(n)) | Err(RecvError::Lagged(n)) => {
                 dropped.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
             }
         }

@@ -45,7 +45,7 @@ const CLIENT_MESSAGE_LIMIT: usize = 64 * 1024;
         (status = 101, description = "WebSocket upgrade; then JSON text messages of type status, frame, lagged and done"),
         (status = 400, description = "Not a WebSocket request or bad rate", body = ErrorBody),
         (status = 404, description = "Unknown id", body = ErrorBody),
-        (status = 503, description = "Too many live connections", body = ErrorBody),
+        (status = 503, description = "Too many live connections, or the flight is flown by another replica and this one has no NATS connection (live_unavailable)", body = ErrorBody),
     )
 )]
 pub async fn live(
@@ -70,8 +70,18 @@ pub async fn live(
             format!("this endpoint needs a WebSocket upgrade: {e}"),
         )
     })?;
-    // 404 before upgrading
-    state.service.flight(&id).await?;
+    // 404 before upgrading; and a flight flown elsewhere that this replica cannot
+    // follow (no NATS) is 503 now rather than an empty stream
+    let rec = state.service.flight(&id).await?;
+    if state.service.bus().is_none()
+        && rec.status == FlightStatus::Running
+        && rec
+            .replica
+            .as_deref()
+            .is_some_and(|r| r != state.service.replica())
+    {
+        state.service.mirror(&rec).await?;
+    }
     let permit = state.ws_limit.clone().try_acquire_owned().map_err(|_| {
         ApiError::unavailable("too_many_connections", "too many live connections", 1)
     })?;
@@ -209,6 +219,22 @@ async fn done(state: &AppState, socket: &mut WebSocket, id: &str) -> Result<(), 
     Ok(())
 }
 
+/// The stream from the replica flying the flight was lost: say so, and close.
+async fn lost(socket: &mut WebSocket, id: &str, why: &str) -> Result<(), StreamError> {
+    send(
+        socket,
+        json!({"type": "error", "flight_id": id, "code": "live_unavailable", "message": why})
+            .to_string(),
+    )
+    .await?;
+    let close = Message::Close(Some(CloseFrame {
+        code: close_code::AGAIN,
+        reason: "live stream lost; reconnect to resume".into(),
+    }));
+    let _ = socket.send(close).await;
+    Ok(())
+}
+
 async fn replay(
     state: &AppState,
     socket: &mut WebSocket,
@@ -261,7 +287,12 @@ async fn stream(
             Ok(Some(r)) if r.status.is_finished() => {
                 return replay(&state, socket, &id, &mut gate).await;
             }
-            Ok(Some(_)) => tokio::time::sleep(Duration::from_millis(100)).await,
+            // flown by another replica: follow it through a mirror
+            Ok(Some(r)) => match state.service.mirror(&r).await {
+                Ok(Some(l)) => break l,
+                Ok(None) => tokio::time::sleep(Duration::from_millis(100)).await,
+                Err(e) => return lost(socket, &id, &e.to_string()).await,
+            },
             Ok(None) => return done(&state, socket, &id).await,
             Err(e) => return Err(StreamError::Store(e)),
         }
@@ -291,9 +322,10 @@ async fn stream(
                 }
                 Ok(LiveEvent::Status(s)) => send(socket, status_message(&id, s)).await?,
                 Ok(LiveEvent::Done) | Err(RecvError::Closed) => return done(&state, socket, &id).await,
-                Err(RecvError::Lagged(n)) => {
+                Ok(LiveEvent::Gap(n)) | Err(RecvError::Lagged(n)) => {
                     send(socket, json!({"type": "lagged", "skipped": n}).to_string()).await?;
                 }
+                Ok(LiveEvent::Lost(why)) => return lost(socket, &id, &why).await,
             },
             msg = socket.recv() => match msg {
                 Some(Ok(Message::Close(_))) | None => return Ok(()),

@@ -87,6 +87,10 @@ pub struct FlightResource {
     #[serde(default = "simulated")]
     #[schema(value_type = String, pattern = "^(simulated|recorded)$")]
     pub source: String,
+    /// The replica that claimed it from the shared queue (`QUADFLIGHT_REPLICA_ID`);
+    /// null on a single replica without one, and while queued.
+    #[serde(default)]
+    pub replica: Option<String>,
 }
 
 fn simulated() -> String {
@@ -118,6 +122,7 @@ impl FlightResource {
             error: r.error.clone(),
             telemetry_bytes: r.telemetry_bytes,
             source: r.source.as_str().to_string(),
+            replica: r.replica.clone(),
         }
     }
 }
@@ -336,7 +341,37 @@ pub struct Health {
     /// Workers configured.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub workers: Option<usize>,
-    /// Flights waiting for a worker.
+    /// Flights waiting for a worker (in the shared queue, when there is one).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub queue_depth: Option<usize>,
+    /// This replica's identity (readiness only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replica: Option<String>,
+    /// The database connection (readiness only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub database: Option<DatabaseHealth>,
+    /// The NATS connection (readiness only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nats: Option<NatsHealth>,
+}
+
+/// The database as a readiness probe found it.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct DatabaseHealth {
+    /// `sqlite` or `postgresql`.
+    #[schema(pattern = "^(sqlite|postgresql|memory)$")]
+    pub backend: String,
+    /// `up` (a readiness answer is 503 otherwise).
+    pub status: String,
+    /// Whether flights are queued in the database, shared with other replicas.
+    pub shared_queue: bool,
+}
+
+/// The NATS connection, for live telemetry across replicas. A replica whose NATS is
+/// down stays ready: everything but following other replicas' flights live works.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct NatsHealth {
+    /// `connected`, `connecting`, `disconnected`, or `not_configured`.
+    #[schema(pattern = "^(connected|connecting|disconnected|not_configured)$")]
+    pub status: String,
 }

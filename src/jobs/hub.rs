@@ -21,6 +21,12 @@ pub enum LiveEvent {
     Status(FlightStatus),
     /// The flight is finished and its final state is in the store.
     Done,
+    /// Frames were lost on the way from the replica flying it (a mirrored flight only):
+    /// how many messages went missing.
+    Gap(u64),
+    /// The stream from the replica flying it was lost (a mirrored flight only); nothing
+    /// more will come. The text says why.
+    Lost(Arc<str>),
 }
 
 /// Capacity of each flight's broadcast channel; a subscriber further behind than this is
@@ -68,6 +74,8 @@ pub struct LiveFlight {
     plan: Arc<Plan>,
     world: Option<Arc<World>>,
     started_ns: AtomicU64,
+    /// The replica flying it, when this is a mirror of a flight flown elsewhere.
+    remote: Option<Arc<str>>,
 }
 
 struct LiveFrames {
@@ -100,7 +108,28 @@ impl LiveFlight {
             plan,
             world,
             started_ns: AtomicU64::new(0),
+            remote: None,
         }
+    }
+
+    /// The replica flying it, when this is a mirror of a flight flown elsewhere.
+    pub fn remote(&self) -> Option<&str> {
+        self.remote.as_deref()
+    }
+
+    /// A mirror's frame, as the replica flying it recorded it.
+    pub fn mirror_frame(&self, f: &Frame) {
+        self.push(f);
+    }
+
+    /// A mirror's status change.
+    pub fn mirror_status(&self, s: FlightStatus) {
+        self.set_status(s);
+    }
+
+    /// Tell a mirror's subscribers what happened on the way (`Gap`, `Lost`, `Done`).
+    pub fn mirror_event(&self, ev: LiveEvent) {
+        let _ = self.tx.send(ev);
     }
 
     /// The flight's plan.
@@ -227,6 +256,40 @@ impl LiveHub {
                 Arc::new(LiveFlight::new(job.plan.clone(), world))
             })
             .clone()
+    }
+
+    /// Register a mirror of flight `id`, flown by `replica`: the live side of a flight
+    /// another replica flies, fed from its stream. The existing entry, and false, when
+    /// the flight is live here already (flown here or mirrored).
+    pub fn register_mirror(
+        &self,
+        id: &str,
+        replica: &str,
+        plan: Arc<Plan>,
+        world: Option<Arc<World>>,
+    ) -> (Arc<LiveFlight>, bool) {
+        let mut map = self.map();
+        if let Some(l) = map.get(id) {
+            return (l.clone(), false);
+        }
+        let mut live = LiveFlight::new(plan, world);
+        live.remote = Some(Arc::from(replica));
+        let live = Arc::new(live);
+        map.insert(id.to_string(), live.clone());
+        (live, true)
+    }
+
+    /// Mark a mirror running (it shows in [`Self::running`] and Foxglove advertises it).
+    pub fn mirror_running(&self, id: &str, live: &LiveFlight, started: OffsetDateTime) {
+        self.set_running(id, live, started);
+    }
+
+    /// Drop a mirror once its stream ended.
+    pub fn remove_mirror(&self, id: &str) {
+        let is_mirror = self.map().get(id).is_some_and(|l| l.remote.is_some());
+        if is_mirror {
+            self.remove(id);
+        }
     }
 
     pub(super) fn remove(&self, id: &str) {

@@ -30,7 +30,7 @@ pub use worker::SIM_NICE_INCREMENT;
 
 use crate::flight::{FlightSpec, Frame, TelemetryDecodeError};
 use crate::planner::Plan;
-use crate::store::RunStore;
+use crate::store::{FlightQueue, Lease, RunStore};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -45,6 +45,22 @@ pub struct Job {
     pub spec: FlightSpec,
     /// Its plan (shared with the live hub, which serves it to Foxglove clients).
     pub plan: Arc<Plan>,
+    /// The lease this replica holds on it, when it was claimed from a shared queue:
+    /// then it is already `running` in the store, and its result is stored only while
+    /// the lease holds. `None` for a flight of this process's own queue.
+    pub claim: Option<Claim>,
+}
+
+/// A flight claimed from the store's shared queue (see [`crate::store::FlightQueue`]).
+pub struct Claim {
+    /// Who holds it, on which attempt.
+    pub lease: Lease,
+    /// The queue it came from, which stores its result.
+    pub queue: Arc<dyn FlightQueue>,
+    /// Dropped once the flight is done with (its result stored, refused or given up):
+    /// what the claimer holds for it (a worker slot, its place among the leases to
+    /// renew) goes back then.
+    pub release: Box<dyn Send + Sync>,
 }
 
 /// A test-only hook run on the simulation thread before a flight flies (used to inject
@@ -232,6 +248,11 @@ impl JobPool {
                 .unwrap_or(false)
     }
 
+    /// Becomes true when the pool shuts down.
+    pub fn shutting_down(&self) -> watch::Receiver<bool> {
+        self.shutdown.subscribe()
+    }
+
     /// Background work the workers take when no flight waits.
     pub fn background(&self) -> &Arc<Background> {
         &self.background
@@ -250,6 +271,8 @@ impl JobPool {
     /// Ask a running flight to stop; it ends `cancelled`. False if it is not running here.
     pub fn cancel_running(&self, id: &str) -> bool {
         match self.hub.get(id) {
+            // a mirror's flight is flown, and cancelled, elsewhere
+            Some(f) if f.remote().is_some() => false,
             Some(f) => {
                 f.cancel.store(true, Ordering::SeqCst);
                 true

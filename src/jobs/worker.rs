@@ -154,8 +154,9 @@ impl Worker {
         }
     }
 
-    fn run_job(&self, job: Job) {
+    fn run_job(&self, mut job: Job) {
         let id = job.id.clone();
+        let claim = job.claim.take();
         let Some(live) = self.hub.get(&id) else {
             return;
         };
@@ -168,7 +169,12 @@ impl Worker {
         // that first waits for the start to be recorded, so the two land in order.
         let mark = {
             let (store, live, id) = (self.store.clone(), live.clone(), id.clone());
+            let claimed = claim.is_some();
             self.rt.spawn(async move {
+                // a claimed flight became running in the claim
+                if claimed {
+                    return Ok(true);
+                }
                 let marked = store.mark_running(&id, started).await;
                 if !matches!(marked, Ok(true)) {
                     live.cancel.store(true, Ordering::SeqCst);
@@ -234,7 +240,16 @@ impl Worker {
                 .await
                 .unwrap_or_else(|e| Err(StoreError::interrupted(e)));
             let finish = match (marked, finish) {
-                (_, None) => return end(None),
+                (_, None) => {
+                    // shutting down: a claimed flight goes back to the queue at once
+                    // rather than when its lease runs out
+                    if let Some(c) = &claim
+                        && let Err(e) = c.queue.requeue(&id, &c.lease).await
+                    {
+                        tracing::warn!(flight = %id, error = %e, "could not hand a flight back to the queue; it returns when its lease runs out");
+                    }
+                    return end(None);
+                }
                 (Ok(true), Some(f)) => f,
                 // cancelled or finished while queued
                 (Ok(false), _) => return end(Some(FlightStatus::Cancelled)),
@@ -248,7 +263,19 @@ impl Worker {
             // the result must reach the store; retry while it is unavailable
             let mut delay = Duration::from_millis(50);
             loop {
-                match store.finish_flight(&id, finish.clone(), now()).await {
+                let stored = match &claim {
+                    Some(c) => c.queue.finish_leased(&id, &c.lease, finish.clone(), now()).await,
+                    None => store.finish_flight(&id, finish.clone(), now()).await,
+                };
+                match stored {
+                    Ok(false) if claim.is_some() => {
+                        // the lease ran out and the flight went back to the queue: the
+                        // attempt that holds it now stores its result
+                        tracing::warn!(flight = %id, "lease lost before the result was stored; the result is dropped");
+                        drop(claim);
+                        drop(permit);
+                        return end(None);
+                    }
                     Ok(_) => break,
                     Err(e) if e.is_unavailable() && !abort.load(Ordering::SeqCst) => {
                         tracing::warn!(flight = %id, error = %e, "store unavailable; retrying");
@@ -262,6 +289,7 @@ impl Worker {
                 }
             }
             end(Some(status));
+            drop(claim);
             drop(permit);
         });
     }
@@ -378,6 +406,7 @@ mod tests {
                 id: id.clone(),
                 spec,
                 plan,
+                claim: None,
             };
             pool.try_reserve().expect("room").send(job);
         }

@@ -34,6 +34,10 @@ pub enum ServiceError {
     /// The request conflicts with the resource's state.
     #[error("{0}")]
     Conflict(String),
+    /// The flight is flown by another replica and its live stream cannot be had from
+    /// here (no NATS, NATS down, or that replica did not answer).
+    #[error("{0}")]
+    LiveElsewhere(String),
     /// The plan cannot be written in the format asked for (a degree the Crazyflie cannot
     /// store, a coefficient beyond float32).
     #[error(transparent)]

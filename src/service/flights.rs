@@ -147,6 +147,7 @@ impl Service {
             id,
             spec,
             plan: Arc::new(plan),
+            claim: None,
         };
         Ok((job, resolved))
     }
@@ -202,12 +203,21 @@ impl Service {
             }
             _ => request,
         };
-        let reservation = self
-            .pool
-            .try_reserve()
-            .map_err(|_| ServiceError::QueueFull {
-                capacity: self.pool.queue_capacity(),
-            })?;
+        let full = || ServiceError::QueueFull {
+            capacity: self.pool.queue_capacity(),
+        };
+        // with a shared queue the flight waits in the store, and the queue's depth (as
+        // last counted, plus what was accepted here since) is what is held to the cap
+        let reservation = match &self.shared {
+            None => Some(self.pool.try_reserve().map_err(|_| full())?),
+            Some(shared) => {
+                let depth = shared.stats().depth.load(std::sync::atomic::Ordering::Relaxed);
+                if usize::try_from(depth).unwrap_or(0) >= self.pool.queue_capacity() {
+                    return Err(full());
+                }
+                None
+            }
+        };
         let new = NewFlight {
             id,
             created_at: OffsetDateTime::now_utc(),
@@ -248,7 +258,17 @@ impl Service {
                 }
             },
         };
-        reservation.send(job);
+        match (reservation, &self.shared) {
+            (Some(r), _) => r.send(job),
+            (None, Some(shared)) => {
+                shared
+                    .stats()
+                    .depth
+                    .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                shared.accepted();
+            }
+            (None, None) => {}
+        }
         Ok(SubmittedFlight {
             record,
             replayed: false,
@@ -326,8 +346,13 @@ impl Service {
         if rec.status == FlightStatus::Queued && self.store.cancel_queued(id, now).await? {
             return Ok(Cancelled::Done(self.flight(id).await?));
         }
-        // running (or started in the meantime)
-        self.pool.cancel_running(id);
+        // running (or started in the meantime), here or on another replica, which
+        // learns of it when it next renews the flight's lease
+        if !self.pool.cancel_running(id)
+            && let Some(shared) = &self.shared
+        {
+            shared.queue().request_cancel(id).await?;
+        }
         let rec = self.flight(id).await?;
         Ok(if rec.status.is_finished() {
             Cancelled::Done(rec)
@@ -371,6 +396,51 @@ impl Service {
             }
             None => Ok(Vec::new()),
         }
+    }
+
+    /// The plan and world of a flight, for a mirror of it (see [`crate::bus`]).
+    pub async fn live_plan_of(
+        &self,
+        rec: &FlightRecord,
+    ) -> ServiceResult<(Arc<Plan>, Option<Arc<crate::world::World>>)> {
+        let plan = self.plan_of(rec).await?;
+        let doc: FlightDocument = serde_json::from_value(rec.request.clone())
+            .map_err(|e| ServiceError::internal("stored flight request unreadable", e))?;
+        let resolved = self.resolve_document(&doc).await?;
+        let world = resolved
+            .world
+            .as_ref()
+            .map(|w| w.to_world("world."))
+            .transpose()
+            .map_err(|e| ServiceError::internal("stored flight world unreadable", e))?
+            .map(Arc::new);
+        Ok((plan, world))
+    }
+
+    /// The live side of a flight another replica flies, mirrored here; `Ok(None)` when
+    /// it is not flown elsewhere (queued, finished, or flown here).
+    pub async fn mirror(
+        &self,
+        rec: &FlightRecord,
+    ) -> ServiceResult<Option<Arc<crate::jobs::LiveFlight>>> {
+        let Some(replica) = rec
+            .replica
+            .as_deref()
+            .filter(|r| rec.status == FlightStatus::Running && *r != self.replica())
+        else {
+            return Ok(None);
+        };
+        let Some(bus) = &self.bus else {
+            return Err(ServiceError::LiveElsewhere(format!(
+                "flight {} is flown by replica {replica}; live streams from other replicas need NATS (set QUADFLIGHT_NATS_URL)",
+                rec.id
+            )));
+        };
+        let (plan, world) = self.live_plan_of(rec).await?;
+        bus.mirror(&rec.id, replica, plan, world)
+            .await
+            .map(Some)
+            .map_err(|e| ServiceError::LiveElsewhere(e.to_string()))
     }
 
     /// The plan a flight flies: the live one while it is queued or running, otherwise

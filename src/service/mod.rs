@@ -11,6 +11,7 @@
 mod error;
 mod flights;
 mod plans;
+mod queue;
 mod recordings;
 mod recover;
 mod studies;
@@ -20,6 +21,7 @@ pub use error::ServiceError;
 pub use flights::{Cancelled, SubmittedFlight};
 pub use plans::{INLINE_WAYPOINTS, MAX_SAMPLES, plan_document};
 pub use recordings::{ImportedRecording, RecordedPlan};
+pub use queue::{QueueSettings, QueueStats, SharedQueue};
 pub use recover::Recovered;
 pub use studies::{
     MAX_KEPT_RUNS, MAX_STUDY_NAME_CHARS, StudyProgress, StudyResults, StudyView, SubmittedStudy,
@@ -27,6 +29,7 @@ pub use studies::{
 };
 pub use worlds::MAX_WORLD_NAME_CHARS;
 
+use crate::bus::LiveBus;
 use crate::flight::Caps;
 use crate::jobs::JobPool;
 use crate::store::RunStore;
@@ -41,6 +44,12 @@ pub struct Service {
     caps: Caps,
     studies: Arc<studies::StudyRegistry>,
     max_study_runs: usize,
+    /// The shared queue this replica takes part in; `None` when it queues in memory.
+    shared: Option<Arc<SharedQueue>>,
+    /// This replica's identity.
+    replica: Arc<str>,
+    /// Live telemetry across replicas, when NATS is configured.
+    bus: Option<Arc<LiveBus>>,
 }
 
 impl Service {
@@ -52,7 +61,53 @@ impl Service {
             caps,
             studies: Arc::default(),
             max_study_runs: crate::study::DEFAULT_MAX_RUNS,
+            shared: None,
+            replica: Arc::from(crate::config::default_replica_id()),
+            bus: None,
         }
+    }
+
+    /// The same service streaming live telemetry across replicas over `bus`; mirrors
+    /// find the plans of flights flown elsewhere through this service.
+    pub fn with_bus(mut self, bus: Arc<LiveBus>) -> Self {
+        let service = self.clone();
+        bus.set_resolver(Arc::new(move |id: String| {
+            let service = service.clone();
+            Box::pin(async move {
+                let rec = service.flight(&id).await.ok()?;
+                service.live_plan_of(&rec).await.ok()
+            })
+        }));
+        self.bus = Some(bus);
+        self
+    }
+
+    /// The NATS side, when configured.
+    pub fn bus(&self) -> Option<&Arc<LiveBus>> {
+        self.bus.as_ref()
+    }
+
+    /// The same service under another replica identity.
+    pub fn with_replica(mut self, replica: &str) -> Self {
+        self.replica = Arc::from(replica);
+        self
+    }
+
+    /// This replica's identity (`QUADFLIGHT_REPLICA_ID`).
+    pub fn replica(&self) -> &str {
+        &self.replica
+    }
+
+    /// The same service taking its flights from a queue shared with other replicas:
+    /// accepted flights wait in the store, and [`Service::start_shared_queue`] claims them.
+    pub fn with_shared_queue(mut self, shared: Arc<SharedQueue>) -> Self {
+        self.shared = Some(shared);
+        self
+    }
+
+    /// The shared queue, when this replica takes part in one.
+    pub fn shared_queue(&self) -> Option<&Arc<SharedQueue>> {
+        self.shared.as_ref()
     }
 
     /// The same service with another cap on the runs of one study.

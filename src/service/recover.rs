@@ -20,7 +20,13 @@ impl Service {
     /// Re-queue every unfinished flight of a previous process. One whose stored request
     /// no longer validates is marked `failed` with the reason; the others wait for queue
     /// places in the background, oldest first.
+    ///
+    /// With a shared queue there is nothing to do: unfinished flights wait in the
+    /// store's queue, or hold a lease that runs out when their replica is gone.
     pub async fn recover(&self) -> ServiceResult<Recovered> {
+        if self.shared.is_some() {
+            return Ok(Recovered::default());
+        }
         let unfinished = self.store.unfinished_flights().await?;
         let mut out = Recovered::default();
         if unfinished.is_empty() {

@@ -130,6 +130,10 @@ impl MemoryStore {
 
 #[async_trait::async_trait]
 impl RunStore for MemoryStore {
+    fn backend(&self) -> &'static str {
+        "memory"
+    }
+
     async fn ping(&self) -> Result<(), StoreError> {
         self.lock().map(|_| ())
     }

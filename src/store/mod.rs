@@ -393,6 +393,9 @@ pub trait RunStore: Send + Sync + 'static {
     /// cannot be written.
     async fn ping(&self) -> Result<(), StoreError>;
 
+    /// Which backend this is: `sqlite`, `postgresql` or `memory`.
+    fn backend(&self) -> &'static str;
+
     /// Stores a plan. A duplicate id is an error.
     async fn insert_plan(&self, plan: &PlanRecord) -> Result<(), StoreError>;
 

@@ -90,6 +90,10 @@ pub trait FlightQueue: Send + Sync + 'static {
         at: OffsetDateTime,
     ) -> Result<bool, StoreError>;
 
+    /// Hands a flight `lease` holds back to the queue (its replica is shutting down).
+    /// False when the lease no longer holds it.
+    async fn requeue(&self, id: &str, lease: &Lease) -> Result<bool, StoreError>;
+
     /// Puts running flights whose lease ran out back in the queue; one that was asked
     /// to cancel is cancelled instead, and one already tried `max_attempts` times fails.
     async fn reap(&self, max_attempts: i64, at: OffsetDateTime) -> Result<Reaped, StoreError>;

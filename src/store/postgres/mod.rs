@@ -264,6 +264,10 @@ async fn insert_plans(pool: PgPool, mut queue: tokio::sync::mpsc::Receiver<PlanR
 
 #[async_trait::async_trait]
 impl RunStore for PostgresStore {
+    fn backend(&self) -> &'static str {
+        "postgresql"
+    }
+
     async fn ping(&self) -> Result<(), StoreError> {
         let now = format_ts(OffsetDateTime::now_utc())?;
         sqlx::query(

@@ -116,6 +116,20 @@ impl FlightQueue for PostgresStore {
         self.finish(id, finish, at, Some(lease)).await
     }
 
+    async fn requeue(&self, id: &str, lease: &Lease) -> Result<bool, StoreError> {
+        let r = sqlx::query(
+            "UPDATE flights SET status = 'queued', replica = NULL, lease_until = NULL \
+             WHERE id = $1 AND status = 'running' AND replica = $2 AND attempts = $3",
+        )
+        .bind(id)
+        .bind(lease.replica.as_str())
+        .bind(lease.attempt)
+        .execute(&self.pool)
+        .await
+        .map_err(map_err)?;
+        Ok(r.rows_affected() > 0)
+    }
+
     async fn reap(&self, max_attempts: i64, at: OffsetDateTime) -> Result<Reaped, StoreError> {
         let rows = sqlx::query(
             "UPDATE flights SET \

@@ -322,6 +322,10 @@ impl SqliteStore {
 
 #[async_trait::async_trait]
 impl RunStore for SqliteStore {
+    fn backend(&self) -> &'static str {
+        "sqlite"
+    }
+
     async fn ping(&self) -> Result<(), StoreError> {
         let now = format_ts(OffsetDateTime::now_utc())?;
         self.writer
