@@ -809,3 +809,108 @@ async fn a_nats_outage_mid_flight_loses_no_flight_and_hangs_no_client() {
     assert_eq!(heard.last.as_ref().expect("done")["type"], "done", "{heard:?}");
     assert_eq!(heard.frames, stored_times(&client, &a, &next).await);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_study_whose_replica_is_killed_is_finished_by_another_once() {
+    let test = "a_study_whose_replica_is_killed_is_finished_by_another_once";
+    let Some(db) = TestDb::new(test).await else {
+        return;
+    };
+    let settings = Settings {
+        db: &db,
+        nats: None,
+        prefix: "unused",
+        workers: 1,
+        lease_ms: 1500,
+    };
+    let client = reqwest::Client::new();
+    let a = spawn_replica(&settings, "ra");
+    wait_ready(&client, &a).await;
+    let b = spawn_replica(&settings, "rb");
+    wait_ready(&client, &b).await;
+    let doc = json!({
+        "base": {
+            "waypoints": [[0, 0, 1], [1, 0, 1], [1, 1, 1]],
+            "sim": {"settle_time_s": 0.2, "noise": {"position_std_m": 0.02}}
+        },
+        "parameters": [
+            {"path": "planner.k_t", "values": [0.5, 1.0]},
+            {"path": "sim.noise.seed", "seeds": 150}
+        ],
+        "objectives": ["flight_time_s", "position_rms_error_m"]
+    });
+    let r: Value = client
+        .post(format!("{}/v1/studies", a.base))
+        .json(&doc)
+        .send()
+        .await
+        .expect("submit")
+        .json()
+        .await
+        .expect("json");
+    let id = r["id"].as_str().expect("id").to_string();
+    let mut conn = db.connect().await;
+    let holder: Option<String> = sqlx::query_scalar("SELECT replica FROM studies WHERE id = $1")
+        .bind(&id)
+        .fetch_one(&mut conn)
+        .await
+        .expect("holder");
+    assert_eq!(holder.as_deref(), Some("ra"), "the accepting replica holds it");
+    let t0 = Instant::now();
+    loop {
+        let st: Value = client
+            .get(format!("{}/v1/studies/{id}", b.base))
+            .send()
+            .await
+            .expect("get")
+            .json()
+            .await
+            .expect("json");
+        let done = st["runs_done"].as_u64().unwrap_or(0);
+        if done >= 20 {
+            assert!(done < 300, "the study ran too fast to interrupt: {st}");
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "{st}");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let mut a = a;
+    a.child.kill().expect("SIGKILL");
+    let _ = a.child.wait();
+    let t0 = Instant::now();
+    let done = loop {
+        let st: Value = client
+            .get(format!("{}/v1/studies/{id}", b.base))
+            .send()
+            .await
+            .expect("get")
+            .json()
+            .await
+            .expect("json");
+        if st["status"] == "completed" {
+            break st;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(120), "not finished by B: {st}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert_eq!(done["runs_done"], 300, "{done}");
+    let outcomes: u64 = done["aggregate"]["outcomes"]
+        .as_object()
+        .expect("outcomes")
+        .values()
+        .map(|v| v.as_u64().expect("count"))
+        .sum();
+    assert_eq!(outcomes, 300, "the aggregate counts each run once: {done}");
+    let rows: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM study_runs WHERE study_id = $1")
+        .bind(&id)
+        .fetch_one(&mut conn)
+        .await
+        .expect("rows");
+    assert_eq!(rows, 300, "each run stored once");
+    let holder: Option<String> = sqlx::query_scalar("SELECT replica FROM studies WHERE id = $1")
+        .bind(&id)
+        .fetch_one(&mut conn)
+        .await
+        .expect("holder");
+    assert_eq!(holder.as_deref(), Some("rb"), "taken up by the live replica");
+}

@@ -171,7 +171,7 @@ impl Service {
         let span = tracing::info_span!("queue", replica = %shared.settings.replica);
         tokio::spawn(claimer(self.clone(), shared.clone(), stop.clone()).instrument(span.clone()));
         tokio::spawn(renewer(self.clone(), shared.clone(), stop.clone()).instrument(span.clone()));
-        tokio::spawn(reaper(shared.clone(), stop.clone()).instrument(span.clone()));
+        tokio::spawn(reaper(self.clone(), shared.clone(), stop.clone()).instrument(span.clone()));
         tokio::spawn(listener(shared.clone(), stop.clone()).instrument(span.clone()));
         tokio::spawn(notifier(shared, stop).instrument(span));
     }
@@ -310,6 +310,23 @@ async fn renewer(service: Service, shared: Arc<SharedQueue>, mut stop: watch::Re
         if pause(&mut stop, shared.settings.renew_every()).await {
             return;
         }
+        let studies = service.studies.ids();
+        if !studies.is_empty() {
+            match shared
+                .queue
+                .renew_studies(&shared.settings.replica, &studies, shared.settings.lease)
+                .await
+            {
+                Ok(kept) => {
+                    for id in studies.iter().filter(|id| !kept.contains(id)) {
+                        // finished, cancelled elsewhere, or taken up by another replica
+                        tracing::info!(study = %id, "study lease ended; stopping it here");
+                        service.studies.stop(id);
+                    }
+                }
+                Err(e) => tracing::warn!(error = %e, "renewing study leases failed"),
+            }
+        }
         let ids: Vec<String> = shared.held_map().keys().cloned().collect();
         if ids.is_empty() {
             continue;
@@ -343,8 +360,18 @@ async fn renewer(service: Service, shared: Arc<SharedQueue>, mut stop: watch::Re
     }
 }
 
-async fn reaper(shared: Arc<SharedQueue>, mut stop: watch::Receiver<bool>) {
+async fn reaper(service: Service, shared: Arc<SharedQueue>, mut stop: watch::Receiver<bool>) {
     loop {
+        // studies whose replica stopped renewing are taken up here
+        match shared.queue.lapsed_studies().await {
+            Ok(ids) if !ids.is_empty() => {
+                if let Err(e) = service.resume_studies().await {
+                    tracing::warn!(error = %e, "taking up lapsed studies failed");
+                }
+            }
+            Ok(_) => {}
+            Err(e) => tracing::warn!(error = %e, "looking for lapsed studies failed"),
+        }
         match shared
             .queue
             .reap(shared.settings.max_attempts, OffsetDateTime::now_utc())

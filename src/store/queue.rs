@@ -102,6 +102,24 @@ pub trait FlightQueue: Send + Sync + 'static {
     /// running.
     async fn request_cancel(&self, id: &str) -> Result<bool, StoreError>;
 
+    /// Claims an unfinished study for `replica` under a lease of `lease`, unless
+    /// another replica holds a lease on it that has not run out. True if `replica`
+    /// holds it now.
+    async fn claim_study(&self, id: &str, replica: &str, lease: Duration)
+    -> Result<bool, StoreError>;
+
+    /// Extends the leases `replica` holds on the unfinished studies `ids`; the ones it
+    /// still holds.
+    async fn renew_studies(
+        &self,
+        replica: &str,
+        ids: &[String],
+        lease: Duration,
+    ) -> Result<Vec<String>, StoreError>;
+
+    /// Unfinished studies no replica holds a live lease on, oldest first.
+    async fn lapsed_studies(&self) -> Result<Vec<String>, StoreError>;
+
     /// Tells listening replicas that a job was queued.
     async fn notify(&self) -> Result<(), StoreError>;
 

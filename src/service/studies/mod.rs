@@ -218,6 +218,23 @@ impl Service {
                 }
             }
         }
+        // with a shared queue the study is this replica's while it holds the lease;
+        // should the claim fail, a replica's reaper takes the study up shortly
+        if let Some(shared) = &self.shared {
+            match shared
+                .queue()
+                .claim_study(&id, shared.replica(), shared.settings().lease)
+                .await
+            {
+                Ok(true) => {}
+                Ok(false) | Err(_) => {
+                    return Ok(SubmittedStudy {
+                        header: record.header,
+                        replayed: false,
+                    });
+                }
+            }
+        }
         self.activate(
             &record,
             Arc::new(study),

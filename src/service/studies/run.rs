@@ -123,6 +123,18 @@ pub struct StudyRegistry {
 }
 
 impl StudyRegistry {
+    /// The studies being flown here.
+    pub fn ids(&self) -> Vec<String> {
+        self.lock().keys().cloned().collect()
+    }
+
+    /// Stop flying a study here (its lease was lost: another replica flies it now).
+    pub fn stop(&self, id: &str) {
+        if let Some(a) = self.get(id) {
+            a.cancelled.store(true, Ordering::SeqCst);
+        }
+    }
+
     pub(super) fn get(&self, id: &str) -> Option<Arc<Active>> {
         self.lock().get(id).cloned()
     }
@@ -399,11 +411,25 @@ impl Service {
     /// Resume every unfinished study of a previous process: its stored runs are read
     /// back into the aggregate and the front, and the others are flown. Returns how
     /// many were resumed; one whose document no longer validates is marked failed.
+    ///
+    /// With a shared queue, only the studies no other replica holds are resumed, each
+    /// under a lease of this replica's.
     pub async fn resume_studies(&self) -> ServiceResult<usize> {
         let unfinished = self.store.unfinished_studies().await?;
         let mut resumed = 0;
         for rec in unfinished {
             let id = rec.header.id.clone();
+            if self.studies.get(&id).is_some() {
+                continue;
+            }
+            if let Some(shared) = &self.shared
+                && !shared
+                    .queue()
+                    .claim_study(&id, shared.replica(), shared.settings().lease)
+                    .await?
+            {
+                continue;
+            }
             match self.resume(&rec).await {
                 Ok(()) => resumed += 1,
                 Err(e) => {

@@ -173,6 +173,58 @@ impl FlightQueue for PostgresStore {
         Ok(r.rows_affected() > 0)
     }
 
+    async fn claim_study(
+        &self,
+        id: &str,
+        replica: &str,
+        lease: Duration,
+    ) -> Result<bool, StoreError> {
+        let r = sqlx::query(
+            "UPDATE studies SET replica = $2, lease_until = now() + make_interval(secs => $3) \
+             WHERE id = $1 AND status IN ('queued', 'running') \
+             AND (replica IS NULL OR replica = $2 OR lease_until IS NULL OR lease_until < now())",
+        )
+        .bind(id)
+        .bind(replica)
+        .bind(secs(lease))
+        .execute(&self.pool)
+        .await
+        .map_err(map_err)?;
+        Ok(r.rows_affected() > 0)
+    }
+
+    async fn renew_studies(
+        &self,
+        replica: &str,
+        ids: &[String],
+        lease: Duration,
+    ) -> Result<Vec<String>, StoreError> {
+        if ids.is_empty() {
+            return Ok(Vec::new());
+        }
+        sqlx::query_scalar(
+            "UPDATE studies SET lease_until = now() + make_interval(secs => $3) \
+             WHERE id = ANY($2) AND replica = $1 AND status IN ('queued', 'running') \
+             RETURNING id",
+        )
+        .bind(replica)
+        .bind(ids)
+        .bind(secs(lease))
+        .fetch_all(&self.pool)
+        .await
+        .map_err(map_err)
+    }
+
+    async fn lapsed_studies(&self) -> Result<Vec<String>, StoreError> {
+        sqlx::query_scalar(
+            "SELECT id FROM studies WHERE status IN ('queued', 'running') \
+             AND (lease_until IS NULL OR lease_until < now()) ORDER BY seq",
+        )
+        .fetch_all(&self.pool)
+        .await
+        .map_err(map_err)
+    }
+
     async fn notify(&self) -> Result<(), StoreError> {
         sqlx::query("SELECT pg_notify($1, '')")
             .bind(QUEUE_CHANNEL)
