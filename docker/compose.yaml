@@ -6,6 +6,14 @@
 #
 # Upgrade: pull or rebuild the image and `up -d` again; the new container opens
 # the same volume and applies pending schema migrations at start.
+#
+# The `scale` profile runs several replicas instead, sharing PostgreSQL (runs and
+# the job queue) and NATS (live telemetry), behind nginx on port 8090:
+#
+#     docker compose -f docker/compose.yaml --profile scale up -d --build
+#     docker compose -f docker/compose.yaml --profile scale up -d --scale replica=4
+#
+# See docker/DEPLOYMENT.md, "Several replicas".
 
 name: quadflight
 
@@ -75,5 +83,99 @@ services:
     security_opt:
       - no-new-privileges:true
 
+  # ---- the scale profile ---------------------------------------------------
+
+  postgres:
+    profiles: ["scale"]
+    image: docker.io/library/postgres:15
+    environment:
+      POSTGRES_USER: "quadflight"
+      POSTGRES_PASSWORD: "quadflight"
+      POSTGRES_DB: "quadflight"
+    volumes:
+      - quadflight-postgres:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD", "pg_isready", "-U", "quadflight", "-d", "quadflight"]
+      interval: 5s
+      timeout: 3s
+      retries: 10
+    restart: unless-stopped
+
+  nats:
+    profiles: ["scale"]
+    image: docker.io/library/nats:2.10-alpine
+    # JetStream is not needed (live streams are plain subjects); -m serves /healthz
+    command: ["-m", "8222"]
+    healthcheck:
+      test: ["CMD", "wget", "-q", "-O", "/dev/null", "http://127.0.0.1:8222/healthz"]
+      interval: 5s
+      timeout: 3s
+      retries: 10
+    restart: unless-stopped
+
+  replica:
+    profiles: ["scale"]
+    image: quadflight:latest
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    # two by default; `--scale replica=N` for more. The replica id defaults to the
+    # container's host name and the process id, unique per container.
+    deploy:
+      replicas: 2
+    depends_on:
+      postgres:
+        condition: service_healthy
+      nats:
+        condition: service_healthy
+    environment:
+      QUADFLIGHT_ADDR: "0.0.0.0:8080"
+      QUADFLIGHT_DATABASE_URL: "postgres://quadflight:quadflight@postgres:5432/quadflight"
+      QUADFLIGHT_NATS_URL: "nats://nats:4222"
+      # A killed replica's flights go back to the queue this long after it stopped.
+      QUADFLIGHT_LEASE_MS: "10000"
+      QUADFLIGHT_QUEUE_POLL_MS: "1000"
+      # With a shared queue the cap holds the whole queue, not one replica's.
+      QUADFLIGHT_QUEUE_CAPACITY: "10000"
+      QUADFLIGHT_LOG_FORMAT: "json"
+      QUADFLIGHT_SHUTDOWN_GRACE_S: "7"
+      QUADFLIGHT_HEALTHCHECK_URL: "http://127.0.0.1:8080"
+      RUST_LOG: "info,tower_http=info,sqlx=warn"
+      NO_COLOR: "1"
+    healthcheck:
+      test: ["CMD", "/usr/local/bin/quadflight", "healthcheck"]
+      interval: 15s
+      timeout: 5s
+      start_period: 10s
+      retries: 3
+    restart: unless-stopped
+    stop_signal: SIGTERM
+    stop_grace_period: 15s
+    read_only: true
+    tmpfs:
+      - /tmp
+    cap_drop:
+      - ALL
+    security_opt:
+      - no-new-privileges:true
+
+  lb:
+    profiles: ["scale"]
+    image: docker.io/library/nginx:1.27-alpine
+    depends_on:
+      replica:
+        condition: service_healthy
+    ports:
+      - "8090:8090"
+    volumes:
+      - ./nginx.conf:/etc/nginx/conf.d/default.conf:ro
+    healthcheck:
+      test: ["CMD", "wget", "-q", "-O", "/dev/null", "http://127.0.0.1:8090/readyz"]
+      interval: 15s
+      timeout: 5s
+      retries: 3
+    restart: unless-stopped
+
 volumes:
   quadflight-data:
+  quadflight-postgres:

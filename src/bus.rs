@@ -73,7 +73,9 @@ pub struct BusStats {
 #[derive(Debug, thiserror::Error)]
 pub enum BusError {
     /// NATS is not connected now.
-    #[error("the NATS connection is down ({0}); live streams from other replicas are unavailable until it is back")]
+    #[error(
+        "the NATS connection is down ({0}); live streams from other replicas are unavailable until it is back"
+    )]
     Disconnected(String),
     /// The replica flying it did not answer, or no longer has it.
     #[error("replica {replica} did not stream flight {flight}: {why}")]
@@ -98,8 +100,9 @@ pub enum BusError {
 
 /// Finds the plan and world of a flight this replica does not fly (planning is
 /// deterministic, so the mirror shows the plan the flying replica flies).
-pub type Resolver =
-    Arc<dyn Fn(String) -> BoxFuture<'static, Option<(Arc<Plan>, Option<Arc<World>>)>> + Send + Sync>;
+pub type Resolver = Arc<
+    dyn Fn(String) -> BoxFuture<'static, Option<(Arc<Plan>, Option<Arc<World>>)>> + Send + Sync,
+>;
 
 /// One message of a stream. Binary: a kind byte, the message's number (u64 LE), then
 /// the body.
@@ -149,7 +152,8 @@ impl Wire {
         let (&kind, rest) = b.split_first()?;
         let seq = u64::from_le_bytes(rest.get(..8)?.try_into().ok()?);
         let body = &rest[8..];
-        let u64_at = |b: &[u8]| -> Option<u64> { Some(u64::from_le_bytes(b.get(..8)?.try_into().ok()?)) };
+        let u64_at =
+            |b: &[u8]| -> Option<u64> { Some(u64::from_le_bytes(b.get(..8)?.try_into().ok()?)) };
         let wire = match kind {
             b's' => {
                 let started = u64_at(body)?;
@@ -339,7 +343,11 @@ impl LiveBus {
     async fn forward(&self, live: Arc<LiveFlight>, mut att: Attachment, inbox: &str) {
         let mut seq = 0u64;
         if !self
-            .publish(inbox, &mut seq, &Wire::Status(att.status, live.started_ns()))
+            .publish(
+                inbox,
+                &mut seq,
+                &Wire::Status(att.status, live.started_ns()),
+            )
             .await
         {
             return;
@@ -621,8 +629,9 @@ impl LiveBus {
             match wire {
                 Wire::Status(s, started) => {
                     if s == FlightStatus::Running && live.status() != FlightStatus::Running {
-                        let at = time::OffsetDateTime::from_unix_timestamp_nanos(i128::from(started))
-                            .unwrap_or_else(|_| time::OffsetDateTime::now_utc());
+                        let at =
+                            time::OffsetDateTime::from_unix_timestamp_nanos(i128::from(started))
+                                .unwrap_or_else(|_| time::OffsetDateTime::now_utc());
                         self.hub.mirror_running(id, live, at);
                     } else {
                         live.mirror_status(s);
@@ -667,7 +676,10 @@ mod tests {
             },
         ];
         for (seq, w) in [
-            (0, Wire::Status(FlightStatus::Running, 1_700_000_000_123_456_789)),
+            (
+                0,
+                Wire::Status(FlightStatus::Running, 1_700_000_000_123_456_789),
+            ),
             (7, Wire::Frames(frames, 42)),
             (8, Wire::Gap(12)),
             (9, Wire::Done),

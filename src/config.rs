@@ -245,30 +245,13 @@ impl ServeArgs {
                 .replica_id
                 .clone()
                 .filter(|r| !r.trim().is_empty())
-                .unwrap_or_else(default_replica_id),
+                .unwrap_or_else(crate::service::default_replica_id),
             lease: Duration::from_millis(u64::from(self.lease_ms)),
             queue_poll: Duration::from_millis(u64::from(self.queue_poll_ms)),
             nats_url: self.nats_url.clone().filter(|u| !u.trim().is_empty()),
             nats_prefix: self.nats_prefix.clone(),
         }
     }
-}
-
-/// The host name and process id, `host-1234`: unique among the replicas of one
-/// deployment, and new at each start.
-pub fn default_replica_id() -> String {
-    let mut buf = [0u8; 256];
-    // SAFETY: `buf` is writable for its whole length, which is what is passed;
-    // gethostname writes at most that many bytes.
-    let ok = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) } == 0;
-    let host = if ok {
-        let end = buf.iter().position(|b| *b == 0).unwrap_or(buf.len());
-        String::from_utf8_lossy(&buf[..end]).into_owned()
-    } else {
-        String::new()
-    };
-    let host = if host.is_empty() { "quadflight" } else { &host };
-    format!("{host}-{}", std::process::id())
 }
 
 /// A database URL fit for a log line: a password in it is replaced by `***`.

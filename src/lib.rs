@@ -10,7 +10,7 @@
 //! Dependencies point one way (a module imports only those to its left; `tests/architecture.rs`
 //! checks it on the source):
 //!
-//! `math → model → {sim, control, planner, world} → flight → jobs → service → http → config/app → main`
+//! `math → model → {sim, control, planner, world} → flight → jobs → bus → service → http → config/app → main`
 //! (`world` also reads `planner`'s polynomials),
 //! with `store` a leaf that imports nothing of the crate, which `jobs`, `service` and
 //! `http` use through its trait.
@@ -24,14 +24,15 @@
 //! | [`planner`] | waypoint clean-up, time allocation (eq. 28), piecewise polynomials solved with a banded (block-tridiagonal) system, feasibility and envelope |
 //! | [`world`] | obstacle maps: exact point/segment/box distances, a block tree, the occupancy grid of a ball's configuration space, 26-connected A* and Dijkstra route search with budgets, line-of-sight shortening, certified Bernstein clearance of polynomial trajectories and their repair |
 //! | [`flight`] | the boundary: the JSON documents (`flight::doc`: types, schema, validation; the world document and route options in `flight::doc::world`) in, planning in a world ([`flight::plan_parts`]: route search, planning, certified repair, `no_route`/`unsafe_trajectory`), a validated [`flight::FlightSpec`], [`flight::fly`] (the loop, its metrics accumulated in `flight::metrics`) with a caller-supplied telemetry sink that can cancel and a world checked for contact at every physics step, [`flight::FlightReport`] with a typed [`flight::Outcome`] out; the telemetry codec, Foxglove channels and MCAP export ([`flight::foxglove`]), and the Crazyflie export ([`flight::crazyflie`]) |
-//! | [`store`] | run results behind the [`store::RunStore`] trait, with one contract test suite: SQLite (the embedded default; one writing connection, group commit on a thread of its own), PostgreSQL, and an in-memory store; [`store::connect`] picks one by URL. Plans, flights, worlds, idempotency keys, and studies with one row per run (keyed by index, so stored at most once) |
-//! | [`jobs`] | the worker pool: a bounded queue and simulation threads of their own (nice +10 on Linux) that fly jobs and store their results, never on the async executor's threads; background work ([`jobs::Background`], a study's runs) taken only when no flight waits; the live hub that fans frames out to streams |
+//! | [`store`] | run results behind the [`store::RunStore`] trait, with one contract test suite: SQLite (the embedded default; one writing connection, group commit on a thread of its own), PostgreSQL, and an in-memory store; [`store::open`] picks one by URL. Plans, flights, worlds, idempotency keys, and studies with one row per run (keyed by index, so stored at most once). PostgreSQL also has the job queue replicas share ([`store::FlightQueue`]: `SKIP LOCKED` claims under leases, renewal by the holder only, a reaper, results stored only under the current lease, study leases, `LISTEN/NOTIFY`) |
+//! | [`jobs`] | the worker pool: a bounded queue and simulation threads of their own (nice +10 on Linux) that fly jobs and store their results (a claimed job's under its lease), never on the async executor's threads; background work ([`jobs::Background`], a study's runs) taken only when no flight waits; the live hub that fans frames out to streams, and holds mirrors of flights flown elsewhere |
+//! | [`bus`] | live telemetry across replicas over NATS: a replica streams its flights to the replicas that ask (backlog, then numbered batches and heartbeats), and a mirror in the asker's hub serves its `/live` and `/foxglove` clients; gaps become `lagged`, silence an error |
 //! | [`study`] | studies: a base flight document, parameters by dot path, grid / random / Latin hypercube designs and Monte Carlo seeds, expanded into runs that are pure functions of the document and the index (each validated before any flies); the front of the non-dominated completed runs and the objectives' aggregates, built one run at a time in bounded memory ([`study::FrontBuilder`], [`study::AggregateBuilder`]); the CSV table. The CLI's `quadflight study` flies them on every core |
 //! | [`recording`] | recorded flights: a real vehicle's log (CSV or named columns) checked, aligned to its plan in time, and turned into the frames and report a simulated flight of that plan has |
-//! | [`service`] | the application logic that HTTP, the CLI and start-up recovery share: validate, resolve a `plan_id` or `world_id`, store and delete worlds, plan (inline or on the blocking pool), reserve a queue place, store and submit, cancel, delete, read frames and plans back, export, recover; studies (accept, fly in a window of runs between flights, store in batches, cancel, delete, resume after a restart, keep the front's telemetry). Its [`service::ServiceError`] knows nothing of HTTP |
+//! | [`service`] | the application logic that HTTP, the CLI and start-up recovery share: validate, resolve a `plan_id` or `world_id`, store and delete worlds, plan (inline or on the blocking pool), reserve a queue place (or, with a shared queue, leave the flight to the claimers: [`service::SharedQueue`] claims while a worker is free, renews, reaps and listens), store and submit, cancel (across replicas too), delete, read frames and plans back, mirror a flight flown elsewhere, export, recover; studies (accept, fly in a window of runs between flights, store in batches, cancel, delete, resume after a restart, keep the front's telemetry). Its [`service::ServiceError`] knows nothing of HTTP |
 //! | [`http`] | routes (one module per resource, `/v1/studies` included), extractors, the JSON error type and the one middleware that logs internal errors, the guard that answers a request line too long in that shape ([`http::guard`]), WebSocket streaming (the JSON `live` stream and the Foxglove protocol at `/foxglove`), the OpenAPI document, the embedded dashboard (`static/`) |
 //! | [`config`] | the `serve` flags and their environment variables, every default written once, validated into a [`config::Config`] |
-//! | [`app`] | start-up (store, pool, service, recovery of flights and studies, listener), graceful shutdown, logging: the only place `anyhow` is used; the study figure of `quadflight bench`, which runs a real service |
+//! | [`app`] | start-up (store and its queue, pool, NATS, service, recovery of flights and studies, listener), graceful shutdown, logging: the only place `anyhow` is used; the study figure of `quadflight bench`, which runs a real service, and `quadflight bench-replicas`, which runs replica processes |
 //! | [`bench`](mod@bench) | the standard workloads behind `quadflight bench` |
 //!
 //! A flight request goes: `http::flights::create_flight` parses the body
@@ -66,6 +67,10 @@
 //!   quantile sketch, the front's points. Its rows depend only on its document.
 //! - Internal errors are logged once, by `http`'s error middleware; error constructors
 //!   do not log.
+//! - Replicas share nothing but the database and NATS. A flight's result is written by
+//!   the holder of its current lease only, so it is stored once however replicas die;
+//!   a study's runs are keyed by index, so a study taken over is stored once too. The
+//!   flight itself never waits for NATS.
 
 pub mod app;
 pub mod bench;

@@ -1,4 +1,5 @@
-//! The `quadflight` command: `serve`, `plan`, `fly`, `study`, `bench`, `openapi`, `healthcheck`.
+//! The `quadflight` command: `serve`, `plan`, `fly`, `study`, `bench`, `bench-replicas`,
+//! `openapi`, `healthcheck`.
 
 use clap::{Parser, Subcommand, ValueEnum};
 use quadflight::flight::{
@@ -85,6 +86,23 @@ enum Command {
         /// Fewer repetitions.
         #[arg(long)]
         quick: bool,
+    },
+    /// Flights per second of one and two replicas on PostgreSQL, beside a single
+    /// SQLite replica, and how long a killed replica's flights take to be picked up.
+    BenchReplicas {
+        /// A PostgreSQL database the benchmark may create (and drop) databases from.
+        #[arg(
+            long,
+            env = "QUADFLIGHT_BENCH_POSTGRES_URL",
+            default_value = "postgres://postgres@127.0.0.1:5432/test"
+        )]
+        database_url: String,
+        /// Flights per measurement.
+        #[arg(long, default_value_t = 600)]
+        flights: usize,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
     },
     /// Print the OpenAPI document.
     Openapi,
@@ -409,6 +427,29 @@ fn run(cli: Cli) -> Result<(), Failure> {
             } else {
                 out(&quadflight::bench::render(&r))?;
                 out(&quadflight::app::study_bench::render(&study))?;
+            }
+            Ok(())
+        }
+        Command::BenchReplicas {
+            database_url,
+            flights,
+            json,
+        } => {
+            let f = tokio::runtime::Builder::new_multi_thread()
+                .enable_all()
+                .build()
+                .map_err(|e| Failure::Other(format!("starting the async runtime: {e}")))?
+                .block_on(quadflight::app::replica_bench::figures(
+                    &database_url,
+                    flights.max(1),
+                ))
+                .map_err(|e| Failure::Other(format!("the replica figures: {e:#}")))?;
+            if json {
+                let v = serde_json::to_value(&f)
+                    .map_err(|e| Failure::Other(format!("cannot encode JSON: {e}")))?;
+                out(&format!("{}\n", to_json(&v)?))?;
+            } else {
+                out(&quadflight::app::replica_bench::render(&f))?;
             }
             Ok(())
         }

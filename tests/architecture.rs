@@ -21,6 +21,9 @@ fn allowed(module: &str) -> Option<&'static [&'static str]> {
         "jobs" => &[
             "math", "model", "sim", "control", "planner", "world", "flight", "store",
         ],
+        "bus" => &[
+            "math", "model", "sim", "control", "planner", "world", "flight", "store", "jobs",
+        ],
         "bench" => &[
             "math", "model", "sim", "control", "planner", "world", "flight",
         ],
@@ -34,6 +37,7 @@ fn allowed(module: &str) -> Option<&'static [&'static str]> {
             "flight",
             "store",
             "jobs",
+            "bus",
             "study",
             "recording",
         ],
@@ -47,6 +51,7 @@ fn allowed(module: &str) -> Option<&'static [&'static str]> {
             "flight",
             "store",
             "jobs",
+            "bus",
             "study",
             "recording",
             "service",

@@ -633,6 +633,14 @@ async fn health_readiness_metrics_and_docs() {
     assert_eq!((code, h["status"].as_str()), (200, Some("ok")));
     let (code, r) = s.get("/readyz").await;
     assert_eq!((code, r["status"].as_str()), (200, Some("ready")), "{r}");
+    // a single replica on SQLite: no shared queue, no NATS, and it says so
+    assert_eq!(r["database"]["backend"], "sqlite", "{r}");
+    assert_eq!(r["database"]["shared_queue"], false, "{r}");
+    assert_eq!(r["nats"]["status"], "not_configured", "{r}");
+    assert!(
+        r["replica"].as_str().is_some_and(|id| !id.is_empty()),
+        "{r}"
+    );
     let id = s.submit(&short(0.0, 0.1)).await;
     s.wait_status(&id, &["completed"], Duration::from_secs(30))
         .await;

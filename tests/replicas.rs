@@ -170,7 +170,10 @@ fn spawn_replica(s: &Settings<'_>, id: &str) -> Replica {
         .env("QUADFLIGHT_QUEUE_POLL_MS", "500")
         .env("QUADFLIGHT_QUEUE_CAPACITY", "10000")
         .env("QUADFLIGHT_NATS_PREFIX", s.prefix)
-        .env("RUST_LOG", std::env::var("QUADFLIGHT_TEST_REPLICA_LOG").unwrap_or_else(|_| "warn".into()))
+        .env(
+            "RUST_LOG",
+            std::env::var("QUADFLIGHT_TEST_REPLICA_LOG").unwrap_or_else(|_| "warn".into()),
+        )
         .env("QUADFLIGHT_LOG_FORMAT", "text")
         .stdout(log_to())
         .stderr(log_to());
@@ -226,7 +229,10 @@ async fn wait_finished(client: &reqwest::Client, r: &Replica, id: &str, limit: D
     let t0 = Instant::now();
     loop {
         let f = flight(client, r, id).await;
-        if matches!(f["status"].as_str(), Some("completed" | "failed" | "cancelled")) {
+        if matches!(
+            f["status"].as_str(),
+            Some("completed" | "failed" | "cancelled")
+        ) {
             return f;
         }
         assert!(t0.elapsed() < limit, "flight {id} not finished: {f}");
@@ -304,12 +310,11 @@ async fn three_replicas_fly_every_flight_once_through_a_sigkill() {
     replicas[1].child.kill().expect("SIGKILL");
     let killed_at = Instant::now();
     let _ = replicas[1].child.wait();
-    let orphans: Vec<String> = sqlx::query_scalar(
-        "SELECT id FROM flights WHERE replica = 'r1' AND status = 'running'",
-    )
-    .fetch_all(&mut conn)
-    .await
-    .expect("orphans");
+    let orphans: Vec<String> =
+        sqlx::query_scalar("SELECT id FROM flights WHERE replica = 'r1' AND status = 'running'")
+            .fetch_all(&mut conn)
+            .await
+            .expect("orphans");
     assert!(!orphans.is_empty(), "r1 held flights when it was killed");
     // the orphans go back to the queue once their lease runs out, and are flown by the others
     let taken_over = loop {
@@ -354,7 +359,11 @@ async fn three_replicas_fly_every_flight_once_through_a_sigkill() {
     // every flight once: 300 rows, all completed, each with one result
     assert_eq!(scalar(&mut conn, "SELECT COUNT(*) FROM flights").await, 300);
     assert_eq!(
-        scalar(&mut conn, "SELECT COUNT(*) FROM flights WHERE status = 'completed'").await,
+        scalar(
+            &mut conn,
+            "SELECT COUNT(*) FROM flights WHERE status = 'completed'"
+        )
+        .await,
         300
     );
     assert_eq!(
@@ -377,7 +386,10 @@ async fn three_replicas_fly_every_flight_once_through_a_sigkill() {
             .expect("retried");
     let mut orphans_sorted = orphans.clone();
     orphans_sorted.sort();
-    assert_eq!(retried, orphans_sorted, "only the killed replica's flights ran twice");
+    assert_eq!(
+        retried, orphans_sorted,
+        "only the killed replica's flights ran twice"
+    );
     for id in &orphans {
         let f = flight(&client, &replicas[0], id).await;
         assert_eq!(f["status"], "completed", "{f}");
@@ -400,12 +412,11 @@ async fn three_replicas_fly_every_flight_once_through_a_sigkill() {
         })
         .collect();
     assert_eq!(distances.len(), 1, "one flight, one result: {distances:?}");
-    let per_replica: Vec<(String, i64)> = sqlx::query_as(
-        "SELECT replica, COUNT(*) FROM flights GROUP BY replica ORDER BY replica",
-    )
-    .fetch_all(&mut conn)
-    .await
-    .expect("per replica");
+    let per_replica: Vec<(String, i64)> =
+        sqlx::query_as("SELECT replica, COUNT(*) FROM flights GROUP BY replica ORDER BY replica")
+            .fetch_all(&mut conn)
+            .await
+            .expect("per replica");
     eprintln!("flights per replica: {per_replica:?}");
     assert!(
         per_replica.iter().all(|(_, n)| *n > 0),
@@ -429,7 +440,10 @@ async fn three_replicas_fly_every_flight_once_through_a_sigkill() {
     .fetch_one(&mut conn)
     .await
     .expect("count");
-    assert!(rejoined > 0, "the restarted replica flew none of 30 flights");
+    assert!(
+        rejoined > 0,
+        "the restarted replica flew none of 30 flights"
+    );
     let metrics = client
         .get(format!("{}/metrics", replicas[0].base))
         .send()
@@ -442,7 +456,10 @@ async fn three_replicas_fly_every_flight_once_through_a_sigkill() {
         metrics.contains("quadflight_replica_info{replica=\"r0\"} 1"),
         "{metrics}"
     );
-    assert!(metrics.contains("quadflight_queue_claims_total"), "{metrics}");
+    assert!(
+        metrics.contains("quadflight_queue_claims_total"),
+        "{metrics}"
+    );
 }
 
 /// A WebSocket client of `/live`.
@@ -507,7 +524,10 @@ async fn foxglove_frames(mut ws: Ws, id: String, limit: Duration) -> Vec<f64> {
         let left = limit.saturating_sub(t0.elapsed());
         let msg = match tokio::time::timeout(left, ws.next()).await {
             Ok(Some(Ok(m))) => m,
-            other => panic!("foxglove stream ended or hung: {other:?}; {} frames", times.len()),
+            other => panic!(
+                "foxglove stream ended or hung: {other:?}; {} frames",
+                times.len()
+            ),
         };
         match msg {
             Message::Text(t) => {
@@ -552,7 +572,10 @@ async fn stored_times(client: &reqwest::Client, r: &Replica, id: &str) -> Vec<f6
         .json()
         .await
         .expect("json");
-    let frames = v["frames"].as_array().or_else(|| v.as_array()).expect("frames");
+    let frames = v["frames"]
+        .as_array()
+        .or_else(|| v.as_array())
+        .expect("frames");
     frames.iter().map(|f| f["t"].as_f64().expect("t")).collect()
 }
 
@@ -577,7 +600,10 @@ async fn a_flight_flown_on_one_replica_streams_live_from_the_others() {
     let a = spawn_replica(&flies, "ra");
     wait_ready(&client, &a).await;
     // B and C fly nothing: every flight is A's
-    let serves = Settings { workers: 0, ..flies };
+    let serves = Settings {
+        workers: 0,
+        ..flies
+    };
     let b = spawn_replica(&serves, "rb");
     let c = spawn_replica(&serves, "rc");
     for r in [&b, &c] {
@@ -647,7 +673,13 @@ async fn without_nats_a_flight_flown_elsewhere_is_a_clear_error() {
     let client = reqwest::Client::new();
     let a = spawn_replica(&flies, "ra");
     wait_ready(&client, &a).await;
-    let b = spawn_replica(&Settings { workers: 0, ..flies }, "rb");
+    let b = spawn_replica(
+        &Settings {
+            workers: 0,
+            ..flies
+        },
+        "rb",
+    );
     wait_ready(&client, &b).await;
     let id = submit(&client, &b, &paced(1.0)).await;
     let t0 = Instant::now();
@@ -744,7 +776,13 @@ async fn a_nats_outage_mid_flight_loses_no_flight_and_hangs_no_client() {
     let client = reqwest::Client::new();
     let a = spawn_replica(&flies, "ra");
     wait_ready(&client, &a).await;
-    let b = spawn_replica(&Settings { workers: 0, ..flies }, "rb");
+    let b = spawn_replica(
+        &Settings {
+            workers: 0,
+            ..flies
+        },
+        "rb",
+    );
     wait_ready(&client, &b).await;
     // a flight of about 8 s, watched from B
     let long = json!({
@@ -796,7 +834,10 @@ async fn a_nats_outage_mid_flight_loses_no_flight_and_hangs_no_client() {
         if ready["nats"]["status"] == "connected" && ra["nats"]["status"] == "connected" {
             break;
         }
-        assert!(t0.elapsed() < Duration::from_secs(30), "NATS never reconnected: {ready}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "NATS never reconnected: {ready}"
+        );
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     let next = submit(&client, &b, &paced(2.0)).await;
@@ -806,7 +847,11 @@ async fn a_nats_outage_mid_flight_loses_no_flight_and_hangs_no_client() {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     let heard = listen_live(live(&b, &next).await, Duration::from_secs(30)).await;
-    assert_eq!(heard.last.as_ref().expect("done")["type"], "done", "{heard:?}");
+    assert_eq!(
+        heard.last.as_ref().expect("done")["type"],
+        "done",
+        "{heard:?}"
+    );
     assert_eq!(heard.frames, stored_times(&client, &a, &next).await);
 }
 
@@ -855,7 +900,11 @@ async fn a_study_whose_replica_is_killed_is_finished_by_another_once() {
         .fetch_one(&mut conn)
         .await
         .expect("holder");
-    assert_eq!(holder.as_deref(), Some("ra"), "the accepting replica holds it");
+    assert_eq!(
+        holder.as_deref(),
+        Some("ra"),
+        "the accepting replica holds it"
+    );
     let t0 = Instant::now();
     loop {
         let st: Value = client
@@ -890,7 +939,10 @@ async fn a_study_whose_replica_is_killed_is_finished_by_another_once() {
         if st["status"] == "completed" {
             break st;
         }
-        assert!(t0.elapsed() < Duration::from_secs(120), "not finished by B: {st}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "not finished by B: {st}"
+        );
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
     assert_eq!(done["runs_done"], 300, "{done}");
@@ -912,5 +964,9 @@ async fn a_study_whose_replica_is_killed_is_finished_by_another_once() {
         .fetch_one(&mut conn)
         .await
         .expect("holder");
-    assert_eq!(holder.as_deref(), Some("rb"), "taken up by the live replica");
+    assert_eq!(
+        holder.as_deref(),
+        Some("rb"),
+        "taken up by the live replica"
+    );
 }

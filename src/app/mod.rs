@@ -1,6 +1,7 @@
 //! Start-up: configuration, the store, the worker pool, recovery of unfinished flights,
 //! the HTTP server and graceful shutdown. The only module that uses `anyhow`.
 
+pub mod replica_bench;
 pub mod study_bench;
 
 pub use crate::config::{LogFormat, ServeArgs};

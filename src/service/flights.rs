@@ -211,7 +211,10 @@ impl Service {
         let reservation = match &self.shared {
             None => Some(self.pool.try_reserve().map_err(|_| full())?),
             Some(shared) => {
-                let depth = shared.stats().depth.load(std::sync::atomic::Ordering::Relaxed);
+                let depth = shared
+                    .stats()
+                    .depth
+                    .load(std::sync::atomic::Ordering::Relaxed);
                 if usize::try_from(depth).unwrap_or(0) >= self.pool.queue_capacity() {
                     return Err(full());
                 }

@@ -20,8 +20,8 @@ mod worlds;
 pub use error::ServiceError;
 pub use flights::{Cancelled, SubmittedFlight};
 pub use plans::{INLINE_WAYPOINTS, MAX_SAMPLES, plan_document};
-pub use recordings::{ImportedRecording, RecordedPlan};
 pub use queue::{QueueSettings, QueueStats, SharedQueue};
+pub use recordings::{ImportedRecording, RecordedPlan};
 pub use recover::Recovered;
 pub use studies::{
     MAX_KEPT_RUNS, MAX_STUDY_NAME_CHARS, StudyProgress, StudyResults, StudyView, SubmittedStudy,
@@ -62,7 +62,7 @@ impl Service {
             studies: Arc::default(),
             max_study_runs: crate::study::DEFAULT_MAX_RUNS,
             shared: None,
-            replica: Arc::from(crate::config::default_replica_id()),
+            replica: Arc::from(default_replica_id()),
             bus: None,
         }
     }
@@ -136,4 +136,21 @@ impl Service {
 /// of the store's primary-key index rather than on a random page of it.
 pub fn new_id() -> String {
     uuid::Uuid::now_v7().to_string()
+}
+
+/// The host name and process id, `host-1234`: unique among the replicas of one
+/// deployment, and new at each start.
+pub fn default_replica_id() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: `buf` is writable for its whole length, which is what is passed;
+    // gethostname writes at most that many bytes.
+    let ok = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) } == 0;
+    let host = if ok {
+        let end = buf.iter().position(|b| *b == 0).unwrap_or(buf.len());
+        String::from_utf8_lossy(&buf[..end]).into_owned()
+    } else {
+        String::new()
+    };
+    let host = if host.is_empty() { "quadflight" } else { &host };
+    format!("{host}-{}", std::process::id())
 }

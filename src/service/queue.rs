@@ -272,6 +272,12 @@ async fn claimer(service: Service, shared: Arc<SharedQueue>, mut stop: watch::Re
                 backoff = Duration::from_millis(100);
                 let s = &shared.stats;
                 s.claims.fetch_add(1, Ordering::Relaxed);
+                // one fewer waiting, until the reaper counts again
+                let _ = s
+                    .depth
+                    .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |d| {
+                        Some((d - 1).max(0))
+                    });
                 s.claim_micros
                     .fetch_add(micros(t0.elapsed()), Ordering::Relaxed);
                 let waited = (now - rec.created_at).max(time::Duration::ZERO);

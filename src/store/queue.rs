@@ -105,8 +105,12 @@ pub trait FlightQueue: Send + Sync + 'static {
     /// Claims an unfinished study for `replica` under a lease of `lease`, unless
     /// another replica holds a lease on it that has not run out. True if `replica`
     /// holds it now.
-    async fn claim_study(&self, id: &str, replica: &str, lease: Duration)
-    -> Result<bool, StoreError>;
+    async fn claim_study(
+        &self,
+        id: &str,
+        replica: &str,
+        lease: Duration,
+    ) -> Result<bool, StoreError>;
 
     /// Extends the leases `replica` holds on the unfinished studies `ids`; the ones it
     /// still holds.

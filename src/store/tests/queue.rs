@@ -212,3 +212,107 @@ async fn a_notification_wakes_a_listener() {
         .expect("woken within 5 s")
         .expect("notification");
 }
+
+#[tokio::test]
+async fn a_flight_handed_back_is_queued_again_for_anyone() {
+    let Some(db) = PgTestDb::new("queue_requeue").await else {
+        return;
+    };
+    let store: Store = Arc::new(db.store.clone());
+    add(&store, "h", 1).await;
+    let (_, lease) = claim(&db.store, "r1", LONG).await.expect("claimed");
+    let stale = Lease {
+        attempt: lease.attempt + 1,
+        ..lease.clone()
+    };
+    assert!(
+        !db.store.requeue("h", &stale).await.expect("requeue"),
+        "not its lease"
+    );
+    assert!(db.store.requeue("h", &lease).await.expect("requeue"));
+    let rec = get(&store, "h").await;
+    assert_eq!((rec.status, rec.replica), (FlightStatus::Queued, None));
+    let (_, again) = claim(&db.store, "r2", LONG).await.expect("claimed again");
+    assert_eq!(again.attempt, 2);
+    assert!(
+        !db.store.requeue("h", &lease).await.expect("requeue"),
+        "r1's is gone"
+    );
+}
+
+#[tokio::test]
+async fn a_study_is_held_by_one_replica_until_its_lease_lapses() {
+    use crate::store::{StudyRecord, StudyStatus};
+    let Some(db) = PgTestDb::new("study_leases").await else {
+        return;
+    };
+    let store: Store = Arc::new(db.store.clone());
+    for id in ["s1", "s2"] {
+        store
+            .insert_study(&StudyRecord::new(id.into(), ts(1), None, 4, "{}".into()))
+            .await
+            .expect("insert");
+    }
+    assert_eq!(
+        db.store.lapsed_studies().await.expect("lapsed"),
+        vec!["s1".to_string(), "s2".to_string()],
+        "new studies are nobody's"
+    );
+    assert!(db.store.claim_study("s1", "r1", LONG).await.expect("claim"));
+    assert!(
+        db.store.claim_study("s1", "r1", LONG).await.expect("again"),
+        "its own"
+    );
+    assert!(
+        !db.store.claim_study("s1", "r2", LONG).await.expect("claim"),
+        "held"
+    );
+    assert!(
+        db.store
+            .claim_study("s2", "r2", Duration::ZERO)
+            .await
+            .expect("claim")
+    );
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    assert_eq!(
+        db.store.lapsed_studies().await.expect("lapsed"),
+        vec!["s2".to_string()]
+    );
+    assert!(
+        db.store
+            .renew_studies("r2", &["s1".into()], LONG)
+            .await
+            .expect("renew")
+            .is_empty(),
+        "only the holder renews"
+    );
+    assert!(
+        db.store
+            .claim_study("s2", "r1", LONG)
+            .await
+            .expect("take over")
+    );
+    assert_eq!(
+        db.store
+            .renew_studies("r2", &["s2".into()], LONG)
+            .await
+            .expect("renew"),
+        Vec::<String>::new(),
+        "the old holder lost it"
+    );
+    assert!(
+        store
+            .set_study_status("s1", StudyStatus::Cancelled, ts(2), None)
+            .await
+            .expect("cancel")
+    );
+    assert!(
+        db.store
+            .renew_studies("r1", &["s1".into(), "s2".into()], LONG)
+            .await
+            .expect("renew")
+            == vec!["s2".to_string()],
+        "a finished study is no one's to renew"
+    );
+    assert!(!db.store.claim_study("s1", "r2", LONG).await.expect("claim"));
+}
