@@ -254,3 +254,30 @@ fn a_vehicle_that_lost_control_is_not_completed() {
     assert_eq!(strict["outcome"], "completed");
     assert_eq!(strict["tracked"], false);
 }
+
+/// A replica that flies nothing only makes sense beside others on a shared queue: on
+/// SQLite, `serve` refuses it at start, naming the setting.
+#[test]
+fn serve_refuses_zero_workers_without_a_shared_queue() {
+    let out = Command::new(env!("CARGO_BIN_EXE_quadflight"))
+        .args([
+            "serve",
+            "--workers",
+            "0",
+            "--database-url",
+            "sqlite::memory:",
+            "--addr",
+            "127.0.0.1:0",
+        ])
+        .env_remove("QUADFLIGHT_DATABASE_URL")
+        .output()
+        .expect("runs");
+    assert!(!out.status.success());
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("QUADFLIGHT_WORKERS=0"), "{text}");
+    assert!(text.contains("postgres://"), "{text}");
+}

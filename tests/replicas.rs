@@ -970,3 +970,98 @@ async fn a_study_whose_replica_is_killed_is_finished_by_another_once() {
         "taken up by the live replica"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_flight_waits_for_no_study_on_another_replica() {
+    let test = "a_flight_waits_for_no_study_on_another_replica";
+    let Some(db) = TestDb::new(test).await else {
+        return;
+    };
+    let flies = Settings {
+        db: &db,
+        nats: None,
+        prefix: "unused",
+        workers: 1,
+        lease_ms: 1000,
+    };
+    let client = reqwest::Client::new();
+    let a = spawn_replica(&flies, "ra");
+    wait_ready(&client, &a).await;
+    // B flies nothing, so the study it accepts is taken up by A, and so is the flight
+    let b = spawn_replica(
+        &Settings {
+            workers: 0,
+            ..flies
+        },
+        "rb",
+    );
+    wait_ready(&client, &b).await;
+    let doc = json!({
+        "base": {"waypoints": [[0, 0, 1], [1, 0, 1], [1, 1, 1]], "sim": {"settle_time_s": 0.2}},
+        "parameters": [{"path": "planner.k_t", "range": [0.5, 1.0], "steps": 3000}],
+        "objectives": ["flight_time_s"]
+    });
+    let r: Value = client
+        .post(format!("{}/v1/studies", b.base))
+        .json(&doc)
+        .send()
+        .await
+        .expect("submit")
+        .json()
+        .await
+        .expect("json");
+    let id = r["id"].as_str().expect("id").to_string();
+    let study = |base: String| {
+        let (client, id) = (client.clone(), id.clone());
+        async move {
+            client
+                .get(format!("{base}/v1/studies/{id}"))
+                .send()
+                .await
+                .expect("get")
+                .json::<Value>()
+                .await
+                .expect("json")
+        }
+    };
+    let t0 = Instant::now();
+    while study(b.base.clone()).await["runs_done"]
+        .as_u64()
+        .unwrap_or(0)
+        < 5
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "A never took the study up"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let mut conn = db.connect().await;
+    let holder: Option<String> = sqlx::query_scalar("SELECT replica FROM studies WHERE id = $1")
+        .bind(&id)
+        .fetch_one(&mut conn)
+        .await
+        .expect("holder");
+    assert_eq!(holder.as_deref(), Some("ra"));
+    // a flight submitted now runs on A after at most the run in hand
+    let submitted = Instant::now();
+    let flight_id = submit(&client, &b, &paced(1.0)).await;
+    loop {
+        let f = flight(&client, &b, &flight_id).await;
+        if f["status"] == "running" || f["status"] == "completed" {
+            break;
+        }
+        assert!(
+            submitted.elapsed() < Duration::from_secs(3),
+            "the flight waited for the study: {f}"
+        );
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let waited = submitted.elapsed();
+    let st = study(b.base.clone()).await;
+    assert_eq!(st["status"], "running", "the study was still running: {st}");
+    eprintln!(
+        "a flight submitted during a study on another replica ran after {:.0} ms",
+        waited.as_secs_f64() * 1e3
+    );
+}

@@ -220,14 +220,17 @@ impl Service {
         }
         // with a shared queue the study is this replica's while it holds the lease;
         // should the claim fail, a replica's reaper takes the study up shortly
+        // (a replica without workers leaves every study to the others)
         if let Some(shared) = &self.shared {
-            match shared
-                .queue()
-                .claim_study(&id, shared.replica(), shared.settings().lease)
-                .await
-            {
-                Ok(true) => {}
-                Ok(false) | Err(_) => {
+            let claimed = shared.settings().slots > 0
+                && shared
+                    .queue()
+                    .claim_study(&id, shared.replica(), shared.settings().lease)
+                    .await
+                    .unwrap_or(false);
+            match claimed {
+                true => {}
+                false => {
                     return Ok(SubmittedStudy {
                         header: record.header,
                         replayed: false,

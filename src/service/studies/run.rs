@@ -415,6 +415,13 @@ impl Service {
     /// With a shared queue, only the studies no other replica holds are resumed, each
     /// under a lease of this replica's.
     pub async fn resume_studies(&self) -> ServiceResult<usize> {
+        if self
+            .shared
+            .as_ref()
+            .is_some_and(|q| q.settings().slots == 0)
+        {
+            return Ok(0);
+        }
         let unfinished = self.store.unfinished_studies().await?;
         let mut resumed = 0;
         for rec in unfinished {

@@ -76,7 +76,7 @@ async fn only_the_current_lease_renews_and_stores_the_result() {
     assert_eq!(id, "a");
     assert!(
         db.store
-            .renew("r2", &[id.clone()], LONG)
+            .renew("r2", std::slice::from_ref(&id), LONG)
             .await
             .expect("renew")
             .is_empty(),
@@ -92,7 +92,7 @@ async fn only_the_current_lease_renews_and_stores_the_result() {
     assert_eq!(second.attempt, 2);
     assert!(
         db.store
-            .renew("r1", &[id.clone()], LONG)
+            .renew("r1", std::slice::from_ref(&id), LONG)
             .await
             .expect("renew")
             .is_empty(),
