@@ -120,3 +120,46 @@ fn dockerignore_keeps_nothing_the_build_needs_out() {
         }
     }
 }
+
+/// Every `QUADFLIGHT_*` variable the compose file sets (both profiles) is one the
+/// binary reads: a misspelt name would be ignored without a word. The scale profile's
+/// replicas name PostgreSQL and NATS, and the load balancer's config is the one mounted.
+#[test]
+fn compose_sets_only_variables_the_binary_reads() {
+    use clap::Args as _;
+    let cmd = quadflight::config::ServeArgs::augment_args(clap::Command::new("serve"));
+    let mut known: Vec<String> = cmd
+        .get_arguments()
+        .filter_map(|a| a.get_env())
+        .map(|e| e.to_string_lossy().into_owned())
+        .collect();
+    known.push("QUADFLIGHT_HEALTHCHECK_URL".into());
+    let compose = std::fs::read_to_string(root().join("docker/compose.yaml")).expect("compose");
+    let mut seen = 0;
+    for (i, _) in compose.match_indices("QUADFLIGHT_") {
+        let name: String = compose[i..]
+            .chars()
+            .take_while(|c| c.is_ascii_uppercase() || c.is_ascii_digit() || *c == '_')
+            .collect();
+        let line = compose[..i].lines().last().unwrap_or("");
+        // variables named in comments are prose
+        if line.trim_start().starts_with('#') {
+            continue;
+        }
+        assert!(
+            known.contains(&name),
+            "compose sets {name}, which the binary does not read"
+        );
+        seen += 1;
+    }
+    assert!(seen > 10, "{seen} variables");
+    for needed in [
+        "QUADFLIGHT_DATABASE_URL: \"postgres://",
+        "QUADFLIGHT_NATS_URL: \"nats://",
+        "profiles: [\"scale\"]",
+        "./nginx.conf:/etc/nginx/conf.d/default.conf",
+    ] {
+        assert!(compose.contains(needed), "compose.yaml lacks {needed}");
+    }
+    assert!(root().join("docker/nginx.conf").is_file());
+}

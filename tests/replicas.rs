@@ -702,6 +702,33 @@ async fn without_nats_a_flight_flown_elsewhere_is_a_clear_error() {
     // the flight's own replica streams it
     let heard = listen_live(live(&a, &id).await, Duration::from_secs(30)).await;
     assert_eq!(heard.last.expect("done")["type"], "done");
+    // a flight flown by A is cancelled through B: A reads the request when it renews
+    let long = json!({
+        "waypoints": [[0,0,1],[0.5,0,1]],
+        "sim": {"realtime_factor": 1.0, "settle_time_s": 20.0}
+    });
+    let id = submit(&client, &b, &long).await;
+    let t0 = Instant::now();
+    while flight(&client, &b, &id).await["status"] != "running" {
+        assert!(t0.elapsed() < Duration::from_secs(20), "never started");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let resp = client
+        .post(format!("{}/v1/flights/{id}/cancel", b.base))
+        .send()
+        .await
+        .expect("cancel");
+    assert!(resp.status().is_success(), "{}", resp.status());
+    let asked = Instant::now();
+    let f = wait_finished(&client, &b, &id, Duration::from_secs(10)).await;
+    assert_eq!(f["status"], "cancelled", "{f}");
+    assert_eq!(f["replica"], "ra", "{f}");
+    // within a renewal (a third of the 5-s lease) and the flight's next step
+    assert!(
+        asked.elapsed() < Duration::from_secs(4),
+        "{:?}",
+        asked.elapsed()
+    );
 }
 
 /// A TCP proxy to NATS that can cut every connection and refuse new ones, then let

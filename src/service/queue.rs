@@ -201,13 +201,13 @@ impl Service {
         match prepared {
             Ok(mut job) => {
                 job.claim = Some(Claim {
-                    lease,
+                    lease: lease.clone(),
                     queue: shared.queue.clone(),
                     release: Box::new(held),
                 });
                 if !self.pool.enqueue_waiting(job).await {
                     // shutting down: the flight goes back for another replica
-                    let _ = shared.queue.requeue(&id, &shared_lease(&shared, &id)).await;
+                    let _ = shared.queue.requeue(&id, &lease).await;
                 }
             }
             Err(msg) => {
@@ -228,14 +228,6 @@ impl Service {
                 drop(held);
             }
         }
-    }
-}
-
-/// The lease this replica holds on `id`, as recorded when it was claimed.
-fn shared_lease(shared: &SharedQueue, id: &str) -> Lease {
-    Lease {
-        replica: shared.settings.replica.clone(),
-        attempt: shared.held_map().get(id).copied().unwrap_or(0),
     }
 }
 
