@@ -310,6 +310,8 @@ async fn three_replicas_fly_every_flight_once_through_a_sigkill() {
     replicas[1].child.kill().expect("SIGKILL");
     let killed_at = Instant::now();
     let _ = replicas[1].child.wait();
+    // a statement the dead replica sent just before may still be committing
+    tokio::time::sleep(Duration::from_millis(300)).await;
     let orphans: Vec<String> =
         sqlx::query_scalar("SELECT id FROM flights WHERE replica = 'r1' AND status = 'running'")
             .fetch_all(&mut conn)
