@@ -540,45 +540,17 @@ impl LiveBus {
         if !created {
             return Ok(live);
         }
-        let no_stream = |why: String| BusError::NoStream {
-            replica: replica.to_string(),
-            flight: id.to_string(),
-            why,
-        };
-        let inbox = format!(
-            "{}.live.{}.{}",
-            self.prefix,
-            subject_token(id),
-            uuid::Uuid::new_v4().simple()
-        );
-        let sub = match self.client.subscribe(inbox.clone()).await {
-            Ok(s) => s,
-            Err(e) => {
+        let sub = match self.ask(id, replica).await {
+            Ok(sub) => sub,
+            Err(why) => {
                 self.hub.remove_mirror(id);
-                return Err(no_stream(e.to_string()));
+                return Err(BusError::NoStream {
+                    replica: replica.to_string(),
+                    flight: id.to_string(),
+                    why,
+                });
             }
         };
-        let asked = tokio::time::timeout(
-            WATCH_TIMEOUT,
-            self.client
-                .request(self.watch_subject(replica), format!("{id} {inbox}").into()),
-        )
-        .await;
-        let answer = match asked {
-            Ok(Ok(m)) => String::from_utf8_lossy(&m.payload).into_owned(),
-            Ok(Err(e)) => {
-                self.hub.remove_mirror(id);
-                return Err(no_stream(e.to_string()));
-            }
-            Err(_) => {
-                self.hub.remove_mirror(id);
-                return Err(no_stream("no answer within 3 s".into()));
-            }
-        };
-        if answer != "ok" {
-            self.hub.remove_mirror(id);
-            return Err(no_stream(format!("it answered {answer:?}")));
-        }
         self.stats.mirrors.fetch_add(1, Ordering::Relaxed);
         self.stats.mirrors_live.fetch_add(1, Ordering::Relaxed);
         let (bus, id, mirrored) = (self.clone(), id.to_string(), live.clone());
@@ -589,6 +561,37 @@ impl LiveBus {
             bus.stats.mirrors_live.fetch_sub(1, Ordering::Relaxed);
         });
         Ok(live)
+    }
+
+    /// Listen on a new inbox and ask `replica` to stream flight `id` to it; the
+    /// subscription once it agreed, or why not.
+    async fn ask(&self, id: &str, replica: &str) -> Result<async_nats::Subscriber, String> {
+        let inbox = format!(
+            "{}.live.{}.{}",
+            self.prefix,
+            subject_token(id),
+            uuid::Uuid::new_v4().simple()
+        );
+        let sub = self
+            .client
+            .subscribe(inbox.clone())
+            .await
+            .map_err(|e| e.to_string())?;
+        let asked = tokio::time::timeout(
+            WATCH_TIMEOUT,
+            self.client
+                .request(self.watch_subject(replica), format!("{id} {inbox}").into()),
+        )
+        .await;
+        match asked {
+            Ok(Ok(m)) if m.payload.as_ref() == b"ok" => Ok(sub),
+            Ok(Ok(m)) => Err(format!(
+                "it answered {:?}",
+                String::from_utf8_lossy(&m.payload)
+            )),
+            Ok(Err(e)) => Err(e.to_string()),
+            Err(_) => Err(format!("no answer within {} s", WATCH_TIMEOUT.as_secs())),
+        }
     }
 
     /// Feed a mirror from its stream until `Done` or until the stream is lost.

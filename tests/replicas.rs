@@ -214,15 +214,58 @@ async fn submit(client: &reqwest::Client, r: &Replica, doc: &Value) -> String {
     v["id"].as_str().expect("id").to_string()
 }
 
-async fn flight(client: &reqwest::Client, r: &Replica, id: &str) -> Value {
+async fn get_json(client: &reqwest::Client, url: &str) -> Value {
     client
-        .get(format!("{}/v1/flights/{id}", r.base))
+        .get(url)
         .send()
         .await
         .expect("get")
         .json()
         .await
         .expect("json")
+}
+
+async fn flight(client: &reqwest::Client, r: &Replica, id: &str) -> Value {
+    get_json(client, &format!("{}/v1/flights/{id}", r.base)).await
+}
+
+/// Wait until flight `id` is running (20 s at most); its record then.
+async fn wait_running(client: &reqwest::Client, r: &Replica, id: &str) -> Value {
+    let t0 = Instant::now();
+    loop {
+        let f = flight(client, r, id).await;
+        if f["status"] == "running" {
+            return f;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "never started: {f}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+async fn submit_study(client: &reqwest::Client, r: &Replica, doc: &Value) -> String {
+    let v: Value = client
+        .post(format!("{}/v1/studies", r.base))
+        .json(doc)
+        .send()
+        .await
+        .expect("submit")
+        .json()
+        .await
+        .expect("json");
+    v["id"].as_str().expect("id").to_string()
+}
+
+async fn study(client: &reqwest::Client, r: &Replica, id: &str) -> Value {
+    get_json(client, &format!("{}/v1/studies/{id}", r.base)).await
+}
+
+/// The replica holding study `id`'s lease.
+async fn study_holder(conn: &mut PgConnection, id: &str) -> Option<String> {
+    sqlx::query_scalar("SELECT replica FROM studies WHERE id = $1")
+        .bind(id)
+        .fetch_one(conn)
+        .await
+        .expect("holder")
 }
 
 async fn wait_finished(client: &reqwest::Client, r: &Replica, id: &str, limit: Duration) -> Value {
@@ -626,16 +669,8 @@ async fn a_flight_flown_on_one_replica_streams_live_from_the_others() {
     let id = submit(&client, &b, &doc).await;
     let foxglove = tokio::spawn(foxglove_frames(fox, id.clone(), Duration::from_secs(30)));
     // B's client joins once A flies it, and gets the backlog, then the rest
-    let t0 = Instant::now();
-    loop {
-        let f = flight(&client, &b, &id).await;
-        if f["status"] == "running" {
-            assert_eq!(f["replica"], "ra", "{f}");
-            break;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(20), "never started: {f}");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    let f = wait_running(&client, &b, &id).await;
+    assert_eq!(f["replica"], "ra", "{f}");
     tokio::time::sleep(Duration::from_millis(300)).await;
     let heard = listen_live(live(&b, &id).await, Duration::from_secs(30)).await;
     let done = heard.last.clone().expect("messages");
@@ -684,11 +719,7 @@ async fn without_nats_a_flight_flown_elsewhere_is_a_clear_error() {
     );
     wait_ready(&client, &b).await;
     let id = submit(&client, &b, &paced(1.0)).await;
-    let t0 = Instant::now();
-    while flight(&client, &b, &id).await["status"] != "running" {
-        assert!(t0.elapsed() < Duration::from_secs(20), "never started");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    wait_running(&client, &b, &id).await;
     let url = format!("ws://127.0.0.1:{}/v1/flights/{id}/live", b.port);
     match tokio_tungstenite::connect_async(url).await {
         Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => {
@@ -710,11 +741,7 @@ async fn without_nats_a_flight_flown_elsewhere_is_a_clear_error() {
         "sim": {"realtime_factor": 1.0, "settle_time_s": 20.0}
     });
     let id = submit(&client, &b, &long).await;
-    let t0 = Instant::now();
-    while flight(&client, &b, &id).await["status"] != "running" {
-        assert!(t0.elapsed() < Duration::from_secs(20), "never started");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    wait_running(&client, &b, &id).await;
     let resp = client
         .post(format!("{}/v1/flights/{id}/cancel", b.base))
         .send()
@@ -819,11 +846,7 @@ async fn a_nats_outage_mid_flight_loses_no_flight_and_hangs_no_client() {
         "sim": {"realtime_factor": 1.0, "settle_time_s": 6.5}
     });
     let id = submit(&client, &b, &long).await;
-    let t0 = Instant::now();
-    while flight(&client, &b, &id).await["status"] != "running" {
-        assert!(t0.elapsed() < Duration::from_secs(20), "never started");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    wait_running(&client, &b, &id).await;
     let watcher = tokio::spawn(listen_live(live(&b, &id).await, Duration::from_secs(40)));
     tokio::time::sleep(Duration::from_millis(1000)).await;
     proxy.cut();
@@ -844,22 +867,8 @@ async fn a_nats_outage_mid_flight_loses_no_flight_and_hangs_no_client() {
     // both replicas recover without a restart: the next flight streams whole
     let t0 = Instant::now();
     loop {
-        let ready: Value = client
-            .get(format!("{}/readyz", b.base))
-            .send()
-            .await
-            .expect("readyz")
-            .json()
-            .await
-            .expect("json");
-        let ra: Value = client
-            .get(format!("{}/readyz", a.base))
-            .send()
-            .await
-            .expect("readyz")
-            .json()
-            .await
-            .expect("json");
+        let ready = get_json(&client, &format!("{}/readyz", b.base)).await;
+        let ra = get_json(&client, &format!("{}/readyz", a.base)).await;
         if ready["nats"]["status"] == "connected" && ra["nats"]["status"] == "connected" {
             break;
         }
@@ -870,11 +879,7 @@ async fn a_nats_outage_mid_flight_loses_no_flight_and_hangs_no_client() {
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     let next = submit(&client, &b, &paced(2.0)).await;
-    let t0 = Instant::now();
-    while flight(&client, &b, &next).await["status"] != "running" {
-        assert!(t0.elapsed() < Duration::from_secs(20), "never started");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    wait_running(&client, &b, &next).await;
     let heard = listen_live(live(&b, &next).await, Duration::from_secs(30)).await;
     assert_eq!(
         heard.last.as_ref().expect("done")["type"],
@@ -913,22 +918,9 @@ async fn a_study_whose_replica_is_killed_is_finished_by_another_once() {
         ],
         "objectives": ["flight_time_s", "position_rms_error_m"]
     });
-    let r: Value = client
-        .post(format!("{}/v1/studies", a.base))
-        .json(&doc)
-        .send()
-        .await
-        .expect("submit")
-        .json()
-        .await
-        .expect("json");
-    let id = r["id"].as_str().expect("id").to_string();
+    let id = submit_study(&client, &a, &doc).await;
     let mut conn = db.connect().await;
-    let holder: Option<String> = sqlx::query_scalar("SELECT replica FROM studies WHERE id = $1")
-        .bind(&id)
-        .fetch_one(&mut conn)
-        .await
-        .expect("holder");
+    let holder = study_holder(&mut conn, &id).await;
     assert_eq!(
         holder.as_deref(),
         Some("ra"),
@@ -936,14 +928,7 @@ async fn a_study_whose_replica_is_killed_is_finished_by_another_once() {
     );
     let t0 = Instant::now();
     loop {
-        let st: Value = client
-            .get(format!("{}/v1/studies/{id}", b.base))
-            .send()
-            .await
-            .expect("get")
-            .json()
-            .await
-            .expect("json");
+        let st = study(&client, &b, &id).await;
         let done = st["runs_done"].as_u64().unwrap_or(0);
         if done >= 20 {
             assert!(done < 300, "the study ran too fast to interrupt: {st}");
@@ -957,14 +942,7 @@ async fn a_study_whose_replica_is_killed_is_finished_by_another_once() {
     let _ = a.child.wait();
     let t0 = Instant::now();
     let done = loop {
-        let st: Value = client
-            .get(format!("{}/v1/studies/{id}", b.base))
-            .send()
-            .await
-            .expect("get")
-            .json()
-            .await
-            .expect("json");
+        let st = study(&client, &b, &id).await;
         if st["status"] == "completed" {
             break st;
         }
@@ -988,11 +966,7 @@ async fn a_study_whose_replica_is_killed_is_finished_by_another_once() {
         .await
         .expect("rows");
     assert_eq!(rows, 300, "each run stored once");
-    let holder: Option<String> = sqlx::query_scalar("SELECT replica FROM studies WHERE id = $1")
-        .bind(&id)
-        .fetch_one(&mut conn)
-        .await
-        .expect("holder");
+    let holder = study_holder(&mut conn, &id).await;
     assert_eq!(
         holder.as_deref(),
         Some("rb"),
@@ -1030,31 +1004,9 @@ async fn a_flight_waits_for_no_study_on_another_replica() {
         "parameters": [{"path": "planner.k_t", "range": [0.5, 1.0], "steps": 3000}],
         "objectives": ["flight_time_s"]
     });
-    let r: Value = client
-        .post(format!("{}/v1/studies", b.base))
-        .json(&doc)
-        .send()
-        .await
-        .expect("submit")
-        .json()
-        .await
-        .expect("json");
-    let id = r["id"].as_str().expect("id").to_string();
-    let study = |base: String| {
-        let (client, id) = (client.clone(), id.clone());
-        async move {
-            client
-                .get(format!("{base}/v1/studies/{id}"))
-                .send()
-                .await
-                .expect("get")
-                .json::<Value>()
-                .await
-                .expect("json")
-        }
-    };
+    let id = submit_study(&client, &b, &doc).await;
     let t0 = Instant::now();
-    while study(b.base.clone()).await["runs_done"]
+    while study(&client, &b, &id).await["runs_done"]
         .as_u64()
         .unwrap_or(0)
         < 5
@@ -1066,11 +1018,7 @@ async fn a_flight_waits_for_no_study_on_another_replica() {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     let mut conn = db.connect().await;
-    let holder: Option<String> = sqlx::query_scalar("SELECT replica FROM studies WHERE id = $1")
-        .bind(&id)
-        .fetch_one(&mut conn)
-        .await
-        .expect("holder");
+    let holder = study_holder(&mut conn, &id).await;
     assert_eq!(holder.as_deref(), Some("ra"));
     // a flight submitted now runs on A after at most the run in hand
     let submitted = Instant::now();
@@ -1087,7 +1035,7 @@ async fn a_flight_waits_for_no_study_on_another_replica() {
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
     let waited = submitted.elapsed();
-    let st = study(b.base.clone()).await;
+    let st = study(&client, &b, &id).await;
     assert_eq!(st["status"], "running", "the study was still running: {st}");
     eprintln!(
         "a flight submitted during a study on another replica ran after {:.0} ms",

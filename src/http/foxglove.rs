@@ -514,19 +514,7 @@ impl McapScene {
     pub async fn of_record(state: &AppState, rec: &crate::store::FlightRecord) -> ApiResult<Self> {
         let doc: crate::flight::FlightDocument = serde_json::from_value(rec.request.clone())
             .map_err(|e| ApiError::internal("stored flight request unreadable", e))?;
-        let world = match state.service.pool().hub().get(&rec.id) {
-            Some(live) => live.world().cloned(),
-            None => {
-                let resolved = state.service.resolve_document(&doc).await?;
-                resolved
-                    .world
-                    .as_ref()
-                    .map(|w| w.to_world("world."))
-                    .transpose()
-                    .map_err(|e| ApiError::internal("stored flight world unreadable", e))?
-                    .map(Arc::new)
-            }
-        };
+        let world = state.service.world_of(rec).await?;
         let collision = rec
             .report
             .as_ref()

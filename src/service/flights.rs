@@ -11,6 +11,7 @@ use crate::store::{
     DeleteOutcome, FlightFilter, FlightPage, FlightRecord, FlightSource, FlightStatus,
     InsertOutcome, NewFlight, SCOPE_FLIGHTS, StoreError,
 };
+use crate::world::World;
 use std::sync::Arc;
 use time::OffsetDateTime;
 
@@ -401,23 +402,26 @@ impl Service {
         }
     }
 
-    /// The plan and world of a flight, for a mirror of it (see [`crate::bus`]).
+    /// The plan and world of a flight, for a mirror of it (see [`crate::bus`]): its
+    /// stored request resolved once, planned again.
     pub async fn live_plan_of(
         &self,
         rec: &FlightRecord,
-    ) -> ServiceResult<(Arc<Plan>, Option<Arc<crate::world::World>>)> {
-        let plan = self.plan_of(rec).await?;
-        let doc: FlightDocument = serde_json::from_value(rec.request.clone())
-            .map_err(|e| ServiceError::internal("stored flight request unreadable", e))?;
-        let resolved = self.resolve_document(&doc).await?;
-        let world = resolved
-            .world
-            .as_ref()
-            .map(|w| w.to_world("world."))
-            .transpose()
-            .map_err(|e| ServiceError::internal("stored flight world unreadable", e))?
-            .map(Arc::new);
-        Ok((plan, world))
+    ) -> ServiceResult<(Arc<Plan>, Option<Arc<World>>)> {
+        let resolved = self.resolve_document(&stored_request(rec)?).await?;
+        let world = world_in(&resolved)?;
+        let (planned, _) = self.plan(resolved.plan_document()).await?;
+        Ok((Arc::new(planned.plan), world))
+    }
+
+    /// The world a flight flies in: the live one while it is queued or running here,
+    /// otherwise resolved from its stored request (`world`, `world_id`, or the world of
+    /// its `plan_id`).
+    pub async fn world_of(&self, rec: &FlightRecord) -> ServiceResult<Option<Arc<World>>> {
+        if let Some(live) = self.pool.hub().get(&rec.id) {
+            return Ok(live.world().cloned());
+        }
+        world_in(&self.resolve_document(&stored_request(rec)?).await?)
     }
 
     /// The live side of a flight another replica flies, mirrored here; `Ok(None)` when
@@ -452,10 +456,25 @@ impl Service {
         if let Some(live) = self.pool.hub().get(&rec.id) {
             return Ok(live.plan().clone());
         }
-        let doc: FlightDocument = serde_json::from_value(rec.request.clone())
-            .map_err(|e| ServiceError::internal("stored flight request unreadable", e))?;
-        let resolved = self.resolve_document(&doc).await?;
+        let resolved = self.resolve_document(&stored_request(rec)?).await?;
         let (planned, _) = self.plan(resolved.plan_document()).await?;
         Ok(Arc::new(planned.plan))
     }
+}
+
+/// A stored flight's request, as a document.
+fn stored_request(rec: &FlightRecord) -> ServiceResult<FlightDocument> {
+    serde_json::from_value(rec.request.clone())
+        .map_err(|e| ServiceError::internal("stored flight request unreadable", e))
+}
+
+/// The world of a resolved document.
+fn world_in(resolved: &FlightDocument) -> ServiceResult<Option<Arc<World>>> {
+    resolved
+        .world
+        .as_ref()
+        .map(|w| w.to_world("world."))
+        .transpose()
+        .map_err(|e| ServiceError::internal("stored flight world unreadable", e))
+        .map(|w| w.map(Arc::new))
 }
