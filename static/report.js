@@ -51,7 +51,7 @@ export const REPORT_COLS = [
   ['Max speed (m/s)', (r) => fmtSmall(r.max_speed_mps)],
   ['Max tilt (°)', (r) => fmtSmall(r.max_tilt_deg, 1)],
   ['Peak thrust (N)', (r) => fmtSmall(r.peak_thrust_n, 3)],
-  ['Feasible plan', (r) => (r.plan_feasible ? 'yes' : 'no')],
+  ['Feasible plan', (r) => (r.plan_feasible == null ? '—' : r.plan_feasible ? 'yes' : 'no')],
 ];
 
 // Shown when a world was used: the server then reports contact and clearance.

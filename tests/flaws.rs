@@ -317,7 +317,7 @@ fn replanning_behind_time_scaling_brings_the_crosswind_flight_closer_to_its_refe
         f(&scaled, "waypoint_max_miss_m"),
         f(&scaled, "position_max_error_m"),
         f(&scaled, "time_stretch"),
-        both.waypoint_max_miss_m,
+        both.waypoint_max_miss_m.unwrap_or(f64::NAN),
         both.position_max_error_m,
         both.time_stretch.unwrap_or(0.0),
         both.replans,
@@ -325,7 +325,10 @@ fn replanning_behind_time_scaling_brings_the_crosswind_flight_closer_to_its_refe
     assert_eq!(scaled["replans"], 0, "off by default, and reported as 0");
     assert!(both.replans > 0);
     assert_eq!(both.outcome, quadflight::flight::Outcome::Completed);
-    assert!(both.tracked && both.waypoint_max_miss_m <= 0.1, "{both:?}");
+    assert!(
+        both.tracked && both.waypoint_max_miss_m.is_some_and(|m| m <= 0.1),
+        "{both:?}"
+    );
     // the vehicle stays closer to what it is asked to fly, and waits less for it
     assert!(both.position_max_error_m < 0.8 * f(&scaled, "position_max_error_m"));
     assert!(both.time_stretch.expect("stretch") < f(&scaled, "time_stretch"));

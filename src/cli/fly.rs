@@ -21,9 +21,35 @@ pub struct FlyArgs {
     /// extension.
     #[arg(long)]
     telemetry: Option<PathBuf>,
+    /// Fly this setpoint stream (CSV with a header row: `t,x,y,z[,yaw]`, times in
+    /// seconds, yaw in radians unless `--yaw-unit deg`) as the document's `reference`;
+    /// the document then gives the vehicle, controller and sim.
+    #[arg(long, conflicts_with = "crazyswarm_csv")]
+    setpoints: Option<PathBuf>,
+    /// The unit of the `yaw` column of `--setpoints`.
+    #[arg(long, value_enum, default_value_t = YawUnit::Rad)]
+    yaw_unit: YawUnit,
+    /// Fly this Crazyswarm trajectory CSV (`Duration,x^0,...,yaw^7`) as the document's
+    /// `reference`, as the firmware's high-level commander flies it.
+    #[arg(long)]
+    crazyswarm_csv: Option<PathBuf>,
+    /// With `--crazyswarm-csv`: every duration multiplied by this (Crazyswarm's
+    /// TIMESCALE).
+    #[arg(long, requires = "crazyswarm_csv")]
+    time_scale: Option<f64>,
+    /// With `--crazyswarm-csv`: shift the trajectory to start where the vehicle starts
+    /// (`sim.initial_state.position`).
+    #[arg(long, requires = "crazyswarm_csv")]
+    relative: bool,
     /// Output format of the report.
     #[arg(long, value_enum, default_value_t = Format::Json)]
     format: Format,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum YawUnit {
+    Rad,
+    Deg,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -34,16 +60,34 @@ enum Format {
 
 /// Run `quadflight fly`.
 pub fn run(args: FlyArgs) -> Result<(), Failure> {
-    let doc = read_document(&args.file, args.world.as_deref())?;
+    let mut doc = read_document(&args.file, args.world.as_deref())?;
+    if let Some(reference) = reference_of(&args)? {
+        if doc.reference.is_some() {
+            return Err(Failure::Input(SpecError::combination(
+                "reference",
+                "the document has a reference already; give it there or on the command line, \
+                 not both",
+            )));
+        }
+        doc.reference = Some(reference);
+    }
     let spec = doc.to_spec(&Caps::default())?;
     if let Some(path) = &args.telemetry {
         // a wrong extension is an input error before any work is done
         check_telemetry_path(path)?;
     }
-    let plan =
-        crate::service::plan_document(&doc.plan_document(), &Caps::default(), &Default::default())?
+    let plan = match &spec.reference {
+        Some(_) => flight::plan_flight(&spec)?,
+        None => {
+            crate::service::plan_document(
+                &doc.plan_document(),
+                &Caps::default(),
+                &Default::default(),
+            )?
             .0
-            .plan;
+            .plan
+        }
+    };
     let mut frames: Vec<Frame> = Vec::new();
     let report = flight::fly(&spec, &plan, &mut frames)?;
     if let Some(path) = args.telemetry {
@@ -56,10 +100,39 @@ pub fn run(args: FlyArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The reference the command line gives, read from its file.
+fn reference_of(args: &FlyArgs) -> Result<Option<flight::ReferenceDoc>, Failure> {
+    let read = |path: &Path, flag: &str| {
+        std::fs::read_to_string(path).map_err(|e| {
+            Failure::Input(SpecError::new(
+                flag,
+                format!("cannot read {}: {e}", path.display()),
+            ))
+        })
+    };
+    if let Some(path) = &args.setpoints {
+        let text = read(path, "--setpoints")?;
+        let doc = flight::setpoints_from_csv(&text, args.yaw_unit == YawUnit::Deg)
+            .map_err(Failure::Input)?;
+        return Ok(Some(doc));
+    }
+    if let Some(path) = &args.crazyswarm_csv {
+        let csv = read(path, "--crazyswarm-csv")?;
+        return Ok(Some(flight::ReferenceDoc::CrazyswarmCsv(
+            flight::CrazyswarmCsvDoc {
+                csv,
+                time_scale: args.time_scale,
+                relative: args.relative.then_some(true),
+            },
+        )));
+    }
+    Ok(None)
+}
+
 /// Flight id of CLI flights in MCAP files (topics `/flights/local/...`).
 const CLI_FLIGHT_ID: &str = "local";
 
-fn check_telemetry_path(path: &Path) -> Result<(), Failure> {
+pub(crate) fn check_telemetry_path(path: &Path) -> Result<(), Failure> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
     if matches!(ext, "csv" | "json" | "mcap") {
         Ok(())
@@ -71,7 +144,7 @@ fn check_telemetry_path(path: &Path) -> Result<(), Failure> {
     }
 }
 
-fn write_telemetry(
+pub(crate) fn write_telemetry(
     path: &Path,
     frames: &[Frame],
     plan: &crate::planner::Plan,
@@ -124,17 +197,17 @@ fn table(r: &FlightReport) -> String {
             "position max error [m]",
             format!("{:.4}", r.position_max_error_m),
         ),
-        (
-            "waypoint max miss [m]",
-            format!("{:.4}", r.waypoint_max_miss_m),
-        ),
+        ("waypoint max miss [m]", opt4(r.waypoint_max_miss_m)),
         (
             "final position error [m]",
             format!("{:.4}", r.final_position_error_m),
         ),
         ("saturated fraction", format!("{:.4}", r.saturated_fraction)),
-        ("envelope excess [m]", format!("{:.4}", r.envelope_excess_m)),
-        ("plan feasible", r.plan_feasible.to_string()),
+        ("envelope excess [m]", opt4(r.envelope_excess_m)),
+        (
+            "plan feasible",
+            r.plan_feasible.map_or("-".to_string(), |f| f.to_string()),
+        ),
     ];
     let mut text: String = rows.iter().map(|(k, v)| format!("{k:<26} {v}\n")).collect();
     if let Some(c) = r.min_clearance_m {
@@ -159,4 +232,9 @@ fn table(r: &FlightReport) -> String {
         text += &format!("{:<26} {}\n", "replans", r.replans);
     }
     text
+}
+
+/// A figure the report may not have (`-` for null).
+fn opt4(v: Option<f64>) -> String {
+    v.map_or("-".to_string(), |x| format!("{x:.4}"))
 }

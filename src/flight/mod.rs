@@ -15,16 +15,21 @@ mod telemetry;
 
 pub use doc::{
     AlgorithmDoc, BatteryDoc, BlockDoc, BodyDragDoc, BoundsDoc, Caps, ContinuityDoc, ControllerDoc,
-    DEFAULT_COLLISION_RADIUS_M, DEFAULT_MARGIN_M, DEFAULT_RESOLUTION_M, FlightDocument, FlightSpec,
-    FlightWorld, GustDoc, InitialStateDoc, LayoutDoc, NoiseDoc, PlanDocument, PlanInput, PlanParts,
-    PlannerDoc, ReplanDoc, ResolutionDoc, RouteDoc, SimDoc, SimSettings, SpecError, SpecErrorKind,
-    TimeAllocationDoc, TimeScalingDoc, TimeScalingSpec, TurbulenceDoc, VehicleDoc, WaypointRow,
-    WindDoc, WorldBoundsDoc, WorldDocument, WorldSpec, flight_document_from_text,
-    flight_document_from_value, from_json, parse_waypoint_text, plan_document_from_value,
+    ControllerKindDoc, ControllerSpec, CrazyswarmCsvDoc, DEFAULT_COLLISION_RADIUS_M,
+    DEFAULT_MARGIN_M, DEFAULT_RESOLUTION_M, FlightDocument, FlightSpec, FlightWorld, GustDoc,
+    HoldDoc, InitialStateDoc, LayoutDoc, MAX_SETPOINTS, NoiseDoc, PlanDocument, PlanInput,
+    PlanParts, PlannerDoc, Poly4dDoc, ReferenceDoc, ReplanDoc, ResolutionDoc, RouteDoc,
+    SetpointsDoc, SimDoc, SimSettings, SpecError, SpecErrorKind, TimeAllocationDoc, TimeScalingDoc,
+    TimeScalingSpec, TurbulenceDoc, VehicleDoc, WaypointRow, WindDoc, WorldBoundsDoc,
+    WorldDocument, WorldSpec, YawUnitDoc, flight_document_from_text, flight_document_from_value,
+    from_json, parse_waypoint_text, plan_document_from_value, setpoints_from_csv,
     waypoints_from_rows, world_spec,
 };
 pub use json::duplicate_key;
-pub use plan::{plan_document, plan_flight, plan_parts, plan_waypoints, thrust_limit};
+pub use plan::{
+    MAX_STREAM_VIEW_SEGMENTS, plan_document, plan_flight, plan_parts, plan_reference,
+    plan_waypoints, thrust_limit,
+};
 pub use report::{
     COEFFICIENT_CONVENTION, Collision, Divergence, EnvelopeView, FeasibilityView, FlightReport,
     LossReason, Outcome, PlanView, Planned, RemovedWaypoint, RouteView, UnsafeSegmentView,

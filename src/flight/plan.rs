@@ -10,8 +10,13 @@ use super::doc::{
     Caps, FlightSpec, PlanDocument, PlanInput, PlanParts, SpecError, SpecErrorKind, WorldSpec,
 };
 use super::report::{Planned, RouteView, UnsafeSegmentView, WorldPlanView};
+use crate::control::firmware::commander::CommanderReference;
 use crate::math::Vec3;
-use crate::planner::{Continuity, Plan, PlannerOptions, ThrustLimit, Waypoint, plan};
+use crate::model::VehicleParams;
+use crate::planner::{
+    Continuity, Envelope, Feasibility, PiecewisePolynomial as Trajectory, Plan, PlannerOptions,
+    ThrustLimit, Waypoint, plan,
+};
 use crate::world::{
     GridError, Obstacle, Obstacles, OccupancyGrid, RepairOptions, SearchOptions, SearchScratch,
     Verdict, find_route, polyline_length, repair,
@@ -41,9 +46,146 @@ pub fn plan_waypoints(
     Ok(plan(waypoints, options, &thrust_limit(vehicle))?)
 }
 
-/// Plan the trajectory of a flight spec.
+/// Plan the trajectory of a flight spec; for a flight with a `reference`, the view of
+/// the reference as a plan ([`plan_reference`]).
 pub fn plan_flight(spec: &FlightSpec) -> Result<Plan, SpecError> {
-    plan_waypoints(&spec.waypoints, &spec.planner, &spec.vehicle)
+    match &spec.reference {
+        Some(r) => Ok(plan_reference(r, &spec.vehicle)),
+        None => plan_waypoints(&spec.waypoints, &spec.planner, &spec.vehicle),
+    }
+}
+
+/// Most segments of the plan that shows a setpoint stream: a longer stream is shown
+/// through every k-th sample (the flight flies every sample).
+pub const MAX_STREAM_VIEW_SEGMENTS: usize = 10_000;
+
+/// A reference seen as a plan, for the views and the report: no waypoints (so the
+/// metrics that need them are null), the path the reference draws and its length, and
+/// for trajectory pieces the thrust they need (a stream carries no acceleration: its
+/// peak thrust is 0 here and null in the report). A stream is drawn through its samples
+/// (at most [`MAX_STREAM_VIEW_SEGMENTS`] segments, straight between samples); pieces
+/// are the pieces themselves, stretched and shifted as they were started. The flight
+/// itself flies the reference, not this plan.
+pub fn plan_reference(reference: &CommanderReference, vehicle: &VehicleParams) -> Plan {
+    let limit = thrust_limit(vehicle);
+    let g = Vec3::new(0.0, 0.0, vehicle.gravity);
+    let mut peak = (0.0f64, 0.0f64);
+    let mut peak_speed = 0.0f64;
+    let mut peak_accel = 0.0f64;
+    let (trajectory, distance) = match reference {
+        CommanderReference::Stream(s) => {
+            let n = s.t.len();
+            let stride = n.div_ceil(MAX_STREAM_VIEW_SEGMENTS).max(1);
+            let mut idx: Vec<usize> = (0..n).step_by(stride).collect();
+            if idx.last() != Some(&(n - 1)) {
+                idx.push(n - 1);
+            }
+            let yaw = |i: usize| s.yaw.as_ref().map_or(0.0, |y| y[i]);
+            let mut starts = Vec::new();
+            let mut durations = Vec::new();
+            let mut coefficients = Vec::new();
+            for w in idx.windows(2) {
+                let (a, b) = (w[0], w[1]);
+                let d = s.t[b] - s.t[a];
+                starts.push(s.t[a]);
+                durations.push(d);
+                let pa = [s.position[a].x, s.position[a].y, s.position[a].z, yaw(a)];
+                let pb = [s.position[b].x, s.position[b].y, s.position[b].z, yaw(b)];
+                for axis in 0..4 {
+                    coefficients.extend([pa[axis], (pb[axis] - pa[axis]) / d, 0.0, 0.0]);
+                }
+            }
+            let first = [s.position[0].x, s.position[0].y, s.position[0].z, yaw(0)];
+            let last = [
+                s.position[n - 1].x,
+                s.position[n - 1].y,
+                s.position[n - 1].z,
+                yaw(n - 1),
+            ];
+            let distance: f64 = s.position.windows(2).map(|p| (p[1] - p[0]).norm()).sum();
+            let traj = Trajectory::from_parts(3, starts, durations, coefficients, first, last);
+            (traj, distance)
+        }
+        CommanderReference::Trajectory(tr) => {
+            let scale = tr.time_scale();
+            let shift = tr.shift();
+            let mut starts = Vec::new();
+            let mut durations = Vec::new();
+            let mut coefficients = Vec::new();
+            let mut t0 = 0.0;
+            for p in tr.pieces() {
+                let d = f64::from(p.duration) * scale;
+                starts.push(t0);
+                durations.push(d);
+                t0 += d;
+                for (axis, row) in p.coefficients.iter().enumerate() {
+                    let mut k = 1.0;
+                    for (i, c) in row.iter().enumerate() {
+                        let mut v = f64::from(*c) * k;
+                        if i == 0 && axis < 3 {
+                            v += shift[axis];
+                        }
+                        coefficients.push(v);
+                        k /= scale;
+                    }
+                }
+            }
+            let at = |t: f64| {
+                let s = tr.eval(t);
+                [s.position[0], s.position[1], s.position[2], s.yaw]
+            };
+            let first = at(0.0);
+            let last = at(f64::INFINITY);
+            let duration = tr.duration();
+            // the path and the thrust sampled as the firmware evaluates it, every 10 ms
+            let samples = ((duration / 0.01).ceil() as usize).clamp(1, 1_000_000);
+            let mut distance = 0.0;
+            let mut prev = Vec3::from(tr.eval(0.0).position);
+            for k in 0..=samples {
+                let t = duration * k as f64 / samples as f64;
+                let s = tr.eval(t);
+                let p = Vec3::from(s.position);
+                distance += (p - prev).norm();
+                prev = p;
+                let a = Vec3::from(s.acceleration);
+                let thrust = limit.mass_kg * (a + g).norm();
+                if thrust > peak.0 {
+                    peak = (thrust, t);
+                }
+                peak_speed = peak_speed.max(Vec3::from(s.velocity).norm());
+                peak_accel = peak_accel.max(a.norm());
+            }
+            let traj = Trajectory::from_parts(7, starts, durations, coefficients, first, last);
+            (traj, distance)
+        }
+    };
+    let pieces = matches!(reference, CommanderReference::Trajectory(_));
+    let (lo, hi) = (Vec3::zeros(), Vec3::zeros());
+    Plan {
+        input_count: 0,
+        kept: Vec::new(),
+        removed: Vec::new(),
+        waypoints: Vec::new(),
+        trajectory,
+        planned_distance_m: distance,
+        feasibility: Feasibility {
+            peak_thrust_n: peak.0,
+            peak_thrust_time_s: peak.1,
+            max_thrust_n: limit.max_thrust_n,
+            thrust_ratio: peak.0 / limit.max_thrust_n,
+            feasible: !pieces || peak.0 <= limit.max_thrust_n,
+            time_scale_applied: 1.0,
+            peak_speed_mps: peak_speed,
+            peak_acceleration_mps2: peak_accel,
+        },
+        envelope: Envelope {
+            min: lo,
+            max: hi,
+            excess_m: 0.0,
+            excess_above: Vec3::zeros(),
+            excess_below: Vec3::zeros(),
+        },
+    }
 }
 
 fn a3(v: &Vec3) -> [f64; 3] {

@@ -231,8 +231,12 @@ pub enum Outcome {
     /// flight ended there.
     LostControl,
     /// The vehicle's collision sphere touched a block or left the world's bounds (see
-    /// [`FlightReport::collision`]); the flight ended there.
+    /// [`FlightReport::collision`]), or the vehicle hit the floor hard (`block` and the
+    /// world null); the flight ended there.
     Collided,
+    /// With `sim.ground`: the reference and the settle time were flown and the vehicle
+    /// ended standing on the floor.
+    Landed,
 }
 
 /// Why a flight lost control ([`sim::LossOfControl`]).
@@ -268,6 +272,7 @@ impl Outcome {
             sim::Outcome::Cancelled => (Outcome::Cancelled, None),
             sim::Outcome::LostControl(_) => (Outcome::LostControl, None),
             sim::Outcome::Collided => (Outcome::Collided, None),
+            sim::Outcome::Landed => (Outcome::Landed, None),
         }
     }
 
@@ -290,6 +295,7 @@ impl Outcome {
             Outcome::Cancelled => "cancelled",
             Outcome::LostControl => "lost_control",
             Outcome::Collided => "collided",
+            Outcome::Landed => "landed",
         }
     }
 }
@@ -340,13 +346,15 @@ pub struct FlightReport {
     pub position_max_error_m: f64,
     /// Largest, over the kept waypoints, of the closest approach to that waypoint (m),
     /// each searched between the neighbouring waypoints' planned times.
-    pub waypoint_max_miss_m: f64,
+    /// Null for a flight with a `reference` (it has no waypoints).
+    pub waypoint_max_miss_m: Option<f64>,
     /// Distance from the last waypoint at the end (m).
     pub final_position_error_m: f64,
     /// Fraction of control updates at which at least one rotor was clamped.
     pub saturated_fraction: f64,
-    /// How far the plan leaves its waypoints' bounding box (m).
-    pub envelope_excess_m: f64,
+    /// How far the plan leaves its waypoints' bounding box (m); null for a flight with a
+    /// `reference`.
+    pub envelope_excess_m: Option<f64>,
     /// Simulated time, settle included (s).
     pub sim_time_s: f64,
     /// Planned trajectory duration (s).
@@ -369,10 +377,11 @@ pub struct FlightReport {
     /// Largest collective rotor thrust (N); null for a recorded flight whose log has
     /// neither thrust, rotor speeds nor motor commands.
     pub peak_thrust_n: Option<f64>,
-    /// Peak thrust the plan needed (N).
-    pub planned_peak_thrust_n: f64,
-    /// Whether the plan was within the thrust limit.
-    pub plan_feasible: bool,
+    /// Peak thrust the plan needed (N); for trajectory pieces, what they need as the
+    /// firmware evaluates them; null for a setpoint stream (it carries no acceleration).
+    pub planned_peak_thrust_n: Option<f64>,
+    /// Whether the plan was within the thrust limit; null for a setpoint stream.
+    pub plan_feasible: Option<bool>,
     /// In a world: whether the vehicle's collision sphere touched a block or left the
     /// bounds (the flight then ended `collided`). False without a world.
     #[serde(default)]

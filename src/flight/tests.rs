@@ -38,8 +38,8 @@ fn square_climb_tracks_within_centimetres() {
         r.position_max_error_m
     );
     assert!(
-        r.waypoint_max_miss_m < 0.05,
-        "miss {}",
+        r.waypoint_max_miss_m.expect("waypoints") < 0.05,
+        "miss {:?}",
         r.waypoint_max_miss_m
     );
     assert!(
@@ -98,8 +98,8 @@ fn grid_samples_are_cleaned_and_flown() {
         r.position_rms_error_m
     );
     assert!(
-        r.waypoint_max_miss_m < 0.05,
-        "miss {}",
+        r.waypoint_max_miss_m.expect("waypoints") < 0.05,
+        "miss {:?}",
         r.waypoint_max_miss_m
     );
     assert!(r.final_position_error_m < 0.02);
@@ -117,8 +117,8 @@ fn short_segment_of_five_centimetres() {
         r.position_max_error_m
     );
     assert!(
-        r.waypoint_max_miss_m < 0.05,
-        "miss {}",
+        r.waypoint_max_miss_m.expect("waypoints") < 0.05,
+        "miss {:?}",
         r.waypoint_max_miss_m
     );
     assert!(r.final_position_error_m < 0.02);
@@ -235,7 +235,7 @@ fn weak_motors_saturate_and_are_reported() {
     doc["vehicle"] = serde_json::json!({"rotor_speed_max": 1900});
     let (r, _) = run(doc);
     assert!(r.saturated_fraction > 0.0);
-    assert!(!r.plan_feasible);
+    assert_eq!(r.plan_feasible, Some(false));
 }
 
 struct StopAfter(usize, Vec<Frame>);

@@ -87,8 +87,8 @@ fn a_simulated_flights_own_csv_reads_back_as_the_same_flight() {
         "max",
     );
     close(
-        report.waypoint_max_miss_m,
-        sim.waypoint_max_miss_m,
+        report.waypoint_max_miss_m.expect("waypoints"),
+        sim.waypoint_max_miss_m.expect("waypoints"),
         5e-3,
         "miss",
     );

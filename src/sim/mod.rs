@@ -14,6 +14,7 @@
 pub mod battery;
 pub mod dynamics;
 mod fixed;
+pub mod ground;
 pub mod noise;
 pub mod outcome;
 #[cfg(test)]
@@ -22,6 +23,7 @@ pub mod wind;
 
 pub use battery::{Battery, BatteryStep};
 pub use dynamics::{Dynamics, body_drag, squares};
+pub use ground::{Contact, Ground};
 pub use noise::{NoiseSpec, Normals, Sensor, Ziggurat};
 pub use outcome::{Bounds, Divergence, Limits, LossOfControl, Outcome, check};
 pub use wind::{Gust, Turbulence, Wind, WindSpec};

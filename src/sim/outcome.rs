@@ -29,8 +29,11 @@ pub enum Outcome {
     Cancelled,
     /// The vehicle no longer flew the trajectory: it turned over, or fell too far behind.
     LostControl(LossOfControl),
-    /// The vehicle touched an obstacle or a world's bounds.
+    /// The vehicle touched an obstacle or a world's bounds, or hit the floor hard.
     Collided,
+    /// The reference and the settle time were flown and the vehicle ended standing on
+    /// the floor (`sim.ground`).
+    Landed,
 }
 
 /// How a vehicle lost control.
@@ -53,6 +56,7 @@ impl Outcome {
             Outcome::Timeout => "timeout",
             Outcome::Cancelled => "cancelled",
             Outcome::Collided => "collided",
+            Outcome::Landed => "landed",
         }
     }
 }

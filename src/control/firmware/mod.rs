@@ -19,11 +19,13 @@
 //!
 //! Sources and the firmware version read are in docs/REAL.md.
 
+pub mod commander;
 pub mod lee;
 pub mod mellinger;
 pub mod params;
 pub mod pid;
 pub mod power;
+pub mod trajectory;
 
 pub use params::{FirmwareParams, ParamError};
 

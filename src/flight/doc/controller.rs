@@ -5,6 +5,7 @@ use super::error::SpecError;
 use super::limits::{MIN_S_MIN, finite_in, vec3_in};
 use super::schema;
 use crate::control::Gains;
+use crate::control::firmware::{FirmwareKind, FirmwareParams, ParamError};
 use crate::control::replan::ReplanParams;
 use crate::control::time_scaling::TimeScalingParams;
 use serde::{Deserialize, Serialize};
@@ -14,6 +15,20 @@ use utoipa::ToSchema;
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerDoc {
+    /// Which controller flies: `geometric` (the report's, eqs. 9–22; default), or one of
+    /// the Crazyflie firmware's own, as it runs them: `pid` (its position → velocity →
+    /// attitude → rate cascade), `mellinger` or `lee`. The gains `kp` … `kw`,
+    /// `gravity_factor`, `gyroscopic`, `feedforward`, `time_scaling` and `replan` are the
+    /// geometric controller's; the firmware's are set through `params`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kind: Option<ControllerKindDoc>,
+    /// Firmware parameters by the firmware's own names (`"posCtlPid.xKp": 2.0`,
+    /// `"ctrlMel.massThrust": 132000`, …), over its defaults; for `pid`, `mellinger` and
+    /// `lee` only. An unknown name is refused naming it. The names, defaults and their
+    /// sources are in docs/REAL.md.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<std::collections::BTreeMap<String, f64>>)]
+    pub params: Option<std::collections::BTreeMap<String, f64>>,
     /// K_p diagonal (1/s²). Default [10, 10, 15]. Each above 0, at most 10 000.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Option<[schema::Gain; 3]>, inline, min_items = 3, max_items = 3)]
@@ -50,6 +65,36 @@ pub struct ControllerDoc {
     /// state to the next waypoint.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub replan: Option<ReplanDoc>,
+}
+
+/// The controller that flies.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKindDoc {
+    /// The report's geometric controller (default).
+    #[default]
+    Geometric,
+    /// The firmware's PID cascade (`controller_pid.c`).
+    Pid,
+    /// The firmware's Mellinger controller (`controller_mellinger.c`).
+    Mellinger,
+    /// The firmware's Lee controller (`controller_lee.c`).
+    Lee,
+}
+
+/// The controller of a validated flight.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum ControllerSpec {
+    /// The geometric controller with the spec's `gains`.
+    #[default]
+    Geometric,
+    /// A firmware controller with its settings.
+    Firmware {
+        /// Which.
+        kind: FirmwareKind,
+        /// Its parameters, defaults overridden by the document's.
+        params: Box<FirmwareParams>,
+    },
 }
 
 /// Re-planning the rest of a segment (`control::replan`). Every field is checked even
@@ -212,6 +257,62 @@ impl ReplanDoc {
 }
 
 impl ControllerDoc {
+    /// Which controller flies, with its settings. A firmware controller refuses the
+    /// geometric controller's options (they would be silently unused), and the geometric
+    /// one refuses `params`.
+    pub fn to_controller(&self) -> Result<ControllerSpec, SpecError> {
+        let kind = match self.kind.unwrap_or_default() {
+            ControllerKindDoc::Geometric => {
+                if self.params.is_some() {
+                    return Err(SpecError::combination(
+                        "controller.params",
+                        "are the firmware controllers' settings: set controller.kind to pid, mellinger or lee",
+                    ));
+                }
+                return Ok(ControllerSpec::Geometric);
+            }
+            ControllerKindDoc::Pid => FirmwareKind::Pid,
+            ControllerKindDoc::Mellinger => FirmwareKind::Mellinger,
+            ControllerKindDoc::Lee => FirmwareKind::Lee,
+        };
+        let geometric_only = [
+            ("kp", self.kp.is_some()),
+            ("kd", self.kd.is_some()),
+            ("kr", self.kr.is_some()),
+            ("kw", self.kw.is_some()),
+            ("gravity_factor", self.gravity_factor.is_some()),
+            ("gyroscopic", self.gyroscopic.is_some()),
+            ("feedforward", self.feedforward.is_some()),
+            ("time_scaling", self.time_scaling.is_some()),
+            ("replan", self.replan.is_some()),
+        ];
+        if let Some((name, _)) = geometric_only.iter().find(|(_, given)| *given) {
+            return Err(SpecError::combination(
+                format!("controller.{name}"),
+                format!(
+                    "is an option of the geometric controller; the {} controller takes the firmware's own settings in controller.params",
+                    kind.name()
+                ),
+            ));
+        }
+        let mut params = FirmwareParams::default();
+        for (name, &value) in self.params.iter().flatten() {
+            params.set(name, value).map_err(|e| match e {
+                ParamError::Unknown(n) => SpecError::new(
+                    format!("controller.params.{n}"),
+                    "is not a firmware parameter that quadflight models (docs/REAL.md lists them)",
+                ),
+                ParamError::Invalid { name, reason } => {
+                    SpecError::new(format!("controller.params.{name}"), reason)
+                }
+            })?;
+        }
+        Ok(ControllerSpec::Firmware {
+            kind,
+            params: Box::new(params),
+        })
+    }
+
     /// The gains, with eq. (24)'s K_d = 0.7 K_p when only K_p is given.
     pub fn to_gains(&self) -> Result<Gains, SpecError> {
         let mut g = Gains::default();

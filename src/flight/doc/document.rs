@@ -1,18 +1,21 @@
 //! The whole documents (a flight, a plan), their validation into a [`FlightSpec`] or
 //! [`PlanParts`], and reading them from JSON or text.
 
-use super::controller::{ControllerDoc, TimeScalingSpec};
+use super::controller::{ControllerDoc, ControllerSpec, TimeScalingSpec};
 use super::error::{SpecError, SpecErrorKind};
 use super::limits::{
     Caps, DEFAULT_COLLISION_RADIUS_M, MAX_NAME_CHARS, MAX_TAG_CHARS, MAX_TAGS, finite_in,
 };
 use super::planner::PlannerDoc;
+use super::reference::ReferenceDoc;
 use super::schema;
 use super::sim::{SimDoc, SimSettings};
 use super::vehicle::VehicleDoc;
 use super::waypoints::{PlanInput, WaypointRow, parse_waypoint_text};
-use super::world::{RouteDoc, WorldDocument, WorldFields, WorldSpec};
+use super::world::{RouteDoc, WorldDocument, WorldFields, WorldSpec, world_spec};
 use crate::control::Gains;
+use crate::control::firmware::FirmwareController;
+use crate::control::firmware::commander::CommanderReference;
 use crate::model::VehicleParams;
 use crate::planner::{PlannerOptions, Waypoint};
 use serde::{Deserialize, Serialize};
@@ -79,6 +82,11 @@ pub struct FlightDocument {
     /// Id of a plan created with `POST /v1/plans`; its waypoints and planner options are used.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plan_id: Option<String>,
+    /// What the vehicle is told, instead of waypoints to plan through: a setpoint stream
+    /// or trajectory pieces in the Crazyflie's formats (docs/REAL.md). Not with
+    /// `waypoints`, `plan_id`, `start` or `goal`; a `world` is still checked for contact.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference: Option<ReferenceDoc>,
     /// Planner options.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub planner: Option<PlannerDoc>,
@@ -135,8 +143,12 @@ pub struct FlightSpec {
     pub planner: PlannerOptions,
     /// Vehicle.
     pub vehicle: VehicleParams,
-    /// Controller gains.
+    /// Controller gains (of the geometric controller).
     pub gains: Gains,
+    /// Which controller flies.
+    pub controller: ControllerSpec,
+    /// What the vehicle is told instead of a plan, if the document gives a reference.
+    pub reference: Option<CommanderReference>,
     /// Simulation settings.
     pub sim: SimSettings,
     /// The world the flight is checked against, if it flies in one.
@@ -270,6 +282,22 @@ impl FlightDocument {
     /// are errors.
     pub fn to_spec(&self, caps: &Caps) -> Result<FlightSpec, SpecError> {
         self.check_labels()?;
+        if self.reference.is_some() {
+            let given = [
+                ("waypoints", self.waypoints.is_some()),
+                ("plan_id", self.plan_id.is_some()),
+                ("start", self.start.is_some()),
+                ("goal", self.goal.is_some()),
+                ("route", self.route.is_some()),
+                ("planner", self.planner.is_some()),
+            ];
+            if let Some((name, _)) = given.iter().find(|(_, g)| *g) {
+                return Err(SpecError::combination(
+                    *name,
+                    "a flight with a `reference` flies what it is told: give a reference or something to plan, not both",
+                ));
+            }
+        }
         if self.plan_id.is_some() && self.waypoints.is_some() {
             return Err(SpecError::combination(
                 "plan_id",
@@ -282,13 +310,20 @@ impl FlightDocument {
                 "stored plans can only be flown through the service",
             ));
         }
-        if self.waypoints.is_none() && self.world.is_none() && self.world_id.is_none() {
+        if self.reference.is_none()
+            && self.waypoints.is_none()
+            && self.world.is_none()
+            && self.world_id.is_none()
+        {
             return Err(SpecError::combination(
                 "waypoints",
                 "is required (or plan_id, or a world with start and goal)",
             ));
         }
         let rows = self.waypoints.as_deref().unwrap_or_default();
+        if let Some(r) = &self.reference {
+            return self.reference_spec(r, caps);
+        }
         let fields = WorldFields {
             waypoints: rows,
             world: self.world.as_ref(),
@@ -301,17 +336,16 @@ impl FlightDocument {
         let radius = collision_radius(self.vehicle.as_ref())?;
         check_margin_covers(world.as_ref(), radius)?;
         let vehicle = self.vehicle.clone().unwrap_or_default().to_params()?;
-        let gains = self.controller.clone().unwrap_or_default().to_gains()?;
+        let controller_doc = self.controller.clone().unwrap_or_default();
+        let gains = controller_doc.to_gains()?;
+        let controller = controller_doc.to_controller()?;
+        check_flies(&controller, &vehicle)?;
         let planner = self.planner.clone().unwrap_or_default().to_options()?;
         let sim = self.sim.clone().unwrap_or_default().to_settings(caps)?;
-        if sim.wind.is_some() && vehicle.rotor_drag.is_none() && vehicle.body_drag.is_none() {
-            return Err(SpecError::combination(
-                "sim.wind",
-                "the vehicle has no drag, so wind would not act on it: set vehicle.rotor_drag \
-                 (blade flapping and induced drag) or vehicle.body_drag (the airframe), or both",
-            ));
-        }
+        check_wind_acts(&sim, &vehicle)?;
         Ok(FlightSpec {
+            controller,
+            reference: None,
             waypoints: match input {
                 PlanInput::Waypoints(w) => w,
                 PlanInput::Route { .. } => Vec::new(),
@@ -338,6 +372,95 @@ impl FlightDocument {
             }),
         })
     }
+}
+
+impl FlightDocument {
+    /// The spec of a flight that flies `reference` (its exclusions already checked).
+    fn reference_spec(&self, r: &ReferenceDoc, caps: &Caps) -> Result<FlightSpec, SpecError> {
+        let world = match (&self.world, &self.world_id) {
+            (Some(_), Some(_)) => {
+                return Err(SpecError::combination(
+                    "world_id",
+                    "give either world or world_id, not both",
+                ));
+            }
+            (None, Some(_)) => {
+                return Err(SpecError::combination(
+                    "world_id",
+                    "stored worlds can only be used through the service",
+                ));
+            }
+            (Some(w), None) => Some(world_spec(w, None)?),
+            (None, None) => None,
+        };
+        let radius = collision_radius(self.vehicle.as_ref())?;
+        let vehicle = self.vehicle.clone().unwrap_or_default().to_params()?;
+        let controller_doc = self.controller.clone().unwrap_or_default();
+        if controller_doc.time_scaling.is_some() || controller_doc.replan.is_some() {
+            let name = if controller_doc.time_scaling.is_some() {
+                "controller.time_scaling"
+            } else {
+                "controller.replan"
+            };
+            return Err(SpecError::combination(
+                name,
+                "works on a planned trajectory; a flight with a `reference` flies the \
+                 reference as it is given",
+            ));
+        }
+        let gains = controller_doc.to_gains()?;
+        let controller = controller_doc.to_controller()?;
+        check_flies(&controller, &vehicle)?;
+        let sim = self.sim.clone().unwrap_or_default().to_settings(caps)?;
+        check_wind_acts(&sim, &vehicle)?;
+        let reference = r.to_reference(sim.initial_position)?;
+        let duration = reference.duration();
+        if duration > caps.max_duration_s {
+            return Err(SpecError::new(
+                "reference",
+                format!(
+                    "runs {duration:.1} s, more than the {} s allowed",
+                    caps.max_duration_s
+                ),
+            ));
+        }
+        Ok(FlightSpec {
+            waypoints: Vec::new(),
+            planner: PlannerOptions::default(),
+            vehicle,
+            gains,
+            controller,
+            reference: Some(reference),
+            sim,
+            world: world.map(|w| FlightWorld {
+                world: w.world,
+                collision_radius_m: radius,
+            }),
+            time_scaling: None,
+            replan: None,
+        })
+    }
+}
+
+/// A firmware controller flies a quad-X only.
+fn check_flies(controller: &ControllerSpec, vehicle: &VehicleParams) -> Result<(), SpecError> {
+    if let ControllerSpec::Firmware { kind, params } = controller {
+        FirmwareController::new(*kind, params, vehicle)
+            .map_err(|e| SpecError::combination(e.field, e.message))?;
+    }
+    Ok(())
+}
+
+/// Wind acts on a vehicle through its drag only.
+fn check_wind_acts(sim: &SimSettings, vehicle: &VehicleParams) -> Result<(), SpecError> {
+    if sim.wind.is_some() && vehicle.rotor_drag.is_none() && vehicle.body_drag.is_none() {
+        return Err(SpecError::combination(
+            "sim.wind",
+            "the vehicle has no drag, so wind would not act on it: set vehicle.rotor_drag \
+             (blade flapping and induced drag) or vehicle.body_drag (the airframe), or both",
+        ));
+    }
+    Ok(())
 }
 
 /// The vehicle's collision radius (m): its own, checked, or the default.
@@ -387,6 +510,7 @@ fn located(e: serde_path_to_error::Error<serde_json::Error>, kind: SpecErrorKind
 const FLIGHT_KEYS: &[&str] = &[
     "waypoints",
     "plan_id",
+    "reference",
     "planner",
     "vehicle",
     "controller",

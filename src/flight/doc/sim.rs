@@ -71,6 +71,22 @@ pub struct SimDoc {
     /// velocity on the rotor drag and body drag (a vehicle with neither feels none).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wind: Option<WindDoc>,
+    /// A floor the vehicle rests on: it stands on it, takes off from it and lands on it
+    /// (contact with no penetration and with friction; docs/REAL.md gives the model).
+    /// Default false (no floor: the seed's free flight).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ground: Option<bool>,
+    /// With `ground`: the height of the vehicle's centre when it stands on the floor (m;
+    /// what a motion-capture system reports at rest, within ±1 000). Default 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = -1000.0, maximum = 1000.0)]
+    pub ground_height_m: Option<f64>,
+    /// For a flight that starts in the air: hover this long at the first setpoint (or
+    /// waypoint) before t = 0, so the controller's integrators and the motors settle
+    /// (s, at most 30). Not reported and not in the telemetry. Default 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 30.0)]
+    pub warmup_s: Option<f64>,
 }
 
 /// Wind at the vehicle (world frame). All optional.
@@ -212,6 +228,15 @@ pub struct InitialStateDoc {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = -10000.0, maximum = 10000.0)]
     pub yaw: Option<f64>,
+    /// Attitude as a quaternion `[qx, qy, qz, qw]` (body → world; its norm within
+    /// 1 ± 0.1, then normalised), as a motion-capture log gives it. Not with `yaw`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[f64; 4]>, inline, min_items = 4, max_items = 4)]
+    pub attitude: Option<[f64; 4]>,
+    /// Body rates `[p, q, r]` (rad/s), each within ±100. Default zero.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<[f64; 3]>, inline, min_items = 3, max_items = 3)]
+    pub angular_velocity: Option<[f64; 3]>,
 }
 
 /// Validated simulation settings.
@@ -247,6 +272,14 @@ pub struct SimSettings {
     pub initial_yaw: Option<f64>,
     /// Wind; `None` is still air.
     pub wind: Option<crate::sim::WindSpec>,
+    /// Initial attitude override (body → world).
+    pub initial_attitude: Option<crate::math::Quat>,
+    /// Initial body rates (rad/s).
+    pub initial_angular_velocity: Vec3,
+    /// The floor, if the flight has one.
+    pub ground: Option<crate::sim::Ground>,
+    /// Hover before t = 0 (s).
+    pub warmup_s: f64,
 }
 
 impl Default for SimSettings {
@@ -267,6 +300,10 @@ impl Default for SimSettings {
             initial_velocity: Vec3::zeros(),
             initial_yaw: None,
             wind: None,
+            initial_attitude: None,
+            initial_angular_velocity: Vec3::zeros(),
+            ground: None,
+            warmup_s: 0.0,
         }
     }
 }
@@ -432,6 +469,56 @@ impl SimDoc {
                     false,
                 )?);
             }
+            if let Some(q) = i.attitude {
+                if i.yaw.is_some() {
+                    return Err(SpecError::combination(
+                        "sim.initial_state.attitude",
+                        "gives the yaw too: give attitude or yaw, not both",
+                    ));
+                }
+                for (k, v) in q.iter().enumerate() {
+                    finite_in(
+                        &format!("sim.initial_state.attitude[{k}]"),
+                        *v,
+                        -2.0,
+                        2.0,
+                        false,
+                    )?;
+                }
+                let quat = nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]);
+                let norm = quat.norm();
+                if (norm - 1.0).abs() > 0.1 {
+                    return Err(SpecError::new(
+                        "sim.initial_state.attitude",
+                        format!("has norm {norm:.3}; a unit quaternion [qx, qy, qz, qw] is 1"),
+                    ));
+                }
+                s.initial_attitude = Some(crate::math::Quat::from_quaternion(quat));
+            }
+            if let Some(w) = i.angular_velocity {
+                s.initial_angular_velocity = vec3_in(
+                    "sim.initial_state.angular_velocity",
+                    w,
+                    -100.0,
+                    100.0,
+                    false,
+                )?;
+            }
+        }
+        if self.ground.unwrap_or(false) {
+            let height = match self.ground_height_m {
+                Some(h) => finite_in("sim.ground_height_m", h, -1000.0, 1000.0, false)?,
+                None => 0.0,
+            };
+            s.ground = Some(crate::sim::Ground::at(height));
+        } else if self.ground_height_m.is_some() {
+            return Err(SpecError::combination(
+                "sim.ground_height_m",
+                "is the floor's height: set sim.ground to true",
+            ));
+        }
+        if let Some(w) = self.warmup_s {
+            s.warmup_s = finite_in("sim.warmup_s", w, 0.0, 30.0, false)?;
         }
         Ok(s)
     }

@@ -23,6 +23,12 @@ pub struct VehicleDoc {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 0.001, maximum = 1000.0)]
     pub mass_kg: Option<f64>,
+    /// Mass added to the preset (decks, markers, a bigger battery) at the centre of mass
+    /// (kg), 0–1000; added to `mass_kg` (or the preset's mass), the inertia unchanged.
+    /// Default 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 1000.0)]
+    pub deck_mass_kg: Option<f64>,
     /// Principal inertia [Ixx, Iyy, Izz] (kg·m²), each 1e-9–1000.
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Option<[schema::Inertia; 3]>, inline, min_items = 3, max_items = 3)]
@@ -177,6 +183,7 @@ impl VehicleDoc {
         // what a real multirotor can be: a gram to a tonne, a thrust coefficient from a
         // nano drone's to a heavy lifter's; outside, a vehicle that "flies" is nonsense
         let mass_kg = check("mass_kg", self.mass_kg, 1e-3, 1e3, false)?;
+        let deck_mass_kg = check("deck_mass_kg", self.deck_mass_kg, 0.0, 1e3, false)?;
         let arm_length_m = check("arm_length_m", self.arm_length_m, 5e-3, 10.0, false)?;
         let k_f = check("k_f", self.k_f, 1e-12, 1e-2, false)?;
         let k_m = check("k_m", self.k_m, 1e-14, 1e-3, false)?;
@@ -255,6 +262,9 @@ impl VehicleDoc {
         };
         if let Some(b) = &self.battery {
             p.battery = Some(b.to_params()?);
+        }
+        if let Some(d) = deck_mass_kg {
+            p = p.with_deck_mass(d);
         }
         if let Some(d) = &self.body_drag {
             let mut drag = BodyDrag::default();

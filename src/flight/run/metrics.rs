@@ -20,6 +20,20 @@ pub(super) fn collective_thrust(k_f: f64, s: &State) -> f64 {
     0.0 + k_f * w[0] * w[0] + k_f * w[1] * w[1] + k_f * w[2] * w[2] + k_f * w[3] * w[3]
 }
 
+/// What a flight flew, for the metrics that depend on it.
+pub(super) enum Course {
+    /// A plan through waypoints.
+    Plan,
+    /// A reference: no waypoints; the goal is where it ends. Pieces give the thrust they
+    /// need; a stream carries none.
+    Reference {
+        /// The reference's last position (m).
+        end: Vec3,
+        /// Trajectory pieces rather than a stream.
+        pieces: bool,
+    },
+}
+
 /// Running sums and extremes over one flight.
 pub(super) struct Metrics {
     /// Physics step (s).
@@ -77,6 +91,12 @@ impl Metrics {
             thrust: collective_thrust(k_f, state),
             peak_thrust: 0.0,
         }
+    }
+
+    /// Start afresh from `state` (after a warm-up that is not reported).
+    pub(super) fn restart(&mut self, state: &State) {
+        self.last_speed = state.velocity.norm();
+        self.thrust = collective_thrust(self.k_f, state);
     }
 
     /// With time scaling: the trajectory's end in real time is not known in advance;
@@ -164,12 +184,21 @@ impl Metrics {
         outcome: sim::Outcome,
         state: &State,
         plan: &Plan,
+        course: &Course,
         physics_steps: u64,
         sim_time_s: f64,
         frames: u64,
         waypoint_tolerance_m: f64,
     ) -> FlightReport {
-        let last = plan.waypoints.last().map_or(Vec3::zeros(), |w| w.position);
+        let last = match course {
+            Course::Plan => plan.waypoints.last().map_or(Vec3::zeros(), |w| w.position),
+            Course::Reference { end, .. } => *end,
+        };
+        let planned = matches!(course, Course::Plan);
+        let thrust_known = match course {
+            Course::Plan => true,
+            Course::Reference { pieces, .. } => *pieces,
+        };
         let final_err = (state.position - last).norm();
         let miss = &self.miss;
         let miss_max = miss
@@ -190,9 +219,18 @@ impl Metrics {
             outcome,
             divergence,
             reason,
-            tracked: outcome == Outcome::Completed
-                && all_reached
-                && waypoint_max_miss_m <= waypoint_tolerance_m,
+            tracked: match course {
+                Course::Plan => {
+                    outcome == Outcome::Completed
+                        && all_reached
+                        && waypoint_max_miss_m <= waypoint_tolerance_m
+                }
+                // a reference has no waypoints: it ends where it was told to
+                Course::Reference { .. } => {
+                    matches!(outcome, Outcome::Completed | Outcome::Landed)
+                        && final_err <= waypoint_tolerance_m
+                }
+            },
             distance_flown_m: self.distance,
             planned_distance_m: plan.planned_distance_m,
             flight_time_s: t_flown,
@@ -207,14 +245,14 @@ impl Metrics {
                 0.0
             },
             position_max_error_m: self.err_max,
-            waypoint_max_miss_m,
+            waypoint_max_miss_m: planned.then_some(waypoint_max_miss_m),
             final_position_error_m: finite(final_err),
             saturated_fraction: if control_steps > 0 {
                 self.saturated_steps as f64 / control_steps as f64
             } else {
                 0.0
             },
-            envelope_excess_m: plan.envelope.excess_m,
+            envelope_excess_m: planned.then_some(plan.envelope.excess_m),
             sim_time_s,
             trajectory_duration_s: self.duration,
             physics_steps: Some(physics_steps),
@@ -227,8 +265,8 @@ impl Metrics {
                 self.min_cos_tilt.clamp(-1.0, 1.0).acos().to_degrees(),
             )),
             peak_thrust_n: Some(finite(self.peak_thrust)),
-            planned_peak_thrust_n: plan.feasibility.peak_thrust_n,
-            plan_feasible: plan.feasibility.feasible,
+            planned_peak_thrust_n: thrust_known.then_some(plan.feasibility.peak_thrust_n),
+            plan_feasible: thrust_known.then_some(plan.feasibility.feasible),
             collided: false,
             collision: None,
             min_clearance_m: None,

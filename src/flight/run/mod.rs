@@ -10,9 +10,13 @@ mod watch;
 use super::doc::{FlightSpec, SpecError};
 use super::report::FlightReport;
 use super::telemetry::TelemetrySink;
+use crate::control::firmware::commander::CommanderReference;
+use crate::control::firmware::{FirmwareController, Setpoint};
 use crate::control::replan::Replanner;
 use crate::control::time_scaling::{Governor, Scale, Tracking, scaled_reference, thrust_ratio};
 use crate::control::{Controller, Reference};
+use crate::flight::doc::ControllerSpec;
+use crate::flight::report::Collision;
 use crate::math::Vec3;
 use crate::math::Vec4;
 use crate::math::lanes::{Lanes, Scalar};
@@ -20,7 +24,10 @@ use crate::model::State;
 use crate::planner::{
     FlatOutput, KinematicsCursor, PiecewisePolynomial as Trajectory, Plan, Waypoint,
 };
-use crate::sim::{Battery, Dynamics, LossOfControl, Outcome, Sensor, Wind, check, squares};
+use crate::sim::ground::HARD_IMPACT_MPS;
+use crate::sim::{
+    Battery, Contact, Dynamics, Ground, LossOfControl, Outcome, Sensor, Wind, check, squares,
+};
 use metrics::Metrics;
 use record::{Every, FrameExtras, Recorder};
 use replan::{ReplanAt, replanned};
@@ -157,6 +164,37 @@ fn control<L: Lanes>(
     }
 }
 
+/// A firmware controller's update towards `setpoint` (none yet: the motors stay off,
+/// as the firmware's are before its first setpoint), the rotor limits, and the drive.
+#[inline(always)]
+fn firmware_control<L: Lanes>(
+    controller: &mut FirmwareController,
+    dynamics: &Dynamics,
+    t: f64,
+    measured: &State,
+    setpoint: Option<&Setpoint>,
+    supply_v: Option<f64>,
+) -> RotorCommand {
+    let Some(sp) = setpoint else {
+        return RotorCommand {
+            speeds: Vec4::zeros(),
+            drive: dynamics.drive_of_squares::<L>(&[0.0; 4]),
+            saturated: false,
+            u1: 0.0,
+            u2: Vec3::zeros(),
+        };
+    };
+    let out = controller.update(t, measured, sp, supply_v);
+    let (speeds, n) = dynamics.clamp_command(&out.rotor_speeds);
+    RotorCommand {
+        speeds,
+        drive: dynamics.drive_of_squares::<L>(&squares(&speeds)),
+        saturated: out.capped || n > 0,
+        u1: out.rotor_thrusts.sum(),
+        u2: Vec3::zeros(),
+    }
+}
+
 /// The flight: the reference at t, the controller at control updates, RK4 on the
 /// dynamics at every physics step, then the checks and the telemetry, accumulating the
 /// report's metrics as it goes.
@@ -167,6 +205,7 @@ fn fly_impl<L: Lanes>(
     sink: &mut dyn TelemetrySink,
 ) -> Result<FlightReport, SpecError> {
     let mut flight = FlightLoop::<L>::new(spec, plan, sink)?;
+    flight.warmup();
     let outcome = loop {
         if flight.k >= flight.steps {
             break Outcome::Completed;
@@ -192,6 +231,16 @@ struct FlightLoop<'a, L: Lanes> {
     control_dt: f64,
     dynamics: Dynamics,
     controller: Controller,
+    /// The firmware controller that flies instead of the geometric one, if any.
+    firmware: Option<Box<FirmwareController>>,
+    /// What the vehicle is told instead of the plan, if the flight has a reference.
+    commander: Option<&'a CommanderReference>,
+    commander_cursor: usize,
+    /// The commander's setpoint of the latest control update.
+    setpoint: Option<Setpoint>,
+    ground: Option<Ground>,
+    /// A touchdown faster than [`HARD_IMPACT_MPS`], the crash that ends the flight.
+    impact: Option<Collision>,
     state: State,
     sensor: Option<Sensor>,
     // optional models: a draining battery, wind, a reference that waits, re-planning
@@ -241,7 +290,15 @@ impl<'a, L: Lanes> FlightLoop<'a, L> {
         let dynamics = Dynamics::new(v);
         let controller = Controller::new(v, spec.gains)
             .ok_or_else(|| SpecError::new("vehicle.rotors", "the rotor layout cannot be mixed"))?;
-        let duration = plan.trajectory.duration();
+        let firmware = match &spec.controller {
+            ControllerSpec::Geometric => None,
+            ControllerSpec::Firmware { kind, params } => Some(Box::new(
+                FirmwareController::new(*kind, params, v)
+                    .map_err(|e| SpecError::combination(e.field, e.message))?,
+            )),
+        };
+        let commander = spec.reference.as_ref();
+        let duration = commander.map_or(plan.trajectory.duration(), |c| c.duration());
         let dt = sim.physics_dt;
         let state = initial_state(spec, plan);
         let battery = v.battery.as_ref().map(|b| Battery::new(v, b));
@@ -277,6 +334,12 @@ impl<'a, L: Lanes> FlightLoop<'a, L> {
             control_dt,
             dynamics,
             controller,
+            firmware,
+            commander,
+            commander_cursor: 0,
+            setpoint: None,
+            ground: sim.ground,
+            impact: None,
             command: RotorCommand {
                 speeds: state.rotor_speeds,
                 drive: [0.0; 4],
@@ -360,6 +423,14 @@ impl<'a, L: Lanes> FlightLoop<'a, L> {
     /// reference there, unscaled.
     #[inline(always)]
     fn reference(&mut self, t: f64) -> (Reference, f64) {
+        if let Some(c) = self.commander {
+            self.setpoint = c.at(t, &mut self.commander_cursor);
+            let r = match &self.setpoint {
+                Some(s) => setpoint_reference(s),
+                None => self.r,
+            };
+            return (r, t);
+        }
         let traj = &self.plan.trajectory;
         let Some(g) = self.governor.as_mut() else {
             return (self.references.at(traj, t), t);
@@ -418,7 +489,17 @@ impl<'a, L: Lanes> FlightLoop<'a, L> {
             self.r = r_tau;
         }
         let r = &self.r;
-        self.command = control::<L>(&self.controller, &self.dynamics, measured, r);
+        self.command = match self.firmware.as_mut() {
+            None => control::<L>(&self.controller, &self.dynamics, measured, r),
+            Some(fc) => firmware_control::<L>(
+                fc,
+                &self.dynamics,
+                t,
+                measured,
+                self.setpoint.as_ref(),
+                self.battery.as_ref().map(Battery::voltage),
+            ),
+        };
         if self.battery.is_some() {
             self.command.saturated |= self.command.speeds.max() > self.available_speed;
         }
@@ -483,7 +564,9 @@ impl<'a, L: Lanes> FlightLoop<'a, L> {
             Some(b) => {
                 let bs = b.step(&command.speeds, self.dt);
                 self.available_speed = bs.max_rotor_speed;
-                if bs.rotor_speeds == command.speeds {
+                // a firmware controller's motors already follow the supply (its PWM →
+                // thrust map at the battery's voltage): the battery only accounts
+                if self.firmware.is_some() || bs.rotor_speeds == command.speeds {
                     (command.speeds, command.drive)
                 } else {
                     let sq = squares(&bs.rotor_speeds);
@@ -499,12 +582,31 @@ impl<'a, L: Lanes> FlightLoop<'a, L> {
             &self.wind_now,
             self.dt,
         );
+        if let Some(g) = &self.ground {
+            let v = &self.spec.vehicle;
+            let thrust = metrics::collective_thrust(v.k_f, &self.state);
+            let contact = g.apply(&mut self.state, thrust, v.mass_kg, v.gravity, self.dt);
+            if let Contact::Floor { impact_speed } = contact
+                && impact_speed > HARD_IMPACT_MPS
+                && self.impact.is_none()
+            {
+                let p = self.state.position;
+                self.impact = Some(Collision {
+                    time_s: (self.k + 1) as f64 * self.dt,
+                    point: [p.x, p.y, p.z],
+                    block: None,
+                });
+            }
+        }
     }
 
     /// The checks after a physics step: the limits and bounds, then contact with the
     /// world. `Break` with the outcome that ends the flight.
     #[inline(always)]
     fn checks(&mut self) -> ControlFlow<Outcome> {
+        if self.impact.is_some() {
+            return ControlFlow::Break(Outcome::Collided);
+        }
         let sim = &self.spec.sim;
         if let Some(o) = check(&self.state, &sim.limits, sim.bounds.as_ref()) {
             return ControlFlow::Break(o);
@@ -522,6 +624,14 @@ impl<'a, L: Lanes> FlightLoop<'a, L> {
     fn finish(mut self, mut outcome: Outcome) -> FlightReport {
         let (k, dt) = (self.k, self.dt);
         let t_end = k as f64 * dt;
+        if outcome == Outcome::Completed
+            && self
+                .ground
+                .as_ref()
+                .is_some_and(|g| g.supports(&self.state))
+        {
+            outcome = Outcome::Landed;
+        }
         if outcome == Outcome::Completed {
             let short = match &self.governor {
                 // the plan's end and the settle time reached, or the budget ran out first
@@ -545,7 +655,12 @@ impl<'a, L: Lanes> FlightLoop<'a, L> {
             } else {
                 t_end
             };
-            let mut r_tau = self.references.full_at(&self.plan.trajectory, tau_end);
+            let mut r_tau = match self.commander {
+                Some(c) => c
+                    .at(tau_end, &mut self.commander_cursor)
+                    .map_or(self.r, |s| setpoint_reference(&s)),
+                None => self.references.full_at(&self.plan.trajectory, tau_end),
+            };
             if let Some(rep) = self.replanner.as_mut().and_then(|rp| rp.current(tau_end)) {
                 r_tau = rep.apply(&r_tau, tau_end);
             }
@@ -567,10 +682,18 @@ impl<'a, L: Lanes> FlightLoop<'a, L> {
             );
         }
         let sim = &self.spec.sim;
+        let course = match self.commander {
+            None => metrics::Course::Plan,
+            Some(c) => metrics::Course::Reference {
+                end: c.at(f64::INFINITY, &mut 0).unwrap_or_default().position,
+                pieces: matches!(c, CommanderReference::Trajectory(_)),
+            },
+        };
         let mut report = self.metrics.finish(
             outcome,
             &self.state,
             self.plan,
+            &course,
             k,
             t_end,
             self.recorder.frames,
@@ -624,7 +747,62 @@ impl<'a, L: Lanes> FlightLoop<'a, L> {
             report.collision = w.contact;
             report.min_clearance_m = w.min_clearance.is_finite().then_some(w.min_clearance);
         }
+        if let Some(c) = self.impact {
+            report.collided = true;
+            report.collision = Some(c);
+        }
         report
+    }
+
+    /// Hover towards the first setpoint (or the plan's start) for `sim.warmup_s` before
+    /// t = 0, in still air and without sensor noise, so the controller's integrators
+    /// and the motors settle; nothing is measured or sent. The battery drains as it
+    /// would.
+    fn warmup(&mut self) {
+        let steps = (self.spec.sim.warmup_s / self.dt).round() as u64;
+        if steps == 0 {
+            return;
+        }
+        let r0 = match self.commander {
+            Some(c) => {
+                self.setpoint = c.at(0.0, &mut 0);
+                self.setpoint.as_ref().map_or(self.r, setpoint_reference)
+            }
+            None => self.references.full_at(&self.plan.trajectory, 0.0),
+        };
+        let every = u64::from(self.spec.sim.control_every.max(1));
+        for j in 0..steps {
+            let t = (j as f64 - steps as f64) * self.dt;
+            if j % every == 0 {
+                let state = self.state;
+                self.command = match self.firmware.as_mut() {
+                    None => control::<L>(&self.controller, &self.dynamics, &state, &r0),
+                    Some(fc) => firmware_control::<L>(
+                        fc,
+                        &self.dynamics,
+                        t,
+                        &state,
+                        self.setpoint.as_ref(),
+                        self.battery.as_ref().map(Battery::voltage),
+                    ),
+                };
+            }
+            self.physics();
+        }
+        // a crash while warming up is not the flight's
+        self.impact = None;
+        self.metrics.restart(&self.state);
+    }
+}
+
+/// The reference of a commander's setpoint: what it does not carry is zero.
+fn setpoint_reference(s: &Setpoint) -> Reference {
+    Reference {
+        position: s.position,
+        velocity: s.velocity.unwrap_or_default(),
+        acceleration: s.acceleration.unwrap_or_default(),
+        yaw: s.yaw.unwrap_or(0.0),
+        ..Reference::default()
     }
 }
 
@@ -646,14 +824,21 @@ struct FeatureMetrics {
     finished_step: Option<u64>,
 }
 
-/// At rest at the first waypoint (or where the spec says), rotors at hover speed.
+/// At rest at the first waypoint or setpoint (or where the spec says), rotors at hover
+/// speed; on the floor, with the rotors stopped.
 fn initial_state(spec: &FlightSpec, plan: &Plan) -> State {
     let v = &spec.vehicle;
     let sim = &spec.sim;
-    let first = plan.waypoints.first().copied().unwrap_or(Waypoint {
-        position: Vec3::zeros(),
-        yaw: 0.0,
-    });
+    let first = match &spec.reference {
+        Some(r) => {
+            let (position, yaw) = r.start();
+            Waypoint { position, yaw }
+        }
+        None => plan.waypoints.first().copied().unwrap_or(Waypoint {
+            position: Vec3::zeros(),
+            yaw: 0.0,
+        }),
+    };
     let mut state = State::at_rest(
         sim.initial_position.unwrap_or(first.position),
         sim.initial_yaw.unwrap_or(first.yaw),
@@ -661,5 +846,12 @@ fn initial_state(spec: &FlightSpec, plan: &Plan) -> State {
             .clamp(v.rotor_speed_min, v.rotor_speed_max),
     );
     state.velocity = sim.initial_velocity;
+    if let Some(q) = sim.initial_attitude {
+        state.attitude = q;
+    }
+    state.angular_velocity = sim.initial_angular_velocity;
+    if sim.ground.is_some_and(|g| g.supports(&state)) {
+        state.rotor_speeds = Vec4::zeros();
+    }
     state
 }

@@ -1,13 +1,14 @@
-//! The inverse of the export: a Crazyswarm CSV or a firmware trajectory image (base64)
-//! read back into pieces, and the pieces evaluated as the firmware's high-level commander
-//! evaluates them.
+//! The Crazyflie's trajectory formats (the firmware's `struct poly4d` pieces and the
+//! Crazyswarm CSV) read into pieces, and the pieces evaluated as the firmware's
+//! high-level commander evaluates them: what a flight's `reference` of kind
+//! `crazyswarm-csv` or `poly4d` flies, and what `export::crazyflie` writes.
 //!
 //! - [`pieces_from_csv`] reads the CSV Crazyswarm writes and reads (`uav_trajectory.py`):
 //!   a header row (`Duration,x^0,...,yaw^7`; the first name in any case), then one row per
 //!   piece, the duration and 32 coefficients. Values keep their full `f64` precision, so
 //!   a CSV this project exported reads back to the plan's coefficients bit for bit.
 //! - [`pieces_from_base64`] reads the trajectory memory image (`struct poly4d` per piece,
-//!   [`PIECE_BYTES`](super::PIECE_BYTES) bytes, little-endian `float32`), base64-encoded
+//!   [`PIECE_BYTES`] bytes, little-endian `float32`), base64-encoded
 //!   (standard alphabet, padding optional, line breaks allowed). Its values are `float32`
 //!   widened to `f64`, so the image reads back to exactly the `float32` pieces exported.
 //! - [`FirmwareTrajectory`] flies the pieces as the firmware does after
@@ -20,7 +21,60 @@
 //!
 //! Bad input is an [`ImportError`] that names the CSV line and column or the byte offset.
 
-use super::{COEFFICIENTS_PER_AXIS, PIECE_BYTES, Poly4d, VALUES_PER_PIECE};
+/// Coefficients per axis in the firmware's pieces (its `PP_SIZE`).
+pub const COEFFICIENTS_PER_AXIS: usize = 8;
+/// Highest polynomial degree the formats hold.
+pub const MAX_DEGREE: usize = COEFFICIENTS_PER_AXIS - 1;
+/// `float32` values per piece: 4 axes × 8 coefficients and the duration.
+pub const VALUES_PER_PIECE: usize = 4 * COEFFICIENTS_PER_AXIS + 1;
+/// Bytes per piece in the binary format.
+pub const PIECE_BYTES: usize = 4 * VALUES_PER_PIECE;
+/// Size of the Crazyflie firmware's trajectory memory.
+pub const TRAJECTORY_MEMORY_BYTES: usize = 4096;
+/// Most pieces that fit in [`TRAJECTORY_MEMORY_BYTES`] (31).
+pub const MAX_PIECES_IN_MEMORY: usize = TRAJECTORY_MEMORY_BYTES / PIECE_BYTES;
+/// Header row of the Crazyswarm CSV.
+pub const CRAZYSWARM_CSV_HEADER: &str = "duration,\
+x^0,x^1,x^2,x^3,x^4,x^5,x^6,x^7,\
+y^0,y^1,y^2,y^3,y^4,y^5,y^6,y^7,\
+z^0,z^1,z^2,z^3,z^4,z^5,z^6,z^7,\
+yaw^0,yaw^1,yaw^2,yaw^3,yaw^4,yaw^5,yaw^6,yaw^7";
+
+/// One piece as the firmware stores it (`struct poly4d`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Poly4d {
+    /// `coefficients[axis][i]`: axes x, y, z, yaw; coefficient of `τ^i`.
+    pub coefficients: [[f32; COEFFICIENTS_PER_AXIS]; 4],
+    /// Duration in seconds.
+    pub duration: f32,
+}
+
+impl Poly4d {
+    /// The 132 bytes of the piece: 33 little-endian `float32`.
+    pub fn to_le_bytes(&self) -> [u8; PIECE_BYTES] {
+        let mut out = [0u8; PIECE_BYTES];
+        let values = self.coefficients.iter().flatten().chain([&self.duration]);
+        for (chunk, v) in out.chunks_exact_mut(4).zip(values) {
+            chunk.copy_from_slice(&v.to_le_bytes());
+        }
+        out
+    }
+
+    /// The piece from its 132 bytes.
+    pub fn from_le_bytes(bytes: &[u8; PIECE_BYTES]) -> Self {
+        let value = |k: usize| {
+            let mut b = [0u8; 4];
+            b.copy_from_slice(&bytes[4 * k..4 * k + 4]);
+            f32::from_le_bytes(b)
+        };
+        Poly4d {
+            coefficients: std::array::from_fn(|axis| {
+                std::array::from_fn(|i| value(axis * COEFFICIENTS_PER_AXIS + i))
+            }),
+            duration: value(VALUES_PER_PIECE - 1),
+        }
+    }
+}
 
 /// Most pieces an import holds. Well above the 31 the firmware's memory takes (a longer
 /// plan still exports), and low enough that evaluating a sample, which walks the pieces
@@ -582,6 +636,16 @@ impl FirmwareTrajectory {
     /// The pieces as stored on the vehicle.
     pub fn pieces(&self) -> &[Poly4d] {
         &self.pieces
+    }
+
+    /// The time stretch it was started with.
+    pub fn time_scale(&self) -> f64 {
+        f64::from(self.time_scale)
+    }
+
+    /// The shift of `relative` (m; zero without).
+    pub fn shift(&self) -> [f64; 3] {
+        self.shift.map(f64::from)
     }
 
     /// How long the trajectory runs (s): the sum of the durations, times the time scale,
