@@ -1,9 +1,9 @@
-//! The `quadflight` command: `serve`, `plan`, `fly`, `study`, `bench`, `bench-replicas`,
+//! The `quadflight` command: `serve`, `plan`, `fly`, `study`, `twin`, `bench`, `bench-replicas`,
 //! `openapi`, `healthcheck`. Parsing and dispatch only; each subcommand lives in
 //! `quadflight::cli`.
 
 use clap::{Parser, Subcommand};
-use quadflight::cli::{self, Failure, bench, fly, plan, serve, study};
+use quadflight::cli::{self, Failure, bench, fly, plan, serve, study, twin};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -28,6 +28,9 @@ enum Command {
     /// Run a study (a campaign of flights from one base document) on every core: one row
     /// per run, in run order, as CSV or JSON lines; progress on standard error.
     Study(study::StudyArgs),
+    /// Fly a real log's own setpoints from its first state (its twin) and print how far
+    /// the twin is from what really flew.
+    Twin(twin::TwinArgs),
     /// Time the standard workloads on this machine.
     Bench(bench::BenchArgs),
     /// Flights per second of one and two replicas on PostgreSQL, beside a single
@@ -45,6 +48,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Plan(args) => plan::run(args),
         Command::Fly(args) => fly::run(args),
         Command::Study(args) => study::run(args),
+        Command::Twin(args) => twin::run(args),
         Command::Bench(args) => bench::run(args),
         Command::BenchReplicas(args) => bench::run_replicas(args),
         Command::Openapi => cli::openapi::run(),

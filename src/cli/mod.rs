@@ -13,6 +13,7 @@ pub mod openapi;
 pub mod plan;
 pub mod serve;
 pub mod study;
+pub mod twin;
 
 use crate::flight::SpecError;
 use std::process::ExitCode;

@@ -16,6 +16,7 @@ mod path;
 mod replay;
 #[cfg(test)]
 mod tests;
+pub mod twin;
 
 pub use csv::{MAX_COLUMNS, MAX_HEADER_BYTES, parse_csv};
 pub use path::{NOISE_FLOOR_M, SMOOTHING_WINDOW_S};
@@ -102,7 +103,9 @@ pub type Columns = BTreeMap<String, Vec<f64>>;
 /// The columns a recording reads (others are ignored), by the names quadflight gives
 /// them: time (s); position (m); velocity (m/s); acceleration (m/s²); attitude as a
 /// quaternion or roll, pitch, yaw; body rates; rotor speeds (rad/s); collective thrust
-/// (N); motor commands `m1..m4` (PWM, 0–65535); battery voltage (V).
+/// (N); motor commands `m1..m4` (PWM, 0–65535); battery voltage (V); the setpoint the
+/// vehicle's controller was given `sp_x, sp_y, sp_z` (m) and `sp_yaw` (degrees, as the
+/// firmware logs `ctrltarget.yaw`, whatever the other angles' unit), as a twin flies it.
 pub const USED_COLUMNS: &[&str] = &[
     "t",
     "x",
@@ -134,6 +137,10 @@ pub const USED_COLUMNS: &[&str] = &[
     "m3",
     "m4",
     "battery_voltage_v",
+    "sp_x",
+    "sp_y",
+    "sp_z",
+    "sp_yaw",
 ];
 
 /// Which log column holds each quantity: `{"x": "px", "yaw": "att_yaw"}`. A quantity the
@@ -268,6 +275,8 @@ pub(crate) struct Sample {
     pub(crate) thrust: Option<f64>,
     /// Battery voltage (V).
     pub(crate) vbat: Option<f64>,
+    /// The setpoint the vehicle's controller was given (m), and its yaw (rad) if logged.
+    pub(crate) sp: Option<(Vec3, Option<f64>)>,
 }
 
 /// A recording, checked: times strictly increasing, every value finite and within
@@ -292,6 +301,8 @@ fn bound_of(c: &str) -> (f64, f64) {
         "thrust" => (0.0, 1e4),
         "m1" | "m2" | "m3" | "m4" => (0.0, 65535.0),
         "battery_voltage_v" => (0.0, 100.0),
+        "sp_x" | "sp_y" | "sp_z" => (-1e4, 1e4),
+        "sp_yaw" => (-1e5, 1e5),
         _ => (f64::NEG_INFINITY, f64::INFINITY),
     }
 }
@@ -421,6 +432,15 @@ impl Recording {
         let rotors = group(&by_name, ["w1", "w2", "w3", "w4"], layout, map)?;
         let motors = group(&by_name, ["m1", "m2", "m3", "m4"], layout, map)?;
         let (thrust, vbat) = (one("thrust"), one("battery_voltage_v"));
+        let setpoint = group(&by_name, ["sp_x", "sp_y", "sp_z"], layout, map)?;
+        let sp_yaw = one("sp_yaw");
+        if sp_yaw.is_some() && setpoint.is_none() {
+            return Err(err(
+                name("sp_x", None),
+                "is missing: the log has the setpoint's yaw but not its position \
+                 (sp_x, sp_y, sp_z)",
+            ));
+        }
         let v3 = |g: &[&[f64]; 3], i: usize| Vec3::new(g[0][i], g[1][i], g[2][i]);
         let mut samples = Vec::with_capacity(n);
         for i in 0..n {
@@ -466,6 +486,9 @@ impl Recording {
                 }),
                 thrust: thrust.map(|c| c[i]),
                 vbat: vbat.map(|c| c[i]),
+                sp: setpoint
+                    .as_ref()
+                    .map(|g| (v3(g, i), sp_yaw.map(|y| y[i].to_radians()))),
             });
         }
         Ok(Recording { samples })
@@ -474,6 +497,11 @@ impl Recording {
     /// Number of samples.
     pub fn len(&self) -> usize {
         self.samples.len()
+    }
+
+    /// Whether the log holds the setpoint its vehicle was given (`sp_x, sp_y, sp_z`).
+    pub fn has_setpoints(&self) -> bool {
+        self.samples.iter().any(|s| s.sp.is_some())
     }
 
     /// Always false: a recording has at least two samples.
