@@ -49,7 +49,8 @@
 //! Crazyswarm's `uav_trajectory.py` (Preiss, Hönig et al.); the code is this project's own.
 
 mod accuracy;
-pub mod import;
+/// The import, which the flight's `reference` uses: it lives with the firmware's controllers.
+pub use crate::control::firmware::trajectory as import;
 #[cfg(test)]
 mod import_tests;
 #[cfg(test)]
@@ -66,24 +67,10 @@ use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use utoipa::ToSchema;
 
-/// Coefficients per axis in the firmware's pieces (its `PP_SIZE`).
-pub const COEFFICIENTS_PER_AXIS: usize = 8;
-/// Highest polynomial degree the formats hold.
-pub const MAX_DEGREE: usize = COEFFICIENTS_PER_AXIS - 1;
-/// `float32` values per piece: 4 axes × 8 coefficients and the duration.
-pub const VALUES_PER_PIECE: usize = 4 * COEFFICIENTS_PER_AXIS + 1;
-/// Bytes per piece in the binary format.
-pub const PIECE_BYTES: usize = 4 * VALUES_PER_PIECE;
-/// Size of the Crazyflie firmware's trajectory memory.
-pub const TRAJECTORY_MEMORY_BYTES: usize = 4096;
-/// Most pieces that fit in [`TRAJECTORY_MEMORY_BYTES`] (31).
-pub const MAX_PIECES_IN_MEMORY: usize = TRAJECTORY_MEMORY_BYTES / PIECE_BYTES;
-/// Header row of the Crazyswarm CSV.
-pub const CRAZYSWARM_CSV_HEADER: &str = "duration,\
-x^0,x^1,x^2,x^3,x^4,x^5,x^6,x^7,\
-y^0,y^1,y^2,y^3,y^4,y^5,y^6,y^7,\
-z^0,z^1,z^2,z^3,z^4,z^5,z^6,z^7,\
-yaw^0,yaw^1,yaw^2,yaw^3,yaw^4,yaw^5,yaw^6,yaw^7";
+pub use crate::control::firmware::trajectory::{
+    COEFFICIENTS_PER_AXIS, CRAZYSWARM_CSV_HEADER, MAX_DEGREE, MAX_PIECES_IN_MEMORY, PIECE_BYTES,
+    Poly4d, TRAJECTORY_MEMORY_BYTES, VALUES_PER_PIECE,
+};
 
 /// The export formats, as the `format` query parameter and the CLI's `--export` name them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -202,42 +189,6 @@ impl From<ExportError> for SpecError {
     /// Each planner input was valid; only the export cannot use the result.
     fn from(e: ExportError) -> Self {
         SpecError::combination(e.field(), e.to_string())
-    }
-}
-
-/// One piece as the firmware stores it (`struct poly4d`).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Poly4d {
-    /// `coefficients[axis][i]`: axes x, y, z, yaw; coefficient of `τ^i`.
-    pub coefficients: [[f32; COEFFICIENTS_PER_AXIS]; 4],
-    /// Duration in seconds.
-    pub duration: f32,
-}
-
-impl Poly4d {
-    /// The 132 bytes of the piece: 33 little-endian `float32`.
-    pub fn to_le_bytes(&self) -> [u8; PIECE_BYTES] {
-        let mut out = [0u8; PIECE_BYTES];
-        let values = self.coefficients.iter().flatten().chain([&self.duration]);
-        for (chunk, v) in out.chunks_exact_mut(4).zip(values) {
-            chunk.copy_from_slice(&v.to_le_bytes());
-        }
-        out
-    }
-
-    /// The piece from its 132 bytes.
-    pub fn from_le_bytes(bytes: &[u8; PIECE_BYTES]) -> Self {
-        let value = |k: usize| {
-            let mut b = [0u8; 4];
-            b.copy_from_slice(&bytes[4 * k..4 * k + 4]);
-            f32::from_le_bytes(b)
-        };
-        Poly4d {
-            coefficients: std::array::from_fn(|axis| {
-                std::array::from_fn(|i| value(axis * COEFFICIENTS_PER_AXIS + i))
-            }),
-            duration: value(VALUES_PER_PIECE - 1),
-        }
     }
 }
 
