@@ -1,6 +1,7 @@
-//! Recorded flights: a real vehicle's log (CSV or JSON columns) read against the plan it
-//! flew, aligned in time, and turned into the frames and the report a simulated flight
-//! of that plan has, so both read alike and compare side by side.
+//! Recorded flights: a real vehicle's log (CSV, JSON columns, or a Crazyflie SD-card
+//! log) read against the plan it flew, aligned in time, and turned into the frames and
+//! the report a simulated flight of that plan has, so both read alike and compare side
+//! by side.
 //!
 //! A log is judged by a simulated flight's rules: the same waypoint windows and
 //! `tracked` verdict, the same loss of control (a position error beyond
@@ -8,7 +9,7 @@
 //! [`FLIP_GRACE_S`]), the same contact with the plan's world. What a log cannot give
 //! (physics steps; thrust and tilt without the columns) is null, not 0.
 //!
-//! Pure like `flight`: text and numbers in, frames and a report out.
+//! Pure like `flight`: text, bytes and numbers in, frames and a report out.
 
 mod align;
 mod csv;
@@ -16,10 +17,18 @@ mod path;
 mod replay;
 #[cfg(test)]
 mod tests;
+mod usd;
+#[cfg(test)]
+mod usd_tests;
 
 pub use csv::{MAX_COLUMNS, MAX_HEADER_BYTES, parse_csv};
 pub use path::{NOISE_FLOOR_M, SMOOTHING_WINDOW_S};
 pub use replay::{Judge, Replayed};
+pub use usd::{
+    EventType, FIXED_FREQUENCY_EVENT, LEGACY_PITCH_VARIABLES, MAX_USD_HEADER_BYTES,
+    MAX_USD_VARIABLES, SETPOINT_VARIABLES, USD_MAGIC, UsdLog, UsdOptions, UsdRecording, VarType,
+    Variable, crc32, read_usd, usd_map,
+};
 
 use crate::flight::FLIP_GRACE_S;
 use crate::math::Vec3;
@@ -66,6 +75,9 @@ pub enum Layout {
     Csv,
     /// JSON columns: cells are `columns.x[17]`, columns `columns.x`.
     Json,
+    /// A Crazyflie SD-card log: cells are `samples[17].stateEstimate.x` (the 17th sample
+    /// of the event read), columns the firmware's variable names.
+    Usd,
 }
 
 impl Layout {
@@ -75,6 +87,8 @@ impl Layout {
             (Layout::Csv, None) => column.to_string(),
             (Layout::Json, Some(r)) => format!("columns.{column}[{r}]"),
             (Layout::Json, None) => format!("columns.{column}"),
+            (Layout::Usd, Some(r)) => format!("samples[{r}].{column}"),
+            (Layout::Usd, None) => column.to_string(),
         }
     }
 }
@@ -180,6 +194,11 @@ impl ColumnMap {
     /// The log column holding quantity `c`.
     pub fn source<'a>(&'a self, c: &'a str) -> &'a str {
         self.to_log.get(c).map_or(c, String::as_str)
+    }
+
+    /// The pairs the map was given, quantity to log column.
+    pub fn pairs(&self) -> &BTreeMap<String, String> {
+        &self.to_log
     }
 
     /// Whether the log column `name` is read.
