@@ -1,7 +1,8 @@
 //! Recorded flights over HTTP: a simulated flight's own telemetry posted back as a
 //! recording reads as the same flight; a log with a time offset is aligned; a log is
 //! judged by a simulated flight's rules (its world included); a real Crazyflie log is read
-//! through a column map; bad and hostile logs are refused naming the column and the row.
+//! through a column map; a Crazyflie SD-card log is read through the firmware's variable
+//! names; bad and hostile logs are refused naming the column and the row (or the byte).
 
 mod common;
 
@@ -506,5 +507,260 @@ async fn a_real_crazyflie_log_is_read_through_a_column_map() {
             .expect("m")
             .contains("after the plan's end")
     );
+    s.server.shutdown().await;
+}
+
+/// The CRC-32 of IEEE 802.3, bit by bit, as zlib computes it.
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut c = !0u32;
+    for &b in bytes {
+        c ^= u32::from(b);
+        for _ in 0..8 {
+            c = if c & 1 != 0 {
+                0xEDB8_8320 ^ (c >> 1)
+            } else {
+                c >> 1
+            };
+        }
+    }
+    !c
+}
+
+/// `frames` (from `GET .../telemetry`) as the Crazyflie's SD-card deck would log them,
+/// version 2: a `fixedFrequency` event of the state estimate's position and velocity,
+/// the stabilizer's attitude in degrees with the firmware's inverted (legacy) pitch, a
+/// battery voltage, the controller's target and a radio variable; and an `estTDOA`
+/// event trigger between them. Timestamps are microseconds since start-up, `boot_s`
+/// before the trajectory's 0.
+fn sd_card_log(frames: &[Value], boot_s: f64) -> Vec<u8> {
+    let ff: &[&str] = &[
+        "stateEstimate.x(f)",
+        "stateEstimate.y(f)",
+        "stateEstimate.z(f)",
+        "stateEstimate.vx(f)",
+        "stateEstimate.vy(f)",
+        "stateEstimate.vz(f)",
+        "stabilizer.roll(f)",
+        "stabilizer.pitch(f)",
+        "stabilizer.yaw(f)",
+        "pm.vbat(f)",
+        "ctrltarget.x(f)",
+        "ctrltarget.y(f)",
+        "ctrltarget.z(f)",
+        "ctrltarget.yaw(f)",
+        "radio.rssi(B)",
+    ];
+    let mut b = vec![0xBC];
+    b.extend(2u16.to_le_bytes());
+    b.extend(2u16.to_le_bytes());
+    for (id, name, vars) in [
+        (0xFFFFu16, "fixedFrequency", ff),
+        (4, "estTDOA", &["idA(B)", "distanceDiff(f)"][..]),
+    ] {
+        b.extend(id.to_le_bytes());
+        b.extend(name.as_bytes());
+        b.push(0);
+        b.extend((vars.len() as u16).to_le_bytes());
+        for v in vars {
+            b.extend(v.as_bytes());
+            b.push(0);
+        }
+    }
+    let num = |v: &Value| v.as_f64().expect("number");
+    for (k, f) in frames.iter().enumerate() {
+        let t = num(&f["t"]);
+        let stamp = ((t + boot_s) * 1e6).round() as u64;
+        let e = [0, 1, 2].map(|i| num(&f["euler"][i]).to_degrees());
+        let mut values: Vec<f64> = Vec::new();
+        values.extend([0, 1, 2].map(|i| num(&f["position"][i])));
+        values.extend([0, 1, 2].map(|i| num(&f["velocity"][i])));
+        values.extend([e[0], -e[1], e[2]]);
+        values.push(4.1 - 0.01 * t);
+        values.extend([0, 1, 2].map(|i| num(&f["desired"]["position"][i])));
+        values.push(num(&f["desired"]["yaw"]).to_degrees());
+        b.extend(0xFFFFu16.to_le_bytes());
+        b.extend(stamp.to_le_bytes());
+        for v in values {
+            b.extend((v as f32).to_le_bytes());
+        }
+        b.push(200);
+        if k % 7 == 3 {
+            b.extend(4u16.to_le_bytes());
+            b.extend((stamp + 1).to_le_bytes());
+            b.push(2);
+            b.extend(0.25f32.to_le_bytes());
+        }
+    }
+    let crc = crc32(&b);
+    b.extend(crc.to_le_bytes());
+    b
+}
+
+async fn post_bytes(s: &TestServer, path: &str, body: Vec<u8>) -> (u16, Value) {
+    let r = s
+        .client
+        .post(s.url(path))
+        .header("content-type", "application/octet-stream")
+        .body(body)
+        .send()
+        .await
+        .expect("request");
+    let code = r.status().as_u16();
+    (code, r.json().await.unwrap_or(Value::Null))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_crazyflie_sd_card_log_is_read_as_the_flight_it_logged() {
+    let (_d, s) = fresh().await;
+    let field = |e: &Value| e["error"]["field"].as_str().unwrap_or("").to_string();
+    let id = s.submit(&doc()).await;
+    let sim = s
+        .wait_status(&id, &["completed"], Duration::from_secs(30))
+        .await;
+    let (_, tel) = s.get(&format!("/v1/flights/{id}/telemetry")).await;
+    let frames = tel["frames"].as_array().expect("frames");
+    let log = sd_card_log(frames, 0.0);
+    let (code, rec) = post_bytes(&s, &format!("/v1/recordings?flight_id={id}"), log.clone()).await;
+    assert_eq!(code, 201, "{rec}");
+    assert_eq!(rec["source"], "recorded");
+    let (r, m) = (&rec["report"], &sim["report"]);
+    for (k, tol) in [
+        ("distance_flown_m", 2e-3),
+        ("position_rms_error_m", 1e-3),
+        ("position_max_error_m", 1e-3),
+        ("waypoint_max_miss_m", 5e-3),
+        ("max_tilt_deg", 1e-3),
+        ("flight_time_s", 1e-6),
+    ] {
+        let (a, b) = (r[k].as_f64().expect(k), m[k].as_f64().expect(k));
+        assert!((a - b).abs() <= tol, "{k}: recorded {a}, simulated {b}");
+    }
+    assert_eq!(r["outcome"], m["outcome"]);
+    // the battery variable, 4.1 V falling 10 mV a second
+    let last_t = frames.last().expect("frame")["t"].as_f64().expect("t");
+    let vmin = r["battery_min_voltage_v"].as_f64().expect("battery");
+    assert!((vmin - (4.1 - 0.01 * last_t)).abs() < 1e-5, "{vmin}");
+    // the stored flight reads back with the attitude flown: the pitch the firmware logs
+    // inverted is the simulated flight's pitch again
+    let rid = rec["id"].as_str().expect("id");
+    let (code, again) = s.get(&format!("/v1/flights/{rid}")).await;
+    assert_eq!((code, &again["source"]), (200, &json!("recorded")));
+    let (code, rtel) = s.get(&format!("/v1/flights/{rid}/telemetry")).await;
+    assert_eq!(code, 200);
+    let rframes = rtel["frames"].as_array().expect("frames");
+    assert_eq!(rframes.len(), frames.len());
+    let mut steepest = 0.0f64;
+    for (a, b) in rframes.iter().zip(frames) {
+        // the log's clock counts microseconds
+        let (ta, tb) = (a["t"].as_f64().expect("t"), b["t"].as_f64().expect("t"));
+        assert!((ta - tb).abs() < 1e-9, "{ta} vs {tb}");
+        for k in 0..3 {
+            let (x, y) = (
+                a["euler"][k].as_f64().expect("euler"),
+                b["euler"][k].as_f64().expect("euler"),
+            );
+            assert!(
+                (x - y).abs() < 1e-5,
+                "euler[{k}] at t={}: {x} vs {y}",
+                a["t"]
+            );
+        }
+        steepest = steepest.max(b["euler"][1].as_f64().expect("pitch").abs());
+    }
+    assert!(steepest > 0.02, "the flight pitches ({steepest} rad)");
+
+    // the firmware's clock starts at power-on: aligned to the plan automatically
+    let booted = sd_card_log(frames, 12.5);
+    let (code, rec) = post_bytes(
+        &s,
+        &format!("/v1/recordings?flight_id={id}&align=auto"),
+        booted.clone(),
+    )
+    .await;
+    assert_eq!(code, 201, "{rec}");
+    let found = rec["align_offset_s"].as_f64().expect("offset");
+    assert!((found - 12.5).abs() <= 0.005, "offset {found}");
+    // the event trigger is read when named, and has no position
+    let (code, e) = post_bytes(
+        &s,
+        &format!("/v1/recordings?flight_id={id}&event=estTDOA"),
+        booted.clone(),
+    )
+    .await;
+    assert_eq!((code, field(&e).as_str()), (422, "x"), "{e}");
+    // a map names other variables: the controller's target as the position
+    let (code, rec) = post_bytes(
+        &s,
+        &format!("/v1/recordings?flight_id={id}&map=x:ctrltarget.x,y:ctrltarget.y,z:ctrltarget.z"),
+        log,
+    )
+    .await;
+    assert_eq!(code, 201, "{rec}");
+    // the target is the reference (sampled at the control updates): far closer to it
+    // than the flight
+    let (target, flown) = (
+        rec["report"]["position_rms_error_m"].as_f64().expect("rms"),
+        sim["report"]["position_rms_error_m"].as_f64().expect("rms"),
+    );
+    assert!(target < 2e-3 && target < flown / 4.0, "{target} vs {flown}");
+    s.server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_bad_sd_card_log_is_refused_naming_its_byte() {
+    let (_d, s) = fresh().await;
+    let field = |e: &Value| e["error"]["field"].as_str().unwrap_or("").to_string();
+    let (_, plan) = s
+        .post("/v1/plans", &json!({"waypoints": doc()["waypoints"]}))
+        .await;
+    let pid = plan["id"].as_str().expect("id");
+    let path = format!("/v1/recordings?plan_id={pid}");
+    let frames: Vec<Value> = (0..50)
+        .map(|k| {
+            let t = k as f64 * 0.01;
+            json!({
+                "t": t, "position": [0, 0, 1], "velocity": [0, 0, 0], "euler": [0, 0, 0],
+                "desired": {"position": [0, 0, 1], "yaw": 0}
+            })
+        })
+        .collect();
+    let good = sd_card_log(&frames, 0.0);
+    let n = good.len();
+    let (code, rec) = post_bytes(&s, &path, good.clone()).await;
+    assert_eq!(code, 201, "{rec}");
+    // one bit flipped in a sample: the CRC no longer matches
+    let mut damaged = good.clone();
+    damaged[n / 2] ^= 0x01;
+    let (code, e) = post_bytes(&s, &path, damaged).await;
+    assert_eq!(
+        (code, field(&e).as_str()),
+        (422, format!("bytes[{}]", n - 4).as_str()),
+        "{e}"
+    );
+    assert_eq!(e["error"]["code"], "invalid_combination");
+    assert!(
+        e["error"]["message"].as_str().expect("m").contains("CRC"),
+        "{e}"
+    );
+    // a CSV sent as a binary log, and a log cut short as a dying battery leaves it
+    let (code, e) = post_bytes(&s, &path, b"t,x,y,z\n0,0,0,1\n".to_vec()).await;
+    assert_eq!((code, field(&e).as_str()), (422, "bytes[0]"), "{e}");
+    let (code, e) = post_bytes(&s, &path, good[..n - 100].to_vec()).await;
+    assert_eq!(
+        (code, field(&e).as_str()),
+        (422, format!("bytes[{}]", n - 104).as_str()),
+        "{e}"
+    );
+    // an unknown event, and an event named for a body that has none
+    let (code, e) = post_bytes(&s, &format!("{path}&event=nope"), good).await;
+    assert_eq!((code, field(&e).as_str()), (422, "event"), "{e}");
+    let (code, e) = post(
+        &s,
+        &format!("{path}&event=fixedFrequency"),
+        "text/csv",
+        "t,x,y,z\n0,0,0,1\n1,0,0,1\n".into(),
+    )
+    .await;
+    assert_eq!((code, field(&e).as_str()), (422, "event"), "{e}");
     s.server.shutdown().await;
 }

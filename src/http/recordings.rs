@@ -6,7 +6,8 @@ use super::extract::{ApiQuery, MAX_RECORDING_BYTES, parse_json};
 use super::resources::FlightResource;
 use crate::flight::FlightDocument;
 use crate::recording::{
-    Align, AngleUnit, ColumnMap, Layout, ReadOptions, RecordingError, parse_csv,
+    Align, AngleUnit, ColumnMap, Layout, ReadOptions, RecordingError, UsdOptions, parse_csv,
+    read_usd,
 };
 use crate::service::RecordedPlan;
 use axum::body::Bytes;
@@ -104,7 +105,14 @@ pub struct RecordingDocument {
     pub align: Option<Align>,
 }
 
-/// Query of `POST /v1/recordings` (a CSV body names its plan here; a JSON body may too).
+/// A Crazyflie SD-card log as the firmware's micro SD card deck writes it: the header
+/// byte 0xBC, version 1 or 2, the event types and their variables, the events, a CRC-32.
+#[derive(ToSchema)]
+#[schema(value_type = String, format = Binary)]
+pub struct SdCardLog(pub Vec<u8>);
+
+/// Query of `POST /v1/recordings` (a CSV body or an SD-card log names its plan here; a
+/// JSON body may too).
 #[derive(Clone, Debug, Default, Deserialize, IntoParams)]
 #[serde(deny_unknown_fields)]
 #[into_params(parameter_in = Query)]
@@ -119,9 +127,14 @@ pub struct RecordingQuery {
     /// Which column holds each quantity: a JSON object (`{"x":"px","y":"py"}`) or
     /// pairs `x:px,y:py`.
     pub map: Option<String>,
-    /// `rad` (default) or `deg`: the unit of angles and body rates.
+    /// `rad` or `deg`: the unit of angles and body rates (default `rad`; `deg` for an
+    /// SD-card log, as the firmware logs them).
     #[param(pattern = "^(rad|deg)$")]
     pub angle_unit: Option<String>,
+    /// An SD-card log only: the event type whose samples are read (`fixedFrequency`, or
+    /// an event trigger's name). By default the one with the most samples among those
+    /// that log a position.
+    pub event: Option<String>,
     /// The API token, for clients that cannot send an Authorization header.
     pub token: Option<String>,
 }
@@ -171,21 +184,24 @@ fn plan_of(
     }
 }
 
-/// Import a recorded flight (a CSV with a header row, or JSON columns) against the plan
-/// the vehicle flew. The answer is a flight like any other, of source `recorded`: its
-/// report has the simulated flights' metrics and its telemetry is served and replayed by
-/// the same routes. A CSV that `GET /v1/flights/{id}/telemetry?format=csv` produced is
-/// accepted as it is.
+/// Import a recorded flight (a CSV with a header row, JSON columns, or a Crazyflie
+/// SD-card log) against the plan the vehicle flew. The answer is a flight like any other,
+/// of source `recorded`: its report has the simulated flights' metrics and its telemetry
+/// is served and replayed by the same routes. A CSV that `GET
+/// /v1/flights/{id}/telemetry?format=csv` produced is accepted as it is; an SD-card log
+/// is read through a default map of the firmware's variables (`stateEstimate.x` and so
+/// on), which `map` overrides quantity by quantity.
 #[utoipa::path(
     post,
     path = "/v1/recordings",
     tag = "flights",
     params(RecordingQuery),
     request_body(
-        description = "A CSV log (text/csv, a header row naming the columns) or a RecordingDocument (application/json)",
+        description = "A CSV log (text/csv, a header row naming the columns), a RecordingDocument (application/json), or a Crazyflie SD-card log as its micro SD card deck writes it (application/octet-stream)",
         content(
             (RecordingDocument = "application/json"),
             (String = "text/csv"),
+            (SdCardLog = "application/octet-stream"),
         )
     ),
     responses(
@@ -193,8 +209,8 @@ fn plan_of(
             headers(("Location" = String, description = "URL of the flight"))),
         (status = 400, description = "Malformed JSON or query", body = ErrorBody),
         (status = 413, description = "Body too large", body = ErrorBody),
-        (status = 415, description = "Neither JSON nor CSV", body = ErrorBody),
-        (status = 422, description = "A bad recording, naming the column and row, or an unknown plan", body = ErrorBody),
+        (status = 415, description = "Neither JSON, CSV nor an SD-card log", body = ErrorBody),
+        (status = 422, description = "A bad recording, naming the column and row (an SD-card log's structure: the byte, `bytes[1234]`), or an unknown plan", body = ErrorBody),
         (status = 503, description = "Store unavailable", body = ErrorBody),
     )
 )]
@@ -244,7 +260,34 @@ pub async fn create_recording(
         .map(ColumnMap::parse)
         .transpose()
         .map_err(invalid)?;
-    let (plan, columns, layout, opts, align) = if mime == "text/csv" {
+    let usd = mime == "application/octet-stream";
+    if q.event.is_some() && !usd {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_combination",
+            "event names an event type of an SD-card log (application/octet-stream)",
+        )
+        .field("event"));
+    }
+    let (plan, columns, layout, opts, align) = if usd {
+        let read = read_usd(
+            &body,
+            &UsdOptions {
+                event: q.event,
+                map: query_map,
+                angles: angle_unit,
+            },
+        )
+        .map_err(invalid)?;
+        drop(body);
+        (
+            plan_of(q.plan_id, q.flight_id, None)?,
+            read.columns,
+            Layout::Usd,
+            read.opts,
+            align.unwrap_or_default(),
+        )
+    } else if mime == "text/csv" {
         let text = std::str::from_utf8(&body)
             .map_err(|_| ApiError::bad_request("unreadable_body", "the CSV is not UTF-8 text"))?;
         let map = query_map.unwrap_or_default();
@@ -296,7 +339,10 @@ pub async fn create_recording(
         return Err(ApiError::new(
             StatusCode::UNSUPPORTED_MEDIA_TYPE,
             "unsupported_media_type",
-            format!("expected Content-Type: text/csv or application/json, got {ct:?}"),
+            format!(
+                "expected Content-Type: text/csv, application/json or \
+                 application/octet-stream, got {ct:?}"
+            ),
         )
         .field("Content-Type"));
     };
