@@ -6,6 +6,7 @@
 //! a [`FlightReport`]. The serde types of the project live here and in `http`, not in the
 //! numerical modules.
 
+mod compare;
 mod doc;
 mod json;
 mod plan;
@@ -13,6 +14,11 @@ mod report;
 mod run;
 mod telemetry;
 
+pub use compare::{
+    AxisDifference, COMPARE_GRID_STEP_S, COMPARE_MAX_DELAY_S, CompareError, CompareSettings,
+    MAX_COMPARE_SAMPLES, PathComparison, PathSample, PathSide, compare_frames, compare_paths,
+    usable_samples,
+};
 pub use doc::{
     AlgorithmDoc, BatteryDoc, BlockDoc, BodyDragDoc, BoundsDoc, Caps, ContinuityDoc, ControllerDoc,
     DEFAULT_COLLISION_RADIUS_M, DEFAULT_MARGIN_M, DEFAULT_RESOLUTION_M, FlightDocument, FlightSpec,
