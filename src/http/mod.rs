@@ -6,6 +6,7 @@
 
 pub mod assets;
 pub mod auth;
+pub mod compare;
 pub mod error;
 pub mod extract;
 pub mod flights;
@@ -155,6 +156,7 @@ pub fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(flights::get_flight, flights::delete_flight))
         .routes(routes!(flights::cancel_flight))
         .routes(routes!(flights::telemetry))
+        .routes(routes!(compare::compare_flights))
         .routes(routes!(live::live))
         .routes(routes!(foxglove::foxglove))
         .routes(routes!(ops::healthz))

@@ -8,6 +8,7 @@
 //! ([`ServiceError`]) say what went wrong in the application's terms; mapping them to
 //! HTTP statuses is the `http` module's job.
 
+mod compare;
 mod error;
 mod flights;
 mod plans;
@@ -17,6 +18,7 @@ mod recover;
 mod studies;
 mod worlds;
 
+pub use compare::ComparedFlights;
 pub use error::ServiceError;
 pub use flights::{Cancelled, SubmittedFlight};
 pub use plans::{INLINE_WAYPOINTS, MAX_SAMPLES, plan_document};
