@@ -6,7 +6,7 @@ import { ROTOR_MAX_DEFAULT, on, probe, scheduleDraw, state } from './state.js';
 import { api, apiError, apiToken, goOffline } from './api.js';
 import { refreshStale } from './plan.js';
 import { worldView } from './world-doc.js';
-import { fillReportTable, statusBadge, verdictOf } from './report.js';
+import { fillCompareFigures, fillReportTable, statusBadge, verdictOf } from './report.js';
 import { follow, leaveFlight, newFlight } from './flight.js';
 import { COLORS, Track } from './plots.js';
 
@@ -153,11 +153,43 @@ function compareWorld(f) {
   return v;
 }
 
+/** Fetch and show the two paths' figures (GET /v1/flights/{a}/compare?with={b}); a stale
+ * answer (another pair compared since) is dropped. */
+async function showCompareFigures(a, b, seq) {
+  const box = $('compare-figures-box');
+  const note = $('compare-figures-note');
+  box.dataset.state = 'loading';
+  $('compare-figures').replaceChildren();
+  note.textContent = 'Comparing the two paths…';
+  probe.compareFigures = null;
+  let res;
+  try {
+    res = await api(`/v1/flights/${encodeURIComponent(a)}/compare?${new URLSearchParams({ with: b })}`);
+  } catch {
+    return;
+  }
+  if (seq !== onCompare.seq) return;
+  if (!res.ok) {
+    const e = apiError(res);
+    box.dataset.state = 'error';
+    note.textContent = `The paths could not be compared: ${e.message}`;
+    probe.compareFigures = { error: { status: e.status, code: e.code, field: e.field, message: e.message } };
+    return;
+  }
+  fillCompareFigures($('compare-figures'), res.data);
+  note.textContent = '';
+  box.dataset.state = 'ready';
+  probe.compareFigures = res.data;
+}
+
 async function onCompare() {
   const ids = [...state.selected];
   if (ids.length !== 2) return;
+  const seq = (onCompare.seq = (onCompare.seq || 0) + 1);
   const box = $('compare');
   box.hidden = false;
+  box.dataset.ready = 'false';
+  const figures = showCompareFigures(ids[0], ids[1], seq);
   const colors = [COLORS.a, COLORS.b];
   const items = [];
   for (let i = 0; i < 2; i++) {
@@ -194,6 +226,8 @@ async function onCompare() {
     $(`cmp-src-${'ab'[i]}`).replaceChildren(...[sourceBadge(sourceOf(meta))].filter(Boolean));
     items.push({ label: `${'AB'[i]} ${flightLabel(ids[i], nameOf(meta))}`, title: ids[i], source: sourceOf(meta), color: colors[i], report: meta.report, status: meta.status, error: meta.error || meta.status, actual, desired, err, world });
   }
+  await figures;
+  if (seq !== onCompare.seq) return;
   state.compare = { items };
   probe.compare = items.map((it) => ({ id: it.title, source: it.source, frames: it.actual.n }));
   fillReportTable($('compare-table'), items);

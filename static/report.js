@@ -95,3 +95,33 @@ export function renderReport(fl) {
   fillReportTable($('report-table'), [{ label: flightLabel(fl.id, fl.name), title: fl.id, source: fl.source, status: fl.status, report: fl.report, error: fl.error || `flight ${fl.status}` }]);
   $('report').hidden = false;
 }
+
+// ---------------------------------------------------------------- A against B
+// The figures of GET /v1/flights/{a}/compare?with={b}: the distance between the two paths
+// (RMS and max, in all and per axis) over their common span, and the delay that best lines
+// B up with A beside the RMS that would be left after it.
+const signed = (v, digits) => (typeof v === 'number' && Number.isFinite(v) && v > 0 ? `+${fmtSmall(v, digits)}` : fmtSmall(v, digits));
+
+/** What a delay means in words: B at t − d matches A at t, so d > 0 is B running ahead. */
+export function delayText(d) {
+  if (typeof d !== 'number' || !Number.isFinite(d)) return '—';
+  if (d === 0) return '0 s (no shift aligns them better)';
+  return `${signed(d, 3)} s (B ${d > 0 ? 'ahead of' : 'behind'} A by ${fmtSmall(Math.abs(d), 3)} s)`;
+}
+
+export function fillCompareFigures(table, c) {
+  const ax = c.per_axis || {};
+  const cell = (figure, text, extra = {}) => el('td', { class: 'num', 'data-figure': figure, ...extra, text });
+  const head = el('thead', {}, el('tr', {}, el('th', { scope: 'col', text: 'A − B' }), ['Distance', 'x', 'y', 'z'].map((h) => el('th', { scope: 'col', class: 'num', text: h }))));
+  const body = el(
+    'tbody',
+    {},
+    el('tr', {}, el('th', { scope: 'row', text: 'RMS (m)' }), cell('position_rms_m', fmtSmall(c.position_rms_m, 3)), ['x', 'y', 'z'].map((k) => cell(`${k}.rms_m`, fmtSmall(ax[k] && ax[k].rms_m, 3)))),
+    el('tr', {}, el('th', { scope: 'row', text: 'Max (m)' }), cell('position_max_m', `${fmtSmall(c.position_max_m, 3)} at t = ${fmtSmall(c.max_at_s, 2)} s`), ['x', 'y', 'z'].map((k) => cell(`${k}.max_m`, fmtSmall(ax[k] && ax[k].max_m, 3)))),
+    el('tr', {}, el('th', { scope: 'row', text: 'Best delay' }), cell('delay_s', delayText(c.delay_s), { colspan: '4', class: 'wide' })),
+    el('tr', {}, el('th', { scope: 'row', text: 'RMS after delay (m)' }), cell('rms_after_delay_m', fmtSmall(c.rms_after_delay_m, 3), { colspan: '4', class: 'wide' })),
+  );
+  const span = Array.isArray(c.span_s) ? c.span_s : [];
+  const caption = el('caption', { text: `Over the common span t = ${fmtSmall(span[0], 2)}–${fmtSmall(span[1], 2)} s: ${c.samples} samples every ${fmtSmall((c.grid_step_s || 0) * 1000, 0)} ms, at zero shift; the delay is searched within ±${fmtSmall(c.max_delay_s, 1)} s and only reported.` });
+  table.replaceChildren(caption, head, body);
+}

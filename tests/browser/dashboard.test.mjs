@@ -295,7 +295,43 @@ test('two flights compare side by side', { timeout: 60000 }, async () => {
   const shownIds = await page.$$eval('#history-body code.id', (cs) => cs.map((c) => c.textContent));
   assert.equal(new Set(shownIds).size, shownIds.length, `every history row shows a different id: ${shownIds}`);
   assert.ok((await countColor(page, 'c-cmp-err', A_RGB)) > 30 && (await countColor(page, 'c-cmp-err', B_RGB)) > 30, 'both errors drawn in the comparison');
+  // the two paths against each other: the figures of GET /v1/flights/{A}/compare?with={B}
+  const api = await shownCompareFigures([flownId, second]);
+  assert.ok(api.position_rms_m > 0.01, `two different paths differ: ${JSON.stringify(api)}`);
+  assert.match(await page.textContent('#compare-figures td[data-figure="delay_s"]'), /^(0 s \(no shift|[+-][\d.e-]+ s \(B (ahead of|behind) A by )/);
+  await page.locator('#compare-figures').scrollIntoViewIfNeeded();
+  await page.screenshot({ path: join(ART, 'dashboard-compare-figures.png') });
 });
+
+/** The compare view's figures table, checked against the route's own answer for the pair
+ * (A the first of `ids` ticked); returns that answer. */
+async function shownCompareFigures(ids) {
+  await page.waitForSelector('#compare-figures-box[data-state="ready"]', { timeout: 15000 });
+  const shown = (await probe()).compareFigures;
+  assert.ok(shown && !shown.error, `the figures loaded: ${JSON.stringify(shown)}`);
+  assert.deepEqual(new Set([shown.flight_id, shown.with]), new Set(ids), 'the two compared flights');
+  const r = await fetch(`${BASE}/v1/flights/${encodeURIComponent(shown.flight_id)}/compare?with=${encodeURIComponent(shown.with)}`);
+  assert.equal(r.status, 200);
+  const api = await r.json();
+  const cells = await page.$$eval('#compare-figures td[data-figure]', (tds) => Object.fromEntries(tds.map((td) => [td.dataset.figure, td.textContent])));
+  const figures = {
+    position_rms_m: api.position_rms_m,
+    position_max_m: api.position_max_m,
+    rms_after_delay_m: api.rms_after_delay_m,
+    ...Object.fromEntries(['x', 'y', 'z'].flatMap((k) => [[`${k}.rms_m`, api.per_axis[k].rms_m], [`${k}.max_m`, api.per_axis[k].max_m]])),
+  };
+  for (const [key, want] of Object.entries(figures)) {
+    assert.ok(key in cells, `${key} shown: ${JSON.stringify(cells)}`);
+    const got = parseFloat(cells[key]);
+    assert.ok(Math.abs(got - want) <= 5e-4 + 1e-3 * want, `${key}: shown "${cells[key]}", answered ${want}`);
+  }
+  assert.match(cells.position_max_m, new RegExp(`at t = ${api.max_at_s.toFixed(2).replace('.', '\\.')} s$`), 'the time of the largest distance');
+  const delay = cells.delay_s;
+  if (api.delay_s === 0) assert.match(delay, /^0 s/);
+  else assert.ok(Math.abs(parseFloat(delay) - api.delay_s) <= 5e-4 && delay.includes(api.delay_s > 0 ? 'B ahead of A' : 'B behind A'), `delay shown "${delay}", answered ${api.delay_s}`);
+  assert.match(await page.textContent('#compare-figures caption'), new RegExp(`${api.samples} samples every 10 ms`));
+  return api;
+}
 
 // ---------------------------------------------------------------- recorded flights
 // A real vehicle's log, imported with POST /v1/recordings, is a flight like any other of
@@ -402,9 +438,49 @@ test('a recorded flight compares side by side with the simulated flight of its p
   const a = await countColor(page, 'c-cmp-err', A_RGB);
   const b = await countColor(page, 'c-cmp-err', B_RGB);
   assert.ok(b > 30 && a + b > 60, `errors drawn in the comparison (A ${a}, B ${b})`);
+  // the same positions at the same times: nothing between the paths, and no delay
+  const api = await shownCompareFigures([flownId, recordedId]);
+  assert.ok(api.position_max_m < 1e-9 && api.delay_s === 0, JSON.stringify(api));
+  assert.equal(await page.textContent('#compare-figures td[data-figure="position_rms_m"]'), '0.000');
   await page.locator('#compare').scrollIntoViewIfNeeded();
   await page.screenshot({ path: join(ART, 'dashboard-compare-recorded.png') });
   for (const cb of await page.$$('#history-body input[type=checkbox]:checked')) await cb.uncheck();
+});
+
+test('two flights that cannot be compared say why in the compare view', { timeout: 60000 }, async () => {
+  // a flight 5 ms long: fewer than two 10 ms samples in common with any other
+  const r = await fetch(`${BASE}/v1/flights`, { method: 'POST', headers: { 'Content-Type': 'application/json' }, body: JSON.stringify({ waypoints: [[0, 0, 1], [1, 0, 1]], sim: { realtime_factor: 0, max_time_s: 0.005 } }) });
+  assert.equal(r.status, 202);
+  const blip = (await r.json()).id;
+  await page.click('#refresh-btn');
+  await page.waitForFunction((id) => {
+    const row = document.querySelector(`#history-body tr[data-id="${id}"]`);
+    return row && !row.querySelector('input[type=checkbox]').disabled;
+  }, blip, { timeout: 20000 });
+  for (const cb of await page.$$('#history-body input[type=checkbox]:checked')) await cb.uncheck();
+  await page.check(`#history-body tr[data-id="${flownId}"] input[type=checkbox]`);
+  await page.check(`#history-body tr[data-id="${blip}"] input[type=checkbox]`);
+  allow4xx = true;
+  try {
+    await page.click('#compare-btn');
+    await page.waitForSelector('#compare-figures-box[data-state="error"]', { timeout: 15000 });
+  } finally {
+    allow4xx = false;
+  }
+  const err = (await probe()).compareFigures.error;
+  assert.deepEqual([err.status, err.code, err.field], [422, 'invalid_combination', 'with']);
+  const note = await page.textContent('#compare-figures-note');
+  assert.match(note, /^The paths could not be compared: .*no common span/);
+  assert.ok(note.includes(flownId) && note.includes(blip), `both flights named: ${note}`);
+  assert.equal(await page.locator('#compare-figures td').count(), 0, 'no figures from another pair are left');
+  // the side-by-side view still shows both flights
+  await page.waitForSelector('#compare[data-ready="true"]', { timeout: 15000 });
+  const titles = await page.$$eval('#compare-table tbody th[scope=row]', (ths) => ths.map((th) => th.title));
+  assert.deepEqual(new Set(titles), new Set([flownId, blip]));
+  for (const cb of await page.$$('#history-body input[type=checkbox]:checked')) await cb.uncheck();
+  assert.equal((await fetch(`${BASE}/v1/flights/${blip}`, { method: 'DELETE' })).status, 204);
+  await page.click('#refresh-btn');
+  await page.locator(`#history-body tr[data-id="${blip}"]`).waitFor({ state: 'detached' });
 });
 
 test('Import recording uploads a CSV against the flight on show, and shows a bad one\'s error', { timeout: 60000 }, async () => {
