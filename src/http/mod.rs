@@ -144,6 +144,7 @@ pub fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(worlds::create_world, worlds::list_worlds))
         .routes(routes!(worlds::get_world, worlds::delete_world))
         .routes(routes!(recordings::create_recording))
+        .routes(routes!(recordings::simulate_recording))
         .routes(routes!(studies::create_study, studies::list_studies))
         .routes(routes!(studies::get_study, studies::delete_study))
         .routes(routes!(studies::cancel_study))

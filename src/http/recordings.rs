@@ -75,9 +75,16 @@ pub struct RecordingDocument {
     /// A stored flight whose plan the vehicle flew.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flight_id: Option<String>,
-    /// A flight document whose plan the vehicle flew.
+    /// A flight document whose plan the vehicle flew; with `reference_from_log`, the
+    /// vehicle, controller and sim of the twin.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flight: Option<FlightDocument>,
+    /// Read the log against its own setpoints (`sp_x, sp_y, sp_z`, optionally `sp_yaw`
+    /// in degrees) instead of a plan, its time from its first non-zero setpoint, and fly
+    /// its twin: those setpoints from the log's first state, with `flight`'s vehicle,
+    /// controller and sim (docs/REAL.md). Not with `plan_id` or `flight_id`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_from_log: Option<bool>,
     /// Named columns of numbers, all of one length: `t` (s), `x`, `y`, `z` (m) at least;
     /// optionally `vx, vy, vz`, `ax, ay, az`, `qw, qx, qy, qz` or `roll, pitch, yaw`,
     /// `p, q, r`, rotor speeds `w1`..`w4`, `thrust` (N), motor commands `m1`..`m4`
@@ -135,6 +142,9 @@ pub struct RecordingQuery {
     /// an event trigger's name). By default the one with the most samples among those
     /// that log a position.
     pub event: Option<String>,
+    /// `true`: read the log against its own setpoints and fly its twin (see
+    /// `RecordingDocument.reference_from_log`).
+    pub reference_from_log: Option<bool>,
     /// The API token, for clients that cannot send an Authorization header.
     pub token: Option<String>,
 }
@@ -148,6 +158,28 @@ pub struct RecordedFlight {
     pub flight: FlightResource,
     /// The offset subtracted from the log's time to get trajectory time (s).
     pub align_offset_s: f64,
+    /// With `reference_from_log`: the twin flight submitted (queued), and where to
+    /// compare it with the recording once it has flown.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub twin: Option<TwinLinks>,
+}
+
+/// A twin flight of a recording, and its comparison.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct TwinLinks {
+    /// The twin's flight id.
+    pub flight_id: String,
+    /// `GET` this for the twin against the recording (`/v1/flights/{recording}/compare?with={twin}`).
+    pub compare: String,
+}
+
+impl TwinLinks {
+    fn new(recording: &str, twin: &str) -> Self {
+        TwinLinks {
+            flight_id: twin.to_string(),
+            compare: format!("/v1/flights/{recording}/compare?with={twin}"),
+        }
+    }
 }
 
 /// A recording's problems are rules across its values: 422 naming the column.
@@ -164,7 +196,26 @@ fn plan_of(
     plan_id: Option<String>,
     flight_id: Option<String>,
     flight: Option<FlightDocument>,
+    from_log: bool,
 ) -> ApiResult<RecordedPlan> {
+    if from_log {
+        let named = if plan_id.is_some() {
+            Some("plan_id")
+        } else if flight_id.is_some() {
+            Some("flight_id")
+        } else {
+            None
+        };
+        if let Some(field) = named {
+            return Err(ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid_combination",
+                "reference_from_log reads the log against its own setpoints: give no plan",
+            )
+            .field(field));
+        }
+        return Ok(RecordedPlan::OwnSetpoints(flight.map(Box::new)));
+    }
     match (plan_id, flight_id, flight) {
         (Some(p), None, None) => Ok(RecordedPlan::Plan(p)),
         (None, Some(f), None) => Ok(RecordedPlan::Flight(f)),
@@ -261,6 +312,9 @@ pub async fn create_recording(
         .transpose()
         .map_err(invalid)?;
     let usd = mime == "application/octet-stream";
+    let from_log = q.reference_from_log.unwrap_or(false);
+    let mut twin_requested = from_log;
+    let mut twin_base: Option<FlightDocument> = None;
     if q.event.is_some() && !usd {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
@@ -281,7 +335,7 @@ pub async fn create_recording(
         .map_err(invalid)?;
         drop(body);
         (
-            plan_of(q.plan_id, q.flight_id, None)?,
+            plan_of(q.plan_id, q.flight_id, None, from_log)?,
             read.columns,
             Layout::Usd,
             read.opts,
@@ -297,7 +351,7 @@ pub async fn create_recording(
             angles: angle_unit.unwrap_or_default(),
         };
         (
-            plan_of(q.plan_id, q.flight_id, None)?,
+            plan_of(q.plan_id, q.flight_id, None, from_log)?,
             columns,
             Layout::Csv,
             opts,
@@ -306,11 +360,15 @@ pub async fn create_recording(
     } else if mime == "application/json" || mime.ends_with("+json") {
         let doc: RecordingDocument = parse_json(&body)?;
         drop(body);
+        let from_log = from_log || doc.reference_from_log.unwrap_or(false);
+        twin_base = doc.flight.clone().filter(|_| from_log);
         let plan = plan_of(
             doc.plan_id.or(q.plan_id),
             doc.flight_id.or(q.flight_id),
             doc.flight,
+            from_log,
         )?;
+        twin_requested = from_log;
         let map = match (query_map, doc.map) {
             (Some(_), Some(_)) => {
                 return Err(ApiError::new(
@@ -346,10 +404,28 @@ pub async fn create_recording(
         )
         .field("Content-Type"));
     };
+    if twin_requested && align == Align::Auto {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_combination",
+            "reference_from_log counts the log's time from its first setpoint: no alignment",
+        )
+        .field("align"));
+    }
     let imported = state
         .service
         .import_recording(plan, columns, layout, opts, align)
         .await?;
+    let twin = if twin_requested {
+        let with = twin_base.unwrap_or_default();
+        let submitted = state
+            .service
+            .simulate_recording(&imported.record.id, &with)
+            .await?;
+        Some(TwinLinks::new(&imported.record.id, &submitted.record.id))
+    } else {
+        None
+    };
     let mut out = HeaderMap::new();
     if let Ok(v) = HeaderValue::from_str(&format!("/v1/flights/{}", imported.record.id)) {
         out.insert(header::LOCATION, v);
@@ -363,6 +439,60 @@ pub async fn create_recording(
                 super::resources::RequestDocument::Included,
             ),
             align_offset_s: imported.offset_s,
+            twin,
         }),
     ))
+}
+
+/// Fly the twin of a recording read against its own setpoints (`reference_from_log`):
+/// the log's setpoints from the log's first state, with the body's vehicle, controller
+/// and sim over the stored ones (the log's initial state and floor stay unless the body
+/// gives them). The twin is a simulated flight like any other (named `twin of {id}`,
+/// tagged `twin`); the answer says where to compare it with the recording.
+#[utoipa::path(
+    post,
+    path = "/v1/recordings/{id}/simulate",
+    tag = "flights",
+    params(("id" = String, Path, description = "The recording (a flight of source `recorded`)")),
+    request_body(content = FlightDocument, description = "The twin's vehicle, controller and sim (optional each), name and tags", content_type = "application/json"),
+    responses(
+        (status = 202, description = "The twin, queued", body = SimulatedTwin,
+            headers(("Location" = String, description = "URL of the twin flight"))),
+        (status = 400, description = "Malformed JSON", body = ErrorBody),
+        (status = 404, description = "No such flight", body = ErrorBody),
+        (status = 422, description = "Not a recording of its own setpoints, or a bad field", body = ErrorBody),
+        (status = 503, description = "Queue full or store unavailable", body = ErrorBody),
+    )
+)]
+pub async fn simulate_recording(
+    State(state): State<AppState>,
+    axum::extract::Path(id): axum::extract::Path<String>,
+    super::extract::ApiJsonTree(body): super::extract::ApiJsonTree,
+) -> ApiResult<impl IntoResponse> {
+    let with = crate::flight::flight_document_from_value(body)?;
+    let submitted = state.service.simulate_recording(&id, &with).await?;
+    let rec = submitted.record;
+    let mut out = HeaderMap::new();
+    if let Ok(v) = HeaderValue::from_str(&format!("/v1/flights/{}", rec.id)) {
+        out.insert(header::LOCATION, v);
+    }
+    let links = TwinLinks::new(&id, &rec.id);
+    Ok((
+        StatusCode::ACCEPTED,
+        out,
+        axum::Json(SimulatedTwin {
+            flight: FlightResource::from_record(&rec, super::resources::RequestDocument::Included),
+            compare: links.compare,
+        }),
+    ))
+}
+
+/// The answer of `POST /v1/recordings/{id}/simulate`.
+#[derive(Clone, Debug, Serialize, Deserialize, ToSchema)]
+pub struct SimulatedTwin {
+    /// The twin flight, queued.
+    #[serde(flatten)]
+    pub flight: FlightResource,
+    /// `GET` this for the twin against the recording once it has flown.
+    pub compare: String,
 }

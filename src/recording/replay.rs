@@ -272,7 +272,12 @@ impl Recording {
             .position(|x| x.t >= duration - 1e-12)
             .map_or(kept, |k| k + 1);
         let distance = path_length(&s[..within]);
-        let goal = wps.last().map_or(Vec3::zeros(), |w| w.position);
+        // a plan of a reference has no waypoints: its goal is where the reference ends
+        let planned = !wps.is_empty();
+        let goal = wps.last().map_or_else(
+            || Vec3::from(plan.trajectory.eval(duration).position),
+            |w| w.position,
+        );
         let final_err = (last.p - goal).norm();
         let all_reached = miss.iter().all(|m| m.is_finite());
         // waypoints never approached count as missed by their distance from the end
@@ -294,7 +299,11 @@ impl Recording {
             reason,
             tracked: outcome == Outcome::Completed
                 && all_reached
-                && waypoint_max_miss_m <= judge.waypoint_tolerance_m,
+                && if planned {
+                    waypoint_max_miss_m <= judge.waypoint_tolerance_m
+                } else {
+                    final_err <= judge.waypoint_tolerance_m
+                },
             distance_flown_m: distance,
             planned_distance_m: plan.planned_distance_m,
             flight_time_s: flight_time,
@@ -305,10 +314,10 @@ impl Recording {
             },
             position_rms_error_m: (err2 / kept as f64).sqrt(),
             position_max_error_m: err_max,
-            waypoint_max_miss_m: Some(waypoint_max_miss_m),
+            waypoint_max_miss_m: planned.then_some(waypoint_max_miss_m),
             final_position_error_m: final_err,
             saturated_fraction: 0.0,
-            envelope_excess_m: Some(plan.envelope.excess_m),
+            envelope_excess_m: planned.then_some(plan.envelope.excess_m),
             sim_time_s: t_end,
             trajectory_duration_s: duration,
             physics_steps: None,
@@ -319,8 +328,8 @@ impl Recording {
             max_speed_mps: max_speed,
             max_tilt_deg: min_cos_tilt.map(|c| c.clamp(-1.0, 1.0).acos().to_degrees()),
             peak_thrust_n: peak_thrust,
-            planned_peak_thrust_n: Some(f.peak_thrust_n),
-            plan_feasible: Some(f.feasible),
+            planned_peak_thrust_n: planned.then_some(f.peak_thrust_n),
+            plan_feasible: planned.then_some(f.feasible),
             collided: collision.is_some(),
             collision,
             min_clearance_m: contact.map(|c| c.min_clearance),

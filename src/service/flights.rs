@@ -130,8 +130,7 @@ impl Service {
         let resolved = self.resolve_document(doc).await?;
         let spec = resolved.to_spec(&self.caps)?;
         let wanted = spec.sim.settle_time_s;
-        let (planned, _) = self.plan(resolved.plan_document()).await?;
-        let plan = planned.plan;
+        let plan = self.plan_of_document(&resolved).await?;
         let total = plan.trajectory.duration() + wanted;
         let budget = spec.sim.max_time_s.unwrap_or(f64::INFINITY);
         if total.min(budget) > self.caps.max_sim_time_s {
@@ -410,8 +409,7 @@ impl Service {
     ) -> ServiceResult<(Arc<Plan>, Option<Arc<World>>)> {
         let resolved = self.resolve_document(&stored_request(rec)?).await?;
         let world = world_in(&resolved)?;
-        let (planned, _) = self.plan(resolved.plan_document()).await?;
-        Ok((Arc::new(planned.plan), world))
+        Ok((Arc::new(self.plan_of_document(&resolved).await?), world))
     }
 
     /// The world a flight flies in: the live one while it is queued or running here,
@@ -457,8 +455,24 @@ impl Service {
             return Ok(live.plan().clone());
         }
         let resolved = self.resolve_document(&stored_request(rec)?).await?;
-        let (planned, _) = self.plan(resolved.plan_document()).await?;
-        Ok(Arc::new(planned.plan))
+        Ok(Arc::new(self.plan_of_document(&resolved).await?))
+    }
+
+    /// The plan a resolved flight document flies: planned as a plan request is, or for
+    /// a flight with a `reference`, the reference seen as a plan (planning is
+    /// deterministic either way).
+    async fn plan_of_document(&self, resolved: &FlightDocument) -> ServiceResult<Plan> {
+        if resolved.reference.is_none() {
+            return Ok(self.plan(resolved.plan_document()).await?.0.plan);
+        }
+        let doc = resolved.clone();
+        let caps = self.caps;
+        tokio::task::spawn_blocking(move || -> ServiceResult<Plan> {
+            let spec = doc.to_spec(&caps)?;
+            Ok(crate::flight::plan_flight(&spec)?)
+        })
+        .await
+        .map_err(|e| ServiceError::internal("planning a reference stopped", e))?
     }
 }
 

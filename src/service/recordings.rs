@@ -6,6 +6,7 @@ use super::error::{ServiceError, ServiceResult};
 use super::{Service, new_id};
 use crate::export::encode_frames;
 use crate::flight::{FlightDocument, PlanDocument, SpecError};
+use crate::recording::twin::twin_of;
 use crate::recording::{Align, Columns, Judge, Layout, ReadOptions, Recording, RecordingError};
 use crate::store::{Finish, FlightRecord, FlightSource, NewFlight};
 use std::sync::Arc;
@@ -20,6 +21,10 @@ pub enum RecordedPlan {
     Flight(String),
     /// A flight document, planned as a flight of it would be.
     Document(Box<FlightDocument>),
+    /// The log's own setpoints (`sp_x, sp_y, sp_z`, `sp_yaw`), flown from the log's first
+    /// state: the recording is stored with its twin's document (the setpoints as its
+    /// `reference`), with the vehicle, controller and sim of the document given, if any.
+    OwnSetpoints(Option<Box<FlightDocument>>),
 }
 
 /// A recording stored as a flight.
@@ -65,7 +70,102 @@ impl Service {
                 self.resolve_document(&doc).await?
             }
             RecordedPlan::Document(doc) => self.resolve_document(doc).await?,
+            RecordedPlan::OwnSetpoints(_) => {
+                return Err(ServiceError::internal(
+                    "a recording of its own setpoints has no plan to look up",
+                    std::io::Error::other("OwnSetpoints"),
+                ));
+            }
         })
+    }
+
+    /// A log read against its own setpoints: stored with its twin's document, its time
+    /// counted from its first setpoint.
+    async fn import_own_setpoints(
+        &self,
+        recording: Recording,
+        base: Option<Box<FlightDocument>>,
+    ) -> ServiceResult<ImportedRecording> {
+        let base = base.map(|b| *b).unwrap_or_default();
+        // the window is the twin comparison's, not the recording's: it spans the log
+        let twin = twin_of(&recording, &base, Some([0.0, f64::MAX])).map_err(invalid)?;
+        let doc = twin.document;
+        let spec = doc.to_spec(&self.caps)?;
+        let judge = Judge::of(&spec);
+        let plan = Arc::new(crate::flight::plan_flight(&spec)?);
+        let offset = twin.log_t0;
+        let (telemetry, report) = self
+            .compute(false, move || {
+                let replayed = recording.replay(&plan, offset, &judge).map_err(invalid)?;
+                Ok((encode_frames(&replayed.frames), replayed.report))
+            })
+            .await?;
+        self.store_recorded(&doc, telemetry, &report, offset).await
+    }
+
+    /// Fly the twin of a recording read against its own setpoints: its stored document
+    /// with `with`'s vehicle, controller and sim over it (the sim's initial state and
+    /// floor stay the log's unless `with` gives them), submitted as a simulated flight
+    /// named after the recording and tagged `twin`.
+    pub async fn simulate_recording(
+        &self,
+        id: &str,
+        with: &FlightDocument,
+    ) -> ServiceResult<super::SubmittedFlight> {
+        let rec = self.flight(id).await?;
+        if rec.source != FlightSource::Recorded {
+            return Err(SpecError::combination(
+                "id",
+                format!("flight {id:?} is a simulated flight, not a recording"),
+            )
+            .into());
+        }
+        let mut doc: FlightDocument = serde_json::from_value(rec.request.clone())
+            .map_err(|e| ServiceError::internal("stored flight request unreadable", e))?;
+        if doc.reference.is_none() {
+            return Err(SpecError::combination(
+                "id",
+                "this recording was read against a plan, so it holds no setpoints of its own: \
+                 post the log with reference_from_log=true and its setpoint columns (sp_x, \
+                 sp_y, sp_z, sp_yaw)",
+            )
+            .into());
+        }
+        for (field, given) in [
+            ("waypoints", with.waypoints.is_some()),
+            ("plan_id", with.plan_id.is_some()),
+            ("reference", with.reference.is_some()),
+            ("world_id", with.world_id.is_some()),
+        ] {
+            if given {
+                return Err(SpecError::combination(
+                    field,
+                    "a twin flies the recording's own setpoints: give vehicle, controller, sim, \
+                     name or tags",
+                )
+                .into());
+            }
+        }
+        if with.vehicle.is_some() {
+            doc.vehicle = with.vehicle.clone();
+        }
+        if with.controller.is_some() {
+            doc.controller = with.controller.clone();
+        }
+        if let Some(sim) = &with.sim {
+            let logged = doc.sim.take().unwrap_or_default();
+            let mut merged = sim.clone();
+            merged.initial_state = merged.initial_state.or(logged.initial_state);
+            if merged.ground.is_none() {
+                merged.ground = logged.ground;
+                merged.ground_height_m = merged.ground_height_m.or(logged.ground_height_m);
+            }
+            merged.settle_time_s = merged.settle_time_s.or(logged.settle_time_s);
+            doc.sim = Some(merged);
+        }
+        doc.name = with.name.clone().or_else(|| Some(format!("twin of {id}")));
+        doc.tags = with.tags.clone().or_else(|| Some(vec!["twin".to_string()]));
+        self.submit_flight(&doc, None).await
     }
 
     /// Read `columns` (as they arrived, `layout`, through `opts`) against the plan, align
@@ -81,6 +181,9 @@ impl Service {
     ) -> ServiceResult<ImportedRecording> {
         let recording = Recording::new(&columns, layout, &opts).map_err(invalid)?;
         drop(columns);
+        if let RecordedPlan::OwnSetpoints(base) = plan {
+            return self.import_own_setpoints(recording, base).await;
+        }
         let mut doc = self.recorded_document(&plan).await?;
         // judged as a flight of the document as given, its tolerances and world included
         let judge = Judge::of(&doc.to_spec(&self.caps)?);
@@ -105,6 +208,19 @@ impl Service {
             .await?
         };
         let (offset_s, telemetry, report) = replayed;
+        self.store_recorded(&doc, telemetry, &report, offset_s)
+            .await
+    }
+
+    /// Store a replayed recording as a flight of source `recorded`, with `doc` as its
+    /// request.
+    async fn store_recorded(
+        &self,
+        doc: &FlightDocument,
+        telemetry: Vec<u8>,
+        report: &crate::flight::FlightReport,
+        offset_s: f64,
+    ) -> ServiceResult<ImportedRecording> {
         let encoding = |e| ServiceError::internal("encoding the recorded flight", e);
         let now = OffsetDateTime::now_utc();
         let new = NewFlight {
