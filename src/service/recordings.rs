@@ -225,13 +225,13 @@ impl Service {
         let now = OffsetDateTime::now_utc();
         let new = NewFlight {
             source: FlightSource::Recorded,
-            ..NewFlight::new(new_id(), now, serde_json::to_value(&doc).map_err(encoding)?)
+            ..NewFlight::new(new_id(), now, serde_json::to_value(doc).map_err(encoding)?)
         };
         let id = new.id.clone();
         self.store.insert_flight(&new).await?;
         self.store.mark_running(&id, now).await?;
         let finish = Finish::Completed {
-            report: serde_json::to_value(&report).map_err(encoding)?,
+            report: serde_json::to_value(report).map_err(encoding)?,
             telemetry,
         };
         self.store.finish_flight(&id, finish, now).await?;
