@@ -6,7 +6,7 @@
 //! telemetry for storage against the flight.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use quadflight::bench::{random_waypoints, ten_second_flight};
+use quadflight::bench::{random_waypoints, setpoint_stream_flight, ten_second_flight};
 use quadflight::export::{decode_frames, encode_frames};
 use quadflight::flight::{Discard, Frame, fly, plan_flight, plan_waypoints};
 use quadflight::model::VehicleParams;
@@ -73,5 +73,22 @@ fn telemetry(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, planning, flight, telemetry);
+/// The firmware's controllers against the geometric one on the same 100 Hz setpoint
+/// stream: the ratio is the cost of flying what a real Crazyflie runs.
+fn controllers(c: &mut Criterion) {
+    let mut g = c.benchmark_group("setpoints_20s");
+    for kind in ["geometric", "pid", "mellinger", "lee"] {
+        let spec = setpoint_stream_flight(kind);
+        let plan = match plan_flight(&spec) {
+            Ok(p) => p,
+            Err(e) => panic!("built-in plan: {e}"),
+        };
+        g.bench_function(kind, |b| {
+            b.iter(|| black_box(fly(&spec, &plan, &mut Discard)))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, planning, flight, telemetry, controllers);
 criterion_main!(benches);

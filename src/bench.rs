@@ -59,6 +59,32 @@ pub fn ten_second_flight_with_battery_wind_and_time_scaling() -> FlightSpec {
         .unwrap_or_else(|e| unreachable!("the built-in flight is valid: {e}"))
 }
 
+/// A 20-s figure-8 at 1 m streamed as 100 Hz position-only setpoints (as cflib sends
+/// them) to the `crazyflie-2.1` preset under `controller` (`geometric`, `pid`,
+/// `mellinger` or `lee`), with no telemetry but the ends: the workload of a twin or a
+/// calibration's evaluation.
+pub fn setpoint_stream_flight(controller: &str) -> FlightSpec {
+    let n = 2000;
+    let t: Vec<f64> = (0..=n).map(|k| f64::from(k) / 100.0).collect();
+    let position: Vec<[f64; 3]> = t
+        .iter()
+        .map(|&tk| {
+            let w = std::f64::consts::TAU * tk / 10.0;
+            [0.8 * w.sin(), 0.4 * (2.0 * w).sin(), 1.0]
+        })
+        .collect();
+    let doc: FlightDocument = serde_json::from_value(serde_json::json!({
+        "vehicle": {"preset": "crazyflie-2.1"},
+        "controller": {"kind": controller},
+        "reference": {"kind": "setpoints", "t": t, "position": position},
+        "sim": {"initial_state": {"position": [0, 0, 1]}, "settle_time_s": 0,
+                "telemetry_rate_hz": 0}
+    }))
+    .unwrap_or_default();
+    doc.to_spec(&crate::flight::Caps::default())
+        .unwrap_or_else(|e| unreachable!("the built-in flight is valid: {e}"))
+}
+
 /// Median of `reps` timings of `f`, in seconds.
 pub fn median_secs<F: FnMut()>(reps: usize, mut f: F) -> f64 {
     let mut times: Vec<f64> = (0..reps.max(1))
