@@ -697,6 +697,18 @@ pub fn usd_map(event: &EventType, user: Option<&ColumnMap>) -> Result<ColumnMap,
         }
     }
     if let Some(m) = user {
+        // a variable the user reads as another quantity is no longer the setpoint's
+        // default (the target read as the position, say); other defaults stay, so a
+        // variable read twice is still refused
+        let taken: BTreeSet<&String> = m.pairs().values().collect();
+        pairs.retain(|q, v| !q.starts_with("sp_") || !taken.contains(v));
+        // the setpoint is read whole or not at all
+        if !["sp_x", "sp_y", "sp_z"]
+            .iter()
+            .all(|q| pairs.contains_key(*q))
+        {
+            pairs.retain(|q, _| !q.starts_with("sp_") || m.pairs().contains_key(q));
+        }
         for (q, v) in m.pairs() {
             pairs.insert(q.clone(), v.clone());
         }

@@ -54,6 +54,14 @@ schema_type!(
     Velocity = number(-100.0, 100.0, false).build()
 );
 schema_type!(
+    /// An initial body rate component (rad/s).
+    BodyRate = number(-100.0, 100.0, false).build()
+);
+schema_type!(
+    /// A component of an attitude quaternion (its norm is checked to be 1 ± 0.1).
+    QuaternionComponent = number(-2.0, 2.0, false).build()
+);
+schema_type!(
     /// A position, velocity or rate gain.
     Gain = number(0.0, 1e4, true).build()
 );

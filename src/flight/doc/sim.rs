@@ -231,11 +231,11 @@ pub struct InitialStateDoc {
     /// Attitude as a quaternion `[qx, qy, qz, qw]` (body → world; its norm within
     /// 1 ± 0.1, then normalised), as a motion-capture log gives it. Not with `yaw`.
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<[f64; 4]>, inline, min_items = 4, max_items = 4)]
+    #[schema(value_type = Option<[schema::QuaternionComponent; 4]>, inline, min_items = 4, max_items = 4)]
     pub attitude: Option<[f64; 4]>,
     /// Body rates `[p, q, r]` (rad/s), each within ±100. Default zero.
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<[f64; 3]>, inline, min_items = 3, max_items = 3)]
+    #[schema(value_type = Option<[schema::BodyRate; 3]>, inline, min_items = 3, max_items = 3)]
     pub angular_velocity: Option<[f64; 3]>,
 }
 
@@ -488,7 +488,7 @@ impl SimDoc {
                 let quat = nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]);
                 let norm = quat.norm();
                 if (norm - 1.0).abs() > 0.1 {
-                    return Err(SpecError::new(
+                    return Err(SpecError::combination(
                         "sim.initial_state.attitude",
                         format!("has norm {norm:.3}; a unit quaternion [qx, qy, qz, qw] is 1"),
                     ));
@@ -505,11 +505,11 @@ impl SimDoc {
                 )?;
             }
         }
+        let height = match self.ground_height_m {
+            Some(h) => finite_in("sim.ground_height_m", h, -1000.0, 1000.0, false)?,
+            None => 0.0,
+        };
         if self.ground.unwrap_or(false) {
-            let height = match self.ground_height_m {
-                Some(h) => finite_in("sim.ground_height_m", h, -1000.0, 1000.0, false)?,
-                None => 0.0,
-            };
             s.ground = Some(crate::sim::Ground::at(height));
         } else if self.ground_height_m.is_some() {
             return Err(SpecError::combination(
