@@ -83,6 +83,11 @@ fn controllers(c: &mut Criterion) {
             Ok(p) => p,
             Err(e) => panic!("built-in plan: {e}"),
         };
+        // a flight cut short would time less than the flight
+        match fly(&spec, &plan, &mut Discard) {
+            Ok(r) if r.outcome == quadflight::flight::Outcome::Completed => {}
+            other => panic!("{kind} does not fly the stream: {other:?}"),
+        }
         g.bench_function(kind, |b| {
             b.iter(|| black_box(fly(&spec, &plan, &mut Discard)))
         });

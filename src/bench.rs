@@ -59,24 +59,34 @@ pub fn ten_second_flight_with_battery_wind_and_time_scaling() -> FlightSpec {
         .unwrap_or_else(|e| unreachable!("the built-in flight is valid: {e}"))
 }
 
-/// A 20-s figure-8 at 1 m streamed as 100 Hz position-only setpoints (as cflib sends
-/// them) to the `crazyflie-2.1` preset under `controller` (`geometric`, `pid`,
+/// A 20-s figure-8 at 1 m streamed as 100 Hz full-state setpoints (position, velocity,
+/// acceleration, as Crazyswarm's `cmdFullState` sends them, so that every controller
+/// flies all of it) to the `crazyflie-2.1` preset without motor lag (the geometric
+/// controller's default gains are tuned for rotors without it) under `controller` (`geometric`, `pid`,
 /// `mellinger` or `lee`), with no telemetry but the ends: the workload of a twin or a
 /// calibration's evaluation.
 pub fn setpoint_stream_flight(controller: &str) -> FlightSpec {
     let n = 2000;
     let t: Vec<f64> = (0..=n).map(|k| f64::from(k) / 100.0).collect();
-    let position: Vec<[f64; 3]> = t
-        .iter()
-        .map(|&tk| {
-            let w = std::f64::consts::TAU * tk / 10.0;
-            [0.8 * w.sin(), 0.4 * (2.0 * w).sin(), 1.0]
-        })
-        .collect();
+    let w = std::f64::consts::TAU / 10.0;
+    let at = |tk: f64, d: i32| {
+        // the d-th derivative of (0.8 sin wt, 0.4 sin 2wt, 1)
+        let (s1, c1) = (w * tk).sin_cos();
+        let (s2, c2) = (2.0 * w * tk).sin_cos();
+        match d {
+            0 => [0.8 * s1, 0.4 * s2, 1.0],
+            1 => [0.8 * w * c1, 0.8 * w * c2, 0.0],
+            _ => [-0.8 * w * w * s1, -1.6 * w * w * s2, 0.0],
+        }
+    };
+    let position: Vec<[f64; 3]> = t.iter().map(|&tk| at(tk, 0)).collect();
+    let velocity: Vec<[f64; 3]> = t.iter().map(|&tk| at(tk, 1)).collect();
+    let acceleration: Vec<[f64; 3]> = t.iter().map(|&tk| at(tk, 2)).collect();
     let doc: FlightDocument = serde_json::from_value(serde_json::json!({
-        "vehicle": {"preset": "crazyflie-2.1"},
+        "vehicle": {"preset": "crazyflie-2.1", "motor_lag": false},
         "controller": {"kind": controller},
-        "reference": {"kind": "setpoints", "t": t, "position": position},
+        "reference": {"kind": "setpoints", "t": t, "position": position,
+                      "velocity": velocity, "acceleration": acceleration},
         "sim": {"initial_state": {"position": [0, 0, 1]}, "settle_time_s": 0,
                 "telemetry_rate_hz": 0}
     }))

@@ -191,26 +191,51 @@ impl MotorCurve {
     }
 
     /// Motor voltage that gives `thrust` (N): the real root of the cubic, which the
-    /// curves here have exactly one of (their slope is positive everywhere). Solved by
-    /// bisection on [0, 10 V] then Newton, so it needs no branch for the root's form.
+    /// curves here have exactly one of (their slope is positive everywhere), to within
+    /// 1e-10 V. See [`voltage_for_near`](Self::voltage_for_near).
     pub fn voltage_for(&self, thrust: f64) -> f64 {
+        self.voltage_for_near(thrust, f64::NAN)
+    }
+
+    /// [`voltage_for`](Self::voltage_for) starting from `near` (a root found for a thrust
+    /// close to this one; NaN for none): Newton's method kept inside a bracket on
+    /// [0, 10 V] (a step that would leave it bisects instead), so it needs no branch for
+    /// the root's form. The power distribution solves it for every motor at every
+    /// control update, from the motor's previous voltage, in two or three steps.
+    pub fn voltage_for_near(&self, thrust: f64, near: f64) -> f64 {
         let [c0, c1, c2, c3] = self.coefficients;
         let f = |v: f64| c0 + v * (c1 + v * (c2 + v * c3)) - thrust;
         let df = |v: f64| c1 + v * (2.0 * c2 + v * 3.0 * c3);
         let (mut lo, mut hi) = (0.0_f64, 10.0_f64);
-        for _ in 0..40 {
-            let mid = 0.5 * (lo + hi);
-            if f(mid) < 0.0 {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
+        let (f_lo, f_hi) = (f(lo), f(hi));
+        if f_lo >= 0.0 {
+            return lo;
         }
-        let mut v = 0.5 * (lo + hi);
-        for _ in 0..3 {
+        if f_hi <= 0.0 {
+            return hi;
+        }
+        let mut v = if near > lo && near < hi {
+            near
+        } else {
+            // the chord's root is a start within the bracket
+            lo - f_lo * (hi - lo) / (f_hi - f_lo)
+        };
+        for _ in 0..100 {
+            let fv = f(v);
+            if fv < 0.0 {
+                lo = v;
+            } else {
+                hi = v;
+            }
             let d = df(v);
-            if d.abs() > 1e-12 {
-                v -= f(v) / d;
+            let mut next = if d > 0.0 { v - fv / d } else { f64::NAN };
+            if !(next > lo && next < hi) {
+                next = 0.5 * (lo + hi);
+            }
+            let done = (next - v).abs() < 1e-10;
+            v = next;
+            if done || hi - lo < 1e-10 {
+                break;
             }
         }
         v

@@ -137,3 +137,18 @@ fn validate_names_the_field() {
     p.rotor_speed_min = 3000.0;
     assert_eq!(p.validate().unwrap_err().0, "vehicle.rotor_speed_min");
 }
+
+proptest::proptest! {
+    #[test]
+    fn a_motor_voltage_gives_back_its_thrust(frac in 0.0f64..1.0) {
+        for c in [MotorCurve::CRAZYFLIE_2_1, MotorCurve::CRAZYFLIE_2_1_BRUSHLESS] {
+            let top = c.thrust(c.max_voltage_v);
+            let want = frac * top;
+            let v = c.voltage_for(want);
+            proptest::prop_assert!(v >= 0.0 && v <= 10.0);
+            if want >= c.thrust(0.0) {
+                proptest::prop_assert!((c.thrust(v) - want).abs() < 1e-10, "{} at {}", want, v);
+            }
+        }
+    }
+}

@@ -21,10 +21,11 @@ export function verdictOf(status, report) {
   if (status === 'cancelled' || (r && r.outcome === 'cancelled')) return { kind: 'cancelled', text: 'cancelled' };
   if (!r || !r.outcome) return status === 'failed' ? { kind: 'bad', text: 'failed' } : { kind: 'pending', text: '—' };
   if (BAD_OUTCOMES.has(r.outcome)) return { kind: 'bad', text: outcomeText(r) };
-  if (r.outcome === 'completed') {
-    if (r.tracked === true) return { kind: 'good', text: 'completed · tracked' };
-    if (r.tracked === false) return { kind: 'warn', text: 'completed · not tracked' };
-    return { kind: 'good', text: 'completed' };
+  if (r.outcome === 'completed' || r.outcome === 'landed') {
+    const o = r.outcome;
+    if (r.tracked === true) return { kind: 'good', text: `${o} · tracked` };
+    if (r.tracked === false) return { kind: 'warn', text: `${o} · not tracked` };
+    return { kind: 'good', text: o };
   }
   return { kind: 'warn', text: outcomeText(r) }; // an outcome this page does not know yet
 }

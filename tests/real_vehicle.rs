@@ -417,3 +417,14 @@ fn a_twin_needs_the_logs_setpoints() {
     let e = twin_of(&log, &FlightDocument::default(), None).expect_err("no setpoints");
     assert_eq!(e.field, "sp_x");
 }
+
+#[test]
+fn the_benchmark_stream_flies_under_every_controller() {
+    for kind in ["geometric", "pid", "mellinger", "lee"] {
+        let spec = quadflight::bench::setpoint_stream_flight(kind);
+        let plan = flight::plan_flight(&spec).expect("plan");
+        let r = flight::fly(&spec, &plan, &mut flight::Discard).expect("flies");
+        assert_eq!(r.outcome, Outcome::Completed, "{kind}: {r:?}");
+        assert!(r.position_rms_error_m < 0.5, "{kind}: {r:?}");
+    }
+}

@@ -314,7 +314,8 @@ impl From<sim::Divergence> for Divergence {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct FlightReport {
     /// `completed` (the vehicle flew the trajectory and the settle time under control),
-    /// `lost_control`, `collided`, `diverged`, `left_bounds`, `timeout` or `cancelled`.
+    /// `landed` (the same, ending on the floor of `sim.ground`), `lost_control`,
+    /// `collided`, `diverged`, `left_bounds`, `timeout` or `cancelled`.
     #[schema(value_type = String)]
     pub outcome: Outcome,
     /// For `diverged`: `non_finite`, `speed` or `body_rate`.

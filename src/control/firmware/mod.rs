@@ -262,6 +262,8 @@ pub struct FirmwareController {
     /// The last attitude and position slots run (2 ms and 10 ms of the 1 kHz tick).
     slots: Option<(i64, i64)>,
     control: Control,
+    /// Each motor's last compensated voltage, where the next inversion starts.
+    voltages: [f64; 4],
 }
 
 /// Which of the vehicle's rotors is each firmware motor M1..M4: the one in the same
@@ -315,6 +317,7 @@ impl FirmwareController {
             supply_v: params.supply_voltage_v,
             slots: None,
             control: Control::zero(),
+            voltages: [f64::NAN; 4],
         })
     }
 
@@ -354,7 +357,7 @@ impl FirmwareController {
     }
 
     /// The power distribution of the held control on a supply of `v` volts.
-    fn distribute(&self, v: f64) -> MotorOutput {
+    fn distribute(&mut self, v: f64) -> MotorOutput {
         let p = &self.power;
         let counts = match self.control {
             Control::Legacy {
@@ -365,7 +368,10 @@ impl FirmwareController {
             } => power::mix_legacy(thrust, roll, pitch, yaw),
             Control::ForceTorque { thrust, torque } => power::mix_force_torque(p, thrust, torque),
         };
-        let compensated = counts.map(|c| power::compensate(p, c, v));
+        let mut compensated = [0.0; 4];
+        for ((out, c), near) in compensated.iter_mut().zip(counts).zip(&mut self.voltages) {
+            *out = power::compensate_near(p, c, v, near);
+        }
         let (pwm, capped) = power::cap(p, compensated);
         let mut rotor_thrusts = Vec4::zeros();
         for (m, &i) in self.order.iter().enumerate() {

@@ -90,6 +90,13 @@ pub fn mix_force_torque(p: &PowerParams, thrust: f64, torque: [f64; 3]) -> [f64;
 /// firmware's curve, over the supply, is the duty. Below `THRUST_MIN`, or on a supply
 /// under 2 V (a broken pack), the motor gets 0. Not clamped: the cap follows.
 pub fn compensate(p: &PowerParams, count: f64, supply_v: f64) -> f64 {
+    let mut start = f64::NAN;
+    compensate_near(p, count, supply_v, &mut start)
+}
+
+/// [`compensate`], solving for the motor voltage from `near` (the motor's previous
+/// voltage, updated here): the same count to within the curve's inversion tolerance.
+pub fn compensate_near(p: &PowerParams, count: f64, supply_v: f64, near: &mut f64) -> f64 {
     if !p.battery_compensation {
         return count;
     }
@@ -100,7 +107,8 @@ pub fn compensate(p: &PowerParams, count: f64, supply_v: f64) -> f64 {
     if thrust < p.thrust_min {
         return 0.0;
     }
-    (PWM_MAX * p.curve.voltage_for(thrust) / supply_v).trunc()
+    *near = p.curve.voltage_for_near(thrust, *near);
+    (PWM_MAX * *near / supply_v).trunc()
 }
 
 /// The cap: all four lowered by the excess of the highest over 65535, then each raised
