@@ -145,7 +145,7 @@ proptest::proptest! {
             let top = c.thrust(c.max_voltage_v);
             let want = frac * top;
             let v = c.voltage_for(want);
-            proptest::prop_assert!(v >= 0.0 && v <= 10.0);
+            proptest::prop_assert!((0.0..=10.0).contains(&v));
             if want >= c.thrust(0.0) {
                 proptest::prop_assert!((c.thrust(v) - want).abs() < 1e-10, "{} at {}", want, v);
             }
