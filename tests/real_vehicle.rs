@@ -428,3 +428,25 @@ fn the_benchmark_stream_flies_under_every_controller() {
         assert!(r.position_rms_error_m < 0.5, "{kind}: {r:?}");
     }
 }
+
+#[test]
+fn the_setpoint_is_found_under_the_firmwares_names() {
+    let text = include_str!("data/nanobench/B3_figure8_medium_rep2_pid_first6s.csv");
+    // the map names the position only; sp_ctrltarget_* is read as the setpoint
+    let map = ColumnMap::parse("x:px,y:py,z:pz").expect("map");
+    let columns = parse_csv(text, &map).expect("csv");
+    let options = ReadOptions {
+        map,
+        angles: AngleUnit::Rad,
+    };
+    let log = Recording::new(&columns, Layout::Csv, &options).expect("recording");
+    assert!(log.has_setpoints());
+    let twin = twin_of(&log, &FlightDocument::default(), Some([0.5, 5.5])).expect("twin");
+    assert!(twin.starts_standing);
+    // and under the firmware's own variable names
+    let csv =
+        "t,x,y,z,ctrltarget.x,ctrltarget.y,ctrltarget.z\n0,0,0,0,0,0,0.1\n0.01,0,0,0,0,0,0.2\n";
+    let columns = parse_csv(csv, &ColumnMap::default()).expect("csv");
+    let log = Recording::new(&columns, Layout::Csv, &ReadOptions::default()).expect("log");
+    assert!(log.has_setpoints());
+}

@@ -157,6 +157,17 @@ pub const USED_COLUMNS: &[&str] = &[
     "sp_yaw",
 ];
 
+/// Other names of the setpoint's columns, read when the log has no column of the
+/// quantity's own name and the map does not name one: the firmware's log variables
+/// (`ctrltarget.x`, as cfclient and the SD card write them) and their names in
+/// NanoBench-style CSVs (`sp_ctrltarget_x`).
+pub const SETPOINT_ALIASES: &[(&str, &[&str])] = &[
+    ("sp_x", &["ctrltarget.x", "sp_ctrltarget_x"]),
+    ("sp_y", &["ctrltarget.y", "sp_ctrltarget_y"]),
+    ("sp_z", &["ctrltarget.z", "sp_ctrltarget_z"]),
+    ("sp_yaw", &["ctrltarget.yaw", "sp_ctrltarget_yaw"]),
+];
+
 /// Which log column holds each quantity: `{"x": "px", "yaw": "att_yaw"}`. A quantity the
 /// map does not name is read from the column of its own name.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -195,7 +206,34 @@ impl ColumnMap {
             }
             sources.insert(s.to_string());
         }
+        // the setpoint under the names the firmware and its tools log it by, unless the
+        // map names it
+        for (q, names) in SETPOINT_ALIASES {
+            if !to_log.contains_key(*q) {
+                for n in *names {
+                    if !by_source.contains_key(n) {
+                        sources.insert((*n).to_string());
+                    }
+                }
+            }
+        }
         Ok(ColumnMap { to_log, sources })
+    }
+
+    /// The log column holding quantity `c` in `cols`: the mapped or own name, else for a
+    /// setpoint quantity the map does not name, the first of its
+    /// [`SETPOINT_ALIASES`] the log has.
+    pub fn find<'a>(&self, c: &str, cols: &'a Columns) -> Option<&'a Vec<f64>> {
+        if let Some(v) = cols.get(self.source(c)) {
+            return Some(v);
+        }
+        if self.to_log.contains_key(c) {
+            return None;
+        }
+        SETPOINT_ALIASES
+            .iter()
+            .find(|(q, _)| *q == c)
+            .and_then(|(_, names)| names.iter().find_map(|n| cols.get(*n)))
     }
 
     /// The log column holding quantity `c`.
@@ -249,7 +287,16 @@ impl Default for ColumnMap {
     fn default() -> Self {
         ColumnMap {
             to_log: BTreeMap::new(),
-            sources: USED_COLUMNS.iter().map(|c| c.to_string()).collect(),
+            sources: USED_COLUMNS
+                .iter()
+                .copied()
+                .chain(
+                    SETPOINT_ALIASES
+                        .iter()
+                        .flat_map(|(_, names)| names.iter().copied()),
+                )
+                .map(str::to_string)
+                .collect(),
         }
     }
 }
@@ -366,7 +413,7 @@ impl Recording {
         let name = |c: &str, row: Option<usize>| layout.name(map.source(c), row);
         let mut by_name: BTreeMap<&'static str, &[f64]> = BTreeMap::new();
         for c in USED_COLUMNS {
-            if let Some(v) = cols.get(map.source(c)) {
+            if let Some(v) = map.find(c, cols) {
                 by_name.insert(c, v);
             }
         }
