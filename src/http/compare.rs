@@ -17,7 +17,7 @@ use utoipa::{IntoParams, ToSchema};
 pub struct CompareQuery {
     /// Id of the other flight (B). Required: without it, or empty, the answer is 422
     /// naming `with`.
-    #[param(required = true)]
+    #[param(required = true, min_length = 1)]
     pub with: Option<String>,
 }
 

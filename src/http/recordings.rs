@@ -460,7 +460,9 @@ pub async fn create_recording(
             headers(("Location" = String, description = "URL of the twin flight"))),
         (status = 400, description = "Malformed JSON", body = ErrorBody),
         (status = 404, description = "No such flight", body = ErrorBody),
-        (status = 422, description = "Not a recording of its own setpoints, or a bad field", body = ErrorBody),
+        (status = 413, description = "Body too large", body = ErrorBody),
+        (status = 415, description = "Not JSON", body = ErrorBody),
+        (status = 422, description = "Not a recording of its own setpoints (invalid_combination naming `id`), or a bad field", body = ErrorBody),
         (status = 503, description = "Queue full or store unavailable", body = ErrorBody),
     )
 )]
