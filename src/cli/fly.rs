@@ -118,13 +118,14 @@ fn reference_of(args: &FlyArgs) -> Result<Option<flight::ReferenceDoc>, Failure>
     }
     if let Some(path) = &args.crazyswarm_csv {
         let csv = read(path, "--crazyswarm-csv")?;
-        return Ok(Some(flight::ReferenceDoc::CrazyswarmCsv(
+        return Ok(Some(
             flight::CrazyswarmCsvDoc {
                 csv,
                 time_scale: args.time_scale,
                 relative: args.relative.then_some(true),
-            },
-        )));
+            }
+            .into(),
+        ));
     }
     Ok(None)
 }

@@ -24,12 +24,12 @@ pub use doc::{
     ControllerKindDoc, ControllerSpec, CrazyswarmCsvDoc, DEFAULT_COLLISION_RADIUS_M,
     DEFAULT_MARGIN_M, DEFAULT_RESOLUTION_M, FlightDocument, FlightSpec, FlightWorld, GustDoc,
     HoldDoc, InitialStateDoc, LayoutDoc, MAX_SETPOINTS, NoiseDoc, PlanDocument, PlanInput,
-    PlanParts, PlannerDoc, Poly4dDoc, ReferenceDoc, ReplanDoc, ResolutionDoc, RouteDoc,
-    SetpointsDoc, SimDoc, SimSettings, SpecError, SpecErrorKind, TimeAllocationDoc, TimeScalingDoc,
-    TimeScalingSpec, TurbulenceDoc, VehicleDoc, WaypointRow, WindDoc, WorldBoundsDoc,
-    WorldDocument, WorldSpec, YawUnitDoc, flight_document_from_text, flight_document_from_value,
-    from_json, parse_waypoint_text, plan_document_from_value, setpoints_from_csv,
-    waypoints_from_rows, world_spec,
+    PlanParts, PlannerDoc, Poly4dDoc, ReferenceDoc, ReferenceKind, ReplanDoc, ResolutionDoc,
+    RouteDoc, SetpointsDoc, SimDoc, SimSettings, SpecError, SpecErrorKind, TimeAllocationDoc,
+    TimeScalingDoc, TimeScalingSpec, TurbulenceDoc, VehicleDoc, WaypointRow, WindDoc,
+    WorldBoundsDoc, WorldDocument, WorldSpec, YawUnitDoc, flight_document_from_text,
+    flight_document_from_value, from_json, parse_waypoint_text, plan_document_from_value,
+    setpoints_from_csv, waypoints_from_rows, world_spec,
 };
 pub use json::duplicate_key;
 pub use plan::{

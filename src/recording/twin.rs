@@ -178,7 +178,7 @@ pub fn twin_of(
         sim.settle_time_s = Some(0.0);
     }
     let document = FlightDocument {
-        reference: Some(ReferenceDoc::Setpoints(reference.clone())),
+        reference: Some(ReferenceDoc::from(reference.clone())),
         sim: Some(SimDoc { ..sim }),
         ..base.clone()
     };

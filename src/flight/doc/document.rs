@@ -282,7 +282,9 @@ impl FlightDocument {
     /// are errors.
     pub fn to_spec(&self, caps: &Caps) -> Result<FlightSpec, SpecError> {
         self.check_labels()?;
-        if self.reference.is_some() {
+        if let Some(r) = &self.reference {
+            // a value out of its range is named before any rule across fields
+            r.check_values()?;
             let given = [
                 ("waypoints", self.waypoints.is_some()),
                 ("plan_id", self.plan_id.is_some()),

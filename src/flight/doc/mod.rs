@@ -35,8 +35,8 @@ pub use error::{SpecError, SpecErrorKind};
 pub use limits::{Caps, DEFAULT_COLLISION_RADIUS_M, DEFAULT_MARGIN_M, DEFAULT_RESOLUTION_M};
 pub use planner::{ContinuityDoc, PlannerDoc, TimeAllocationDoc};
 pub use reference::{
-    CrazyswarmCsvDoc, HoldDoc, MAX_SETPOINTS, Poly4dDoc, ReferenceDoc, SetpointsDoc, YawUnitDoc,
-    setpoints_from_csv,
+    CrazyswarmCsvDoc, HoldDoc, MAX_SETPOINTS, Poly4dDoc, ReferenceDoc, ReferenceKind, SetpointsDoc,
+    YawUnitDoc, setpoints_from_csv,
 };
 pub use sim::{
     BoundsDoc, GustDoc, InitialStateDoc, NoiseDoc, SimDoc, SimSettings, TurbulenceDoc, WindDoc,

@@ -4,6 +4,7 @@
 
 use super::error::SpecError;
 use super::limits::{MAX_YAW_RAD, finite_in};
+use super::schema;
 use crate::control::firmware::commander::{CommanderReference, Hold, SetpointStream};
 use crate::control::firmware::trajectory::{
     FirmwareTrajectory, ImportError, Piece, StartOptions, pieces_from_base64, pieces_from_csv,
@@ -26,21 +27,86 @@ const MAX_SETPOINT_ACCEL: f64 = 1e4;
 /// Largest `time_scale` of a trajectory start.
 const MAX_TIME_SCALE: f64 = 100.0;
 
-/// What the vehicle is told: `setpoints` (a stream), `crazyswarm-csv` or `poly4d`
-/// (trajectory pieces). Give `reference` or `waypoints` (or a plan or a route), not both.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(tag = "kind")]
-pub enum ReferenceDoc {
-    /// A setpoint stream.
+/// Which reference.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+pub enum ReferenceKind {
+    /// A setpoint stream: `t`, `position`, and optionally `yaw`, `yaw_unit`, `velocity`,
+    /// `acceleration`, `hold`.
+    #[default]
     #[serde(rename = "setpoints")]
-    Setpoints(SetpointsDoc),
-    /// Trajectory pieces as Crazyswarm's CSV (`Duration,x^0,...,yaw^7`).
+    Setpoints,
+    /// Trajectory pieces as Crazyswarm's CSV (`Duration,x^0,...,yaw^7`): `csv`, and
+    /// optionally `time_scale`, `relative`.
     #[serde(rename = "crazyswarm-csv")]
-    CrazyswarmCsv(CrazyswarmCsvDoc),
+    CrazyswarmCsv,
     /// Trajectory pieces as the firmware's trajectory memory (`struct poly4d`, 132 bytes
-    /// a piece), base64.
+    /// a piece), base64: `base64`, and optionally `time_scale`, `relative`.
     #[serde(rename = "poly4d")]
-    Poly4d(Poly4dDoc),
+    Poly4d,
+}
+
+/// What the vehicle is told, by `kind`: a setpoint stream (`setpoints`) or trajectory
+/// pieces (`crazyswarm-csv`, `poly4d`). Each kind takes its own fields, and a field of
+/// another kind is refused naming it. Give `reference` or `waypoints` (or a plan or a
+/// route), not both.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "kind": "setpoints",
+    "t": [0.0, 0.01, 0.02],
+    "position": [[0, 0, 0.5], [0.01, 0, 0.5], [0.02, 0, 0.5]],
+    "yaw": [0, 0, 0]
+}))]
+pub struct ReferenceDoc {
+    /// `setpoints` (default), `crazyswarm-csv` or `poly4d`.
+    #[serde(default)]
+    pub kind: ReferenceKind,
+    /// `setpoints`: sample times (s), strictly increasing; any origin (Unix time fits).
+    /// At most 600 000 samples over at most 600 s, at a mean rate of at most 1 kHz.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Vec<schema::SetpointTime>>, max_items = 600000)]
+    pub t: Option<Vec<f64>>,
+    /// `setpoints`: positions `[x, y, z]` (m, world), one per time.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Vec<schema::SetpointPosition>>, max_items = 600000)]
+    pub position: Option<Vec<[f64; 3]>>,
+    /// `setpoints`: yaw, one per time (rad, or degrees with `yaw_unit: "deg"`). Default 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Vec<schema::SetpointYaw>>, max_items = 600000)]
+    pub yaw: Option<Vec<f64>>,
+    /// `setpoints`: the unit of `yaw`, `rad` (default) or `deg`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_unit: Option<YawUnitDoc>,
+    /// `setpoints`: velocities `[vx, vy, vz]` (m/s), one per time, if the stream carries
+    /// them; without, the controller receives zero (nothing is differentiated).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Vec<schema::SetpointVelocity>>, max_items = 600000)]
+    pub velocity: Option<Vec<[f64; 3]>>,
+    /// `setpoints`: accelerations `[ax, ay, az]` (m/s²), one per time, if carried.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Vec<schema::SetpointAcceleration>>, max_items = 600000)]
+    pub acceleration: Option<Vec<[f64; 3]>>,
+    /// `setpoints`: `zero_order` (default: each sample held until the next, as the
+    /// firmware's commander does) or `linear`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hold: Option<HoldDoc>,
+    /// `crazyswarm-csv`: the CSV text, a header row, then one row per piece (duration and
+    /// 32 coefficients).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub csv: Option<String>,
+    /// `poly4d`: the image, 132 bytes a piece (33 little-endian `float32`), base64
+    /// (standard alphabet, padding optional, line breaks allowed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base64: Option<String>,
+    /// `crazyswarm-csv`, `poly4d`: every duration multiplied by this (Crazyswarm's
+    /// `TIMESCALE`), (0, 100]. Default 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
+    pub time_scale: Option<f64>,
+    /// `crazyswarm-csv`, `poly4d`: shift the trajectory so it starts where the vehicle
+    /// starts (`sim.initial_state.position`). Default false.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub relative: Option<bool>,
 }
 
 /// How a stream's samples are read between arrivals.
@@ -69,71 +135,46 @@ pub enum YawUnitDoc {
 /// receives only what the stream carries (a missing velocity or acceleration is zero, as
 /// in the firmware's setpoint packet; nothing is differentiated). The flight's time 0
 /// is the first sample's `t`; after the last sample it is held.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "kind": "setpoints",
-    "t": [0.0, 0.01, 0.02],
-    "position": [[0, 0, 0.5], [0.01, 0, 0.5], [0.02, 0, 0.5]],
-    "yaw": [0, 0, 0]
-}))]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct SetpointsDoc {
     /// Sample times (s), strictly increasing; any origin (Unix time fits). At most 600 000
     /// samples over at most 600 s, at a mean rate of at most 1 kHz.
-    #[schema(min_items = 1, max_items = 600000)]
     pub t: Vec<f64>,
     /// Positions `[x, y, z]` (m, world), one per time.
-    #[schema(value_type = Vec<[f64; 3]>, min_items = 1, max_items = 600000)]
     pub position: Vec<[f64; 3]>,
     /// Yaw, one per time (rad, or degrees with `yaw_unit: "deg"`). Default 0.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(max_items = 600000)]
     pub yaw: Option<Vec<f64>>,
     /// The unit of `yaw`: `rad` (default) or `deg`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub yaw_unit: Option<YawUnitDoc>,
     /// Velocities `[vx, vy, vz]` (m/s), one per time, if the stream carries them.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<Vec<[f64; 3]>>, max_items = 600000)]
     pub velocity: Option<Vec<[f64; 3]>>,
     /// Accelerations `[ax, ay, az]` (m/s²), one per time, if the stream carries them.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<Vec<[f64; 3]>>, max_items = 600000)]
     pub acceleration: Option<Vec<[f64; 3]>>,
     /// `zero_order` (default: each sample held until the next) or `linear`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hold: Option<HoldDoc>,
 }
 
 /// Crazyswarm's trajectory CSV, flown as `start_trajectory(time_scale, relative)` flies it.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct CrazyswarmCsvDoc {
     /// The CSV text: a header row, then one row per piece (duration and 32 coefficients).
     pub csv: String,
     /// Every duration multiplied by this (Crazyswarm's `TIMESCALE`), (0, 100]. Default 1.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
     pub time_scale: Option<f64>,
     /// Shift the trajectory so it starts where the vehicle is
     /// (`sim.initial_state.position`). Default false.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub relative: Option<bool>,
 }
 
 /// The firmware's trajectory memory image, base64, flown as `start_trajectory` flies it.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Poly4dDoc {
     /// The image: 132 bytes a piece (33 little-endian `float32`), base64 (standard
     /// alphabet, padding optional, line breaks allowed).
     pub base64: String,
     /// Every duration multiplied by this, (0, 100]. Default 1.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
     pub time_scale: Option<f64>,
     /// Shift the trajectory so it starts where the vehicle is. Default false.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub relative: Option<bool>,
 }
 
@@ -168,8 +209,11 @@ fn vec3_rows(field: &str, rows: &[[f64; 3]], n: usize, limit: f64) -> Result<Vec
 impl SetpointsDoc {
     fn to_stream(&self) -> Result<SetpointStream, SpecError> {
         let n = self.t.len();
-        if n == 0 {
-            return Err(SpecError::new("reference.t", "needs at least one sample"));
+        if n < 2 {
+            return Err(SpecError::combination(
+                "reference.t",
+                "needs at least two samples (to hover, the same position twice)",
+            ));
         }
         if n > MAX_SETPOINTS {
             return Err(SpecError::new(
@@ -182,7 +226,7 @@ impl SetpointsDoc {
         for (i, &ti) in self.t.iter().enumerate() {
             finite_in(&format!("reference.t[{i}]"), ti, -1e10, 1e10, false)?;
             if i > 0 && ti <= self.t[i - 1] {
-                return Err(SpecError::new(
+                return Err(SpecError::combination(
                     format!("reference.t[{i}]"),
                     format!(
                         "{ti} is not after the time before it ({}): times must strictly increase",
@@ -194,13 +238,13 @@ impl SetpointsDoc {
         }
         let span = t[n - 1];
         if span > MAX_STREAM_S {
-            return Err(SpecError::new(
+            return Err(SpecError::combination(
                 "reference.t",
                 format!("the stream spans {span:.3} s, more than the {MAX_STREAM_S} s allowed"),
             ));
         }
-        if n > 1 && (n - 1) as f64 / span > MAX_STREAM_RATE_HZ * 1.01 {
-            return Err(SpecError::new(
+        if (n - 1) as f64 / span > MAX_STREAM_RATE_HZ * 1.01 {
+            return Err(SpecError::combination(
                 "reference.t",
                 format!(
                     "{} samples a second on average, more than the {MAX_STREAM_RATE_HZ} Hz a \
@@ -223,12 +267,13 @@ impl SetpointsDoc {
                 y.iter()
                     .enumerate()
                     .map(|(i, &v)| {
-                        let lim = if deg {
-                            MAX_YAW_RAD.to_degrees()
-                        } else {
-                            MAX_YAW_RAD
-                        };
-                        let v = finite_in(&format!("reference.yaw[{i}]"), v, -lim, lim, false)?;
+                        let v = finite_in(
+                            &format!("reference.yaw[{i}]"),
+                            v,
+                            -MAX_YAW_RAD,
+                            MAX_YAW_RAD,
+                            false,
+                        )?;
                         Ok(if deg { v.to_radians() } else { v })
                     })
                     .collect::<Result<Vec<f64>, SpecError>>()?,
@@ -299,28 +344,181 @@ fn pieces_trajectory(
     FirmwareTrajectory::new(&pieces, options).map_err(|e| import_error(section, &e))
 }
 
+impl From<SetpointsDoc> for ReferenceDoc {
+    fn from(s: SetpointsDoc) -> Self {
+        ReferenceDoc {
+            kind: ReferenceKind::Setpoints,
+            t: Some(s.t),
+            position: Some(s.position),
+            yaw: s.yaw,
+            yaw_unit: s.yaw_unit,
+            velocity: s.velocity,
+            acceleration: s.acceleration,
+            hold: s.hold,
+            ..ReferenceDoc::default()
+        }
+    }
+}
+
+impl From<CrazyswarmCsvDoc> for ReferenceDoc {
+    fn from(c: CrazyswarmCsvDoc) -> Self {
+        ReferenceDoc {
+            kind: ReferenceKind::CrazyswarmCsv,
+            csv: Some(c.csv),
+            time_scale: c.time_scale,
+            relative: c.relative,
+            ..ReferenceDoc::default()
+        }
+    }
+}
+
+impl From<Poly4dDoc> for ReferenceDoc {
+    fn from(p: Poly4dDoc) -> Self {
+        ReferenceDoc {
+            kind: ReferenceKind::Poly4d,
+            base64: Some(p.base64),
+            time_scale: p.time_scale,
+            relative: p.relative,
+            ..ReferenceDoc::default()
+        }
+    }
+}
+
 impl ReferenceDoc {
+    /// Fields of another kind than `kind`, named.
+    fn foreign(&self) -> Option<&'static str> {
+        let stream = [
+            ("t", self.t.is_some()),
+            ("position", self.position.is_some()),
+            ("yaw", self.yaw.is_some()),
+            ("yaw_unit", self.yaw_unit.is_some()),
+            ("velocity", self.velocity.is_some()),
+            ("acceleration", self.acceleration.is_some()),
+            ("hold", self.hold.is_some()),
+        ];
+        let pieces = [
+            ("time_scale", self.time_scale.is_some()),
+            ("relative", self.relative.is_some()),
+        ];
+        let csv = [("csv", self.csv.is_some())];
+        let image = [("base64", self.base64.is_some())];
+        let other: Vec<(&'static str, bool)> = match self.kind {
+            ReferenceKind::Setpoints => [&pieces[..], &csv, &image].concat(),
+            ReferenceKind::CrazyswarmCsv => [&stream[..], &image].concat(),
+            ReferenceKind::Poly4d => [&stream[..], &csv].concat(),
+        };
+        other.into_iter().find(|(_, given)| *given).map(|(n, _)| n)
+    }
+
+    /// Every value given is within its range (whatever the kind and the other fields).
+    pub fn check_values(&self) -> Result<(), SpecError> {
+        for (field, len) in [
+            ("t", self.t.as_ref().map(Vec::len)),
+            ("position", self.position.as_ref().map(Vec::len)),
+            ("yaw", self.yaw.as_ref().map(Vec::len)),
+            ("velocity", self.velocity.as_ref().map(Vec::len)),
+            ("acceleration", self.acceleration.as_ref().map(Vec::len)),
+        ] {
+            if let Some(n) = len.filter(|n| *n > MAX_SETPOINTS) {
+                return Err(SpecError::new(
+                    format!("reference.{field}"),
+                    format!("{n} samples, more than the {MAX_SETPOINTS} allowed"),
+                ));
+            }
+        }
+        for (i, &v) in self.t.iter().flatten().enumerate() {
+            finite_in(&format!("reference.t[{i}]"), v, -1e10, 1e10, false)?;
+        }
+        for (i, &v) in self.yaw.iter().flatten().enumerate() {
+            finite_in(
+                &format!("reference.yaw[{i}]"),
+                v,
+                -MAX_YAW_RAD,
+                MAX_YAW_RAD,
+                false,
+            )?;
+        }
+        for (field, rows, limit) in [
+            ("position", &self.position, MAX_SETPOINT_M),
+            ("velocity", &self.velocity, MAX_SETPOINT_SPEED),
+            ("acceleration", &self.acceleration, MAX_SETPOINT_ACCEL),
+        ] {
+            for (i, r) in rows.iter().flatten().enumerate() {
+                for (axis, v) in r.iter().enumerate() {
+                    finite_in(
+                        &format!("reference.{field}[{i}][{axis}]"),
+                        *v,
+                        -limit,
+                        limit,
+                        false,
+                    )?;
+                }
+            }
+        }
+        if let Some(s) = self.time_scale {
+            finite_in("reference.time_scale", s, 0.0, MAX_TIME_SCALE, true)?;
+        }
+        Ok(())
+    }
+
     /// The reference as the commander hands it to the controller. `start` is where the
     /// vehicle starts, for a `relative` trajectory.
     pub fn to_reference(&self, start: Option<Vec3>) -> Result<CommanderReference, SpecError> {
-        match self {
-            ReferenceDoc::Setpoints(s) => Ok(CommanderReference::Stream(s.to_stream()?)),
-            ReferenceDoc::CrazyswarmCsv(c) => {
-                let options = start_options(c.time_scale, c.relative, start)?;
+        self.check_values()?;
+        if let Some(field) = self.foreign() {
+            return Err(SpecError::combination(
+                format!("reference.{field}"),
+                format!(
+                    "is not a field of a reference of kind {:?}",
+                    self.kind_name()
+                ),
+            ));
+        }
+        let required = |field: &str| {
+            SpecError::combination(
+                format!("reference.{field}"),
+                format!("is required for a reference of kind {:?}", self.kind_name()),
+            )
+        };
+        match self.kind {
+            ReferenceKind::Setpoints => {
+                let s = SetpointsDoc {
+                    t: self.t.clone().ok_or_else(|| required("t"))?,
+                    position: self.position.clone().ok_or_else(|| required("position"))?,
+                    yaw: self.yaw.clone(),
+                    yaw_unit: self.yaw_unit,
+                    velocity: self.velocity.clone(),
+                    acceleration: self.acceleration.clone(),
+                    hold: self.hold,
+                };
+                Ok(CommanderReference::Stream(s.to_stream()?))
+            }
+            ReferenceKind::CrazyswarmCsv => {
+                let csv = self.csv.as_deref().ok_or_else(|| required("csv"))?;
+                let options = start_options(self.time_scale, self.relative, start)?;
                 Ok(CommanderReference::Trajectory(pieces_trajectory(
                     "csv",
-                    pieces_from_csv(&c.csv),
+                    pieces_from_csv(csv),
                     options,
                 )?))
             }
-            ReferenceDoc::Poly4d(p) => {
-                let options = start_options(p.time_scale, p.relative, start)?;
+            ReferenceKind::Poly4d => {
+                let text = self.base64.as_deref().ok_or_else(|| required("base64"))?;
+                let options = start_options(self.time_scale, self.relative, start)?;
                 Ok(CommanderReference::Trajectory(pieces_trajectory(
                     "base64",
-                    pieces_from_base64(&p.base64),
+                    pieces_from_base64(text),
                     options,
                 )?))
             }
+        }
+    }
+
+    fn kind_name(&self) -> &'static str {
+        match self.kind {
+            ReferenceKind::Setpoints => "setpoints",
+            ReferenceKind::CrazyswarmCsv => "crazyswarm-csv",
+            ReferenceKind::Poly4d => "poly4d",
         }
     }
 }
@@ -379,7 +577,7 @@ pub fn setpoints_from_csv(text: &str, yaw_deg: bool) -> Result<ReferenceDoc, Spe
     if doc.t.is_empty() {
         return Err(SpecError::new("setpoints", "has a header but no samples"));
     }
-    Ok(ReferenceDoc::Setpoints(doc))
+    Ok(doc.into())
 }
 
 #[cfg(test)]
@@ -454,11 +652,12 @@ mod tests {
 
     #[test]
     fn a_relative_trajectory_needs_a_start() {
-        let doc = ReferenceDoc::CrazyswarmCsv(CrazyswarmCsvDoc {
+        let doc: ReferenceDoc = CrazyswarmCsvDoc {
             csv: "duration,x^0\n1,0\n".into(),
             time_scale: None,
             relative: Some(true),
-        });
+        }
+        .into();
         // the CSV is read first: this one is short of columns
         assert!(
             doc.to_reference(None)
@@ -471,11 +670,9 @@ mod tests {
     #[test]
     fn setpoint_csv_reads_and_names_bad_cells() {
         let r = setpoints_from_csv("t,x,y,z,yaw\n0,0,0,0,0\n0.01,0.1,0,0.2,90\n", true).unwrap();
-        let ReferenceDoc::Setpoints(s) = &r else {
-            panic!("setpoints")
-        };
-        assert_eq!(s.yaw_unit, Some(YawUnitDoc::Deg));
-        assert_eq!(s.position[1], [0.1, 0.0, 0.2]);
+        assert_eq!(r.kind, ReferenceKind::Setpoints);
+        assert_eq!(r.yaw_unit, Some(YawUnitDoc::Deg));
+        assert_eq!(r.position.as_ref().expect("positions")[1], [0.1, 0.0, 0.2]);
         let e = setpoints_from_csv("t,x,y,z\n0,0,0,0\n0.01,a,0,0\n", false).unwrap_err();
         assert_eq!(e.field, "setpoints.line[3].x");
         let e = setpoints_from_csv("t,x,y\n0,0,0\n", false).unwrap_err();

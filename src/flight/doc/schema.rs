@@ -141,6 +141,37 @@ impl utoipa::PartialSchema for Vector3 {
 }
 impl utoipa::ToSchema for Vector3 {}
 
+/// `[x, y, z]`, each component within ±`bound`.
+fn bounded_vector3(bound: f64) -> Schema {
+    ArrayBuilder::new()
+        .items(number(-bound, bound, false))
+        .min_items(Some(3))
+        .max_items(Some(3))
+        .build()
+        .into()
+}
+
+schema_type!(
+    /// A setpoint's position `[x, y, z]` (m).
+    SetpointPosition = bounded_vector3(MAX_COORDINATE_M)
+);
+schema_type!(
+    /// A setpoint's velocity `[vx, vy, vz]` (m/s).
+    SetpointVelocity = bounded_vector3(1e3)
+);
+schema_type!(
+    /// A setpoint's acceleration `[ax, ay, az]` (m/s²).
+    SetpointAcceleration = bounded_vector3(1e4)
+);
+schema_type!(
+    /// A setpoint's time (s): Unix time fits.
+    SetpointTime = number(-1e10, 1e10, false).build()
+);
+schema_type!(
+    /// A setpoint's yaw, in the stream's `yaw_unit`.
+    SetpointYaw = number(-MAX_YAW_RAD, MAX_YAW_RAD, false).build()
+);
+
 // a waypoint row's one element schema bounds its coordinates and its yaw alike
 const _: () = assert!(MAX_YAW_RAD == MAX_COORDINATE_M);
 
