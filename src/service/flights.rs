@@ -467,12 +467,11 @@ impl Service {
         }
         let doc = resolved.clone();
         let caps = self.caps;
-        tokio::task::spawn_blocking(move || -> ServiceResult<Plan> {
+        self.compute(false, move || {
             let spec = doc.to_spec(&caps)?;
             Ok(crate::flight::plan_flight(&spec)?)
         })
         .await
-        .map_err(|e| ServiceError::internal("planning a reference stopped", e))?
     }
 }
 

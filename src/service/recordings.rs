@@ -87,17 +87,24 @@ impl Service {
         base: Option<Box<FlightDocument>>,
     ) -> ServiceResult<ImportedRecording> {
         let base = base.map(|b| *b).unwrap_or_default();
-        // the window is the twin comparison's, not the recording's: it spans the log
-        let twin = twin_of(&recording, &base, Some([0.0, f64::MAX])).map_err(invalid)?;
-        let doc = twin.document;
-        let spec = doc.to_spec(&self.caps)?;
-        let judge = Judge::of(&spec);
-        let plan = Arc::new(crate::flight::plan_flight(&spec)?);
-        let offset = twin.log_t0;
-        let (telemetry, report) = self
+        let caps = self.caps;
+        // the twin's document, its plan and the replay are a log's worth of work each:
+        // on the compute pool, not the executor
+        let (doc, offset, telemetry, report) = self
             .compute(false, move || {
+                // the window is the twin comparison's, not the recording's: it spans the log
+                let twin = twin_of(&recording, &base, Some([0.0, f64::MAX])).map_err(invalid)?;
+                let spec = twin.document.to_spec(&caps)?;
+                let judge = Judge::of(&spec);
+                let plan = crate::flight::plan_flight(&spec)?;
+                let offset = twin.log_t0;
                 let replayed = recording.replay(&plan, offset, &judge).map_err(invalid)?;
-                Ok((encode_frames(&replayed.frames), replayed.report))
+                Ok((
+                    twin.document,
+                    offset,
+                    encode_frames(&replayed.frames),
+                    replayed.report,
+                ))
             })
             .await?;
         self.store_recorded(&doc, telemetry, &report, offset).await

@@ -2,6 +2,7 @@
 //! accumulating the report's metrics. [`FlightLoop`] holds a flight under way; each stage
 //! of a physics step (reference, control, telemetry, physics, checks) is one method.
 
+mod commander;
 mod metrics;
 mod record;
 mod replan;
@@ -28,6 +29,7 @@ use crate::sim::ground::HARD_IMPACT_MPS;
 use crate::sim::{
     Battery, Contact, Dynamics, Ground, LossOfControl, Outcome, Sensor, Wind, check, squares,
 };
+use commander::setpoint_reference;
 use metrics::Metrics;
 use record::{Every, FrameExtras, Recorder};
 use replan::{ReplanAt, replanned};
@@ -161,37 +163,6 @@ fn control<L: Lanes>(
         saturated: c.mix.clamped > 0 || n > 0,
         u1: c.thrust,
         u2: c.moment,
-    }
-}
-
-/// A firmware controller's update towards `setpoint` (none yet: the motors stay off,
-/// as the firmware's are before its first setpoint), the rotor limits, and the drive.
-#[inline(always)]
-fn firmware_control<L: Lanes>(
-    controller: &mut FirmwareController,
-    dynamics: &Dynamics,
-    t: f64,
-    measured: &State,
-    setpoint: Option<&Setpoint>,
-    supply_v: Option<f64>,
-) -> RotorCommand {
-    let Some(sp) = setpoint else {
-        return RotorCommand {
-            speeds: Vec4::zeros(),
-            drive: dynamics.drive_of_squares::<L>(&[0.0; 4]),
-            saturated: false,
-            u1: 0.0,
-            u2: Vec3::zeros(),
-        };
-    };
-    let out = controller.update(t, measured, sp, supply_v);
-    let (speeds, n) = dynamics.clamp_command(&out.rotor_speeds);
-    RotorCommand {
-        speeds,
-        drive: dynamics.drive_of_squares::<L>(&squares(&speeds)),
-        saturated: out.capped || n > 0,
-        u1: out.rotor_thrusts.sum(),
-        u2: Vec3::zeros(),
     }
 }
 
@@ -489,17 +460,17 @@ impl<'a, L: Lanes> FlightLoop<'a, L> {
             self.r = r_tau;
         }
         let r = &self.r;
-        self.command = match self.firmware.as_mut() {
-            None => control::<L>(&self.controller, &self.dynamics, measured, r),
-            Some(fc) => firmware_control::<L>(
-                fc,
-                &self.dynamics,
-                t,
-                measured,
-                self.setpoint.as_ref(),
-                self.battery.as_ref().map(Battery::voltage),
-            ),
-        };
+        let supply = self.battery.as_ref().map(Battery::voltage);
+        self.command = commander::command::<L>(
+            self.firmware.as_deref_mut(),
+            &self.controller,
+            &self.dynamics,
+            t,
+            measured,
+            r,
+            self.setpoint.as_ref(),
+            supply,
+        );
         if self.battery.is_some() {
             self.command.saturated |= self.command.speeds.max() > self.available_speed;
         }
@@ -752,57 +723,6 @@ impl<'a, L: Lanes> FlightLoop<'a, L> {
             report.collision = Some(c);
         }
         report
-    }
-
-    /// Hover towards the first setpoint (or the plan's start) for `sim.warmup_s` before
-    /// t = 0, in still air and without sensor noise, so the controller's integrators
-    /// and the motors settle; nothing is measured or sent. The battery drains as it
-    /// would.
-    fn warmup(&mut self) {
-        let steps = (self.spec.sim.warmup_s / self.dt).round() as u64;
-        if steps == 0 {
-            return;
-        }
-        let r0 = match self.commander {
-            Some(c) => {
-                self.setpoint = c.at(0.0, &mut 0);
-                self.setpoint.as_ref().map_or(self.r, setpoint_reference)
-            }
-            None => self.references.full_at(&self.plan.trajectory, 0.0),
-        };
-        let every = u64::from(self.spec.sim.control_every.max(1));
-        for j in 0..steps {
-            let t = (j as f64 - steps as f64) * self.dt;
-            if j % every == 0 {
-                let state = self.state;
-                self.command = match self.firmware.as_mut() {
-                    None => control::<L>(&self.controller, &self.dynamics, &state, &r0),
-                    Some(fc) => firmware_control::<L>(
-                        fc,
-                        &self.dynamics,
-                        t,
-                        &state,
-                        self.setpoint.as_ref(),
-                        self.battery.as_ref().map(Battery::voltage),
-                    ),
-                };
-            }
-            self.physics();
-        }
-        // a crash while warming up is not the flight's
-        self.impact = None;
-        self.metrics.restart(&self.state);
-    }
-}
-
-/// The reference of a commander's setpoint: what it does not carry is zero.
-fn setpoint_reference(s: &Setpoint) -> Reference {
-    Reference {
-        position: s.position,
-        velocity: s.velocity.unwrap_or_default(),
-        acceleration: s.acceleration.unwrap_or_default(),
-        yaw: s.yaw.unwrap_or(0.0),
-        ..Reference::default()
     }
 }
 
